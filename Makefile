@@ -1,0 +1,39 @@
+# Common tasks. The target directory lives outside the checkout so builds are reused.
+export CARGO_TARGET_DIR ?= $(HOME)/.cache/trial-target
+TRIAL := $(CARGO_TARGET_DIR)/release/trial
+
+.PHONY: build test lint fmt bench smoke run cohorts golden ci
+
+build:
+	cargo build --release
+
+test:
+	cargo test --release
+
+lint:
+	cargo fmt --check
+	cargo clippy --release --all-targets -- -D warnings
+
+fmt:
+	cargo fmt
+
+bench: build
+	$(TRIAL) bench
+
+smoke: build
+	$(TRIAL) run scenarios/smoke.toml --out runs/smoke --traces
+
+run: build
+	$(TRIAL) run scenarios/default.toml
+
+# Regenerate the committed cohorts (byte-identical; a test checks it).
+cohorts: build
+	$(TRIAL) cohort generate --n 99 --seed 2019 --out cohorts/ohsu99.csv
+	$(TRIAL) cohort generate --n 6 --seed 7 --out cohorts/smoke.csv
+
+# Accept a deliberate change of the smoke scenario's results.
+golden:
+	UPDATE_GOLDEN=1 cargo test --release --test cli golden
+
+ci:
+	bash .ci/run

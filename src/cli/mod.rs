@@ -1,0 +1,96 @@
+//! The command line: clap definitions and dispatch. Exit codes: 0 done; 1 finished but some
+//! patients failed (their rows say why); 2 bad input or usage, with nothing written.
+
+mod bench;
+mod cohort_cmd;
+mod metrics_cmd;
+mod run_cmd;
+
+use crate::error::InputError;
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "trial",
+    version,
+    about = "In-silico clinical trials of insulin and pramlintide delivery in type 1 diabetes"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run a scenario: every arm for every patient, outcomes as CSV, Parquet and Markdown.
+    Run(run_cmd::RunArgs),
+    /// Make, import and inspect cohorts of virtual patients.
+    #[command(subcommand)]
+    Cohort(cohort_cmd::CohortCommand),
+    /// Outcome metrics of a CGM file (`minutes,glucose_mg_dl` or a Dexcom Clarity export).
+    Metrics(metrics_cmd::MetricsArgs),
+    /// Measure simulation cost per patient-day (plant alone and closed loop).
+    Bench(bench::BenchArgs),
+}
+
+/// How a command ended, mapped to the exit code.
+pub enum Failure {
+    /// Bad input or usage: exit 2, nothing written.
+    Input(InputError),
+    /// Anything else (I/O while writing, ...): exit 1.
+    Other(anyhow::Error),
+}
+
+impl From<InputError> for Failure {
+    fn from(e: InputError) -> Self {
+        Failure::Input(e)
+    }
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(e: anyhow::Error) -> Self {
+        Failure::Other(e)
+    }
+}
+
+/// Parses the arguments, runs the command and returns the exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => run_cmd::run(a),
+        Command::Cohort(c) => cohort_cmd::run(c),
+        Command::Metrics(a) => metrics_cmd::run(a),
+        Command::Bench(a) => bench::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(Failure::Input(e)) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Other(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Makes sure an output file can be written, before any work is done.
+pub(crate) fn check_output_file(flag: &str, path: &std::path::Path) -> Result<(), InputError> {
+    if path.is_dir() {
+        return Err(InputError::arg(
+            flag,
+            format!("{} is a directory", path.display()),
+        ));
+    }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty())
+        && !parent.is_dir()
+    {
+        return Err(InputError::arg(
+            flag,
+            format!("directory {} does not exist", parent.display()),
+        ));
+    }
+    Ok(())
+}

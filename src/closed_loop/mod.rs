@@ -1,0 +1,192 @@
+//! One patient in one arm, every 5 minutes: plant -> CGM -> (rescue) -> controller -> pumps
+//! -> plant. [`run_patient`] is the whole loop; the components live in the submodules and
+//! know nothing of each other.
+
+pub mod cgm;
+pub mod controller;
+pub mod plant;
+pub mod pump;
+pub mod rescue;
+
+use crate::cohort::VirtualPatient;
+use crate::meals::MealSchedule;
+use crate::rng::{Rng, Stream};
+use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
+use controller::{Announcement, Controller, DeviceHistory, Observation};
+use plant::steady_state::{SteadyStateError, steady_state};
+use plant::{CarbRoute, OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
+use pump::{Pump, PumpLimits};
+use rescue::{RescueSettings, Rescuer};
+
+/// Settings shared by every arm of a scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopSettings {
+    /// The plant starts at its steady state for this glucose (OHSU: 160 mg/dL).
+    pub start_glucose_mg_dl: f64,
+    pub plant: PlantSettings,
+    pub sensor: cgm::SensorSettings,
+    pub insulin_pump: PumpLimits,
+    pub pramlintide_pump: PumpLimits,
+    pub rescue: RescueSettings,
+}
+
+/// Which meals the user announces, and how late.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnnounceSettings {
+    /// Probability that a meal is announced (0 = none, 1 = all).
+    pub fraction: f64,
+    /// Minutes between the meal and its announcement.
+    pub delay_min: u32,
+}
+
+/// What happened at every control period (index k is minute 5k).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trace {
+    pub cgm_mg_dl: Vec<f64>,
+    pub plasma_glucose_mg_dl: Vec<f64>,
+    /// Delivered during the period, U.
+    pub insulin_u: Vec<f64>,
+    /// Delivered during the period, mcg.
+    pub pramlintide_mcg: Vec<f64>,
+    /// Meal carbohydrate eaten during the period, g.
+    pub carbs_g: Vec<f64>,
+    /// Rescue carbohydrate eaten during the period, g.
+    pub rescue_g: Vec<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopResult {
+    pub days: u32,
+    pub trace: Trace,
+    pub rescues: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LoopError {
+    #[error("cannot start: {0}")]
+    Start(#[from] SteadyStateError),
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+}
+
+/// Meals the user will announce, in announcement order (drawn from the patient's own stream,
+/// one draw per meal whatever the fraction, so arms with different fractions stay paired).
+pub fn announcements(
+    schedule: &MealSchedule,
+    a: AnnounceSettings,
+    patient_seed: u64,
+) -> Vec<(u32, Announcement)> {
+    let mut rng = Rng::stream(patient_seed, Stream::Announcements);
+    let mut out: Vec<(u32, Announcement)> = schedule
+        .events
+        .iter()
+        .filter_map(|e| {
+            let announced = rng.uniform() < a.fraction;
+            announced.then(|| {
+                (
+                    e.minutes + a.delay_min,
+                    Announcement {
+                        meal_time_min: e.minutes,
+                        carbs_g: e.carbs_g,
+                    },
+                )
+            })
+        })
+        .collect();
+    out.sort_by_key(|(t, _)| *t);
+    out
+}
+
+/// Simulates one patient under one controller for the schedule's days.
+///
+/// Carbohydrate eaten at any minute of a period is given at the period's start (the control
+/// grid is 5 min); doses are delivered evenly across the period.
+pub fn run_patient(
+    patient: &VirtualPatient,
+    schedule: &MealSchedule,
+    settings: &LoopSettings,
+    announce: AnnounceSettings,
+    controller: &mut dyn Controller,
+    patient_seed: u64,
+) -> Result<LoopResult, LoopError> {
+    let params = OhsuParams::from_physiology(&patient.physiology);
+    let start = steady_state(&params, settings.start_glucose_mg_dl)?;
+    let mut plant = OhsuPlant::new(params, settings.plant, start.state);
+    let mut sensor = cgm::build(&settings.sensor, patient_seed);
+    let mut insulin_pump = Pump::new(settings.insulin_pump);
+    let mut pram_pump = Pump::new(settings.pramlintide_pump);
+    let mut rescuer = Rescuer::new(settings.rescue);
+    let announced = announcements(schedule, announce, patient_seed);
+
+    let period = CONTROL_PERIOD_MIN;
+    let steps = (schedule.duration_min() / period) as usize;
+    let mut trace = Trace::default();
+    let mut history = DeviceHistory::default();
+    for v in [
+        &mut history.cgm_mg_dl,
+        &mut history.insulin_u,
+        &mut history.pramlintide_mcg,
+        &mut trace.plasma_glucose_mg_dl,
+        &mut trace.carbs_g,
+        &mut trace.rescue_g,
+    ] {
+        v.reserve_exact(steps);
+    }
+    let (mut next_meal, mut next_announcement, mut rescues) = (0, 0, 0);
+    let mut due: Vec<Announcement> = Vec::new();
+
+    for k in 0..steps {
+        let now = k as u32 * period;
+        let end = now + period;
+        let plasma = plant.glucose_mg_dl();
+        let cgm = sensor.read(now, plasma);
+
+        let mut carbs = 0.0;
+        while next_meal < schedule.events.len() && schedule.events[next_meal].minutes < end {
+            carbs += schedule.events[next_meal].carbs_g;
+            next_meal += 1;
+        }
+        if carbs > 0.0 {
+            plant.eat(carbs, CarbRoute::Meal);
+        }
+        let rescue = rescuer.step(now, period, cgm).unwrap_or(0.0);
+        if rescue > 0.0 {
+            plant.eat(rescue, CarbRoute::Rescue);
+            rescues += 1;
+        }
+
+        due.clear();
+        while next_announcement < announced.len() && announced[next_announcement].0 < end {
+            due.push(announced[next_announcement].1);
+            next_announcement += 1;
+        }
+        let command = controller.step(&Observation {
+            time_min: now,
+            minute_of_day: now % MIN_PER_DAY,
+            cgm_mg_dl: cgm,
+            history: &history,
+            therapy: &patient.therapy,
+            weight_kg: patient.physiology.weight_kg,
+            announced: &due,
+        });
+        let insulin = insulin_pump.deliver(command.insulin_u);
+        let pram = pram_pump.deliver(command.pramlintide_mcg);
+        plant.advance(now, period, insulin, pram)?;
+
+        history.cgm_mg_dl.push(cgm);
+        history.insulin_u.push(insulin);
+        history.pramlintide_mcg.push(pram);
+        trace.plasma_glucose_mg_dl.push(plasma);
+        trace.carbs_g.push(carbs);
+        trace.rescue_g.push(rescue);
+    }
+    // The device's own record is the trace's CGM and dose columns.
+    trace.cgm_mg_dl = history.cgm_mg_dl;
+    trace.insulin_u = history.insulin_u;
+    trace.pramlintide_mcg = history.pramlintide_mcg;
+    Ok(LoopResult {
+        days: schedule.days,
+        trace,
+        rescues,
+    })
+}

@@ -1,0 +1,49 @@
+//! The virtual patient's body: a [`Plant`] takes delivered doses and eaten carbohydrate and
+//! returns plasma glucose. It knows nothing of controllers, sensors or pumps.
+//!
+//! Doses cross this boundary in device units (U of insulin, mcg of pramlintide, g of
+//! carbohydrate); each plant converts them to its own per-kg units internally.
+
+pub mod integrator;
+pub mod ohsu;
+pub mod pramlintide;
+pub mod steady_state;
+
+pub use ohsu::{IntegratorKind, OhsuParams, OhsuPlant, PlantSettings};
+
+/// Where eaten carbohydrate is absorbed from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CarbRoute {
+    /// A meal or snack (gut time constant tmaxG).
+    Meal,
+    /// Rescue carbohydrate (its own, faster gut).
+    Rescue,
+}
+
+/// A failure of the simulation of one patient, recorded as that patient's status.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    #[error("integration diverged at minute {time_min}: state {state} = {value}")]
+    Diverged {
+        time_min: u32,
+        state: &'static str,
+        value: f64,
+    },
+}
+
+/// A body that can be dosed, fed and advanced in time.
+pub trait Plant: Send {
+    /// Plasma glucose now, mg/dL.
+    fn glucose_mg_dl(&self) -> f64;
+    /// Carbohydrate eaten now (an impulse into the chosen gut), grams.
+    fn eat(&mut self, carbs_g: f64, route: CarbRoute);
+    /// Advances `period_min` minutes, with `insulin_u` and `pramlintide_mcg` delivered at a
+    /// constant rate across the period. `now_min` is the time at the start (for errors).
+    fn advance(
+        &mut self,
+        now_min: u32,
+        period_min: u32,
+        insulin_u: f64,
+        pramlintide_mcg: f64,
+    ) -> Result<(), PlantError>;
+}

@@ -1,0 +1,471 @@
+//! The OHSU single-hormone virtual patient (Resalat et al. 2019): a Hovorka 2004
+//! glucoregulatory model per kg of body weight, with the gut written as two ODE compartments,
+//! a separate rescue-carbohydrate gut, and the pramlintide PK of Jacobs et al. 2025 slowing
+//! both guts. Equations and numbers: ../shared/docs/model.md section 1.
+//!
+//! Units: glucose masses mmol/kg, subcutaneous insulin mU/kg, plasma insulin mU/L, insulin
+//! actions 1/min (x1, x2) and unitless (x3), gut contents mmol/kg of glucose, pramlintide pg/kg.
+
+use super::pramlintide::{self, GutSlowing};
+use super::{CarbRoute, Plant, PlantError, integrator};
+use crate::cohort::Physiology;
+use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U, PG_PER_MCG};
+
+/// Number of plant states.
+pub const N_STATES: usize = 15;
+
+/// Indices into the state vector, named as in model.md.
+pub mod idx {
+    pub const Q1: usize = 0;
+    pub const Q2: usize = 1;
+    pub const S1: usize = 2;
+    pub const S2: usize = 3;
+    pub const I: usize = 4;
+    pub const X1: usize = 5;
+    pub const X2: usize = 6;
+    pub const X3: usize = 7;
+    pub const D1: usize = 8;
+    pub const D2: usize = 9;
+    pub const R1: usize = 10;
+    pub const R2: usize = 11;
+    pub const QP1: usize = 12;
+    pub const QP2: usize = 13;
+    pub const QP3: usize = 14;
+    pub const NAMES: [&str; super::N_STATES] = [
+        "Q1", "Q2", "S1", "S2", "I", "x1", "x2", "x3", "D1", "D2", "R1", "R2", "QP1", "QP2", "QP3",
+    ];
+}
+
+/// Integration method of the plant.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntegratorKind {
+    /// Forward Euler with h = 5 min, as in the OHSU code (for comparison with their numbers).
+    Euler5,
+    /// Classical RK4 on substeps of `rk4_substep_min` (default 1 min): the accurate default.
+    Rk4,
+}
+
+/// Plant options that a scenario may set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantSettings {
+    pub integrator: IntegratorKind,
+    /// RK4 substep, minutes; must divide the 5-min control period.
+    pub rk4_substep_min: f64,
+    /// Clip endogenous production EGP0*(1 - x3) at zero (the OHSU code does not).
+    pub clip_egp: bool,
+    pub gut_slowing: GutSlowing,
+    /// Time-to-peak of the rescue-carbohydrate gut, minutes (OHSU: 20).
+    pub rescue_tmax_min: f64,
+}
+
+impl Default for PlantSettings {
+    fn default() -> Self {
+        PlantSettings {
+            integrator: IntegratorKind::Rk4,
+            rk4_substep_min: 1.0,
+            clip_egp: false,
+            gut_slowing: GutSlowing::Seed,
+            rescue_tmax_min: 20.0,
+        }
+    }
+}
+
+/// Parameters of one virtual patient: the Hovorka constants shared by everyone (Hovorka 2004;
+/// OHSU `GetSingleHormoneModelParams`) and the per-patient sensitivities and weight.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OhsuParams {
+    /// Non-insulin-dependent glucose flux, mmol/kg/min.
+    pub f01: f64,
+    /// Glucose distribution volume, L/kg.
+    pub vg: f64,
+    /// Transfer Q2 -> Q1, 1/min.
+    pub k12: f64,
+    /// Carbohydrate bioavailability, unitless.
+    pub ag: f64,
+    /// Meal time-to-peak, min.
+    pub tmax_g_min: f64,
+    /// Endogenous glucose production at zero insulin, mmol/kg/min.
+    pub egp0: f64,
+    /// Subcutaneous insulin time-to-peak, min.
+    pub tmax_i_min: f64,
+    /// Plasma insulin elimination, 1/min.
+    pub ke: f64,
+    /// Insulin distribution volume, L/kg.
+    pub vi: f64,
+    pub ka1: f64,
+    pub ka2: f64,
+    pub ka3: f64,
+    /// Insulin sensitivity of transport, /min per mU/L.
+    pub sf1: f64,
+    /// Insulin sensitivity of disposal, /min per mU/L.
+    pub sf2: f64,
+    /// Insulin sensitivity of endogenous production, per mU/L.
+    pub sf3: f64,
+    pub weight_kg: f64,
+}
+
+impl OhsuParams {
+    /// The fixed Hovorka constants with a patient's sensitivities and weight.
+    pub fn from_physiology(p: &Physiology) -> Self {
+        OhsuParams {
+            f01: 0.0097,
+            vg: 0.16,
+            k12: 0.066,
+            ag: 0.8,
+            tmax_g_min: 40.0,
+            egp0: 0.0161,
+            tmax_i_min: 55.0,
+            ke: 0.138,
+            vi: 0.12,
+            ka1: 0.006,
+            ka2: 0.06,
+            ka3: 0.03,
+            sf1: p.sf1_per_min_per_mu_l,
+            sf2: p.sf2_per_min_per_mu_l,
+            sf3: p.sf3_per_mu_l,
+            weight_kg: p.weight_kg,
+        }
+    }
+
+    /// Glucose flux to the brain and other non-insulin tissue, F01c(G), mmol/kg/min.
+    #[inline(always)]
+    pub fn f01c(&self, g_mmol_l: f64) -> f64 {
+        if g_mmol_l >= 4.5 {
+            self.f01
+        } else {
+            self.f01 * g_mmol_l / 4.5
+        }
+    }
+
+    /// Renal clearance FR(G), mmol/kg/min.
+    #[inline(always)]
+    pub fn renal(&self, g_mmol_l: f64) -> f64 {
+        if g_mmol_l >= 9.0 {
+            0.003 * (g_mmol_l - 9.0) * self.vg
+        } else {
+            0.0
+        }
+    }
+
+    /// Glucose in mmol of gut content per gram of carbohydrate eaten, per kg.
+    pub fn gut_mmol_per_kg_per_g(&self) -> f64 {
+        self.ag / self.weight_kg / G_PER_MMOL_GLUCOSE
+    }
+}
+
+/// Precomputed constants of the right-hand side (reciprocals, so the hot loop multiplies).
+#[derive(Clone, Debug)]
+struct Rhs {
+    p: OhsuParams,
+    inv_vg: f64,
+    inv_tmax_i: f64,
+    inv_tmax_i_vi: f64,
+    inv_tmax_g: f64,
+    inv_tmax_r: f64,
+    sfp_first: f64,
+    sfp_second: f64,
+    clip_egp: bool,
+}
+
+impl Rhs {
+    fn new(p: OhsuParams, s: &PlantSettings) -> Self {
+        let (sfp_first, sfp_second) = s.gut_slowing.sensitivities();
+        Rhs {
+            inv_vg: 1.0 / p.vg,
+            inv_tmax_i: 1.0 / p.tmax_i_min,
+            inv_tmax_i_vi: 1.0 / (p.tmax_i_min * p.vi),
+            inv_tmax_g: 1.0 / p.tmax_g_min,
+            inv_tmax_r: 1.0 / s.rescue_tmax_min,
+            sfp_first,
+            sfp_second,
+            clip_egp: s.clip_egp,
+            p,
+        }
+    }
+
+    /// dx/dt for insulin input `u` (mU/kg/min) and pramlintide input `up` (pg/kg/min).
+    #[inline(always)]
+    fn eval(&self, x: &[f64; N_STATES], u: f64, up: f64) -> [f64; N_STATES] {
+        use idx::*;
+        let p = &self.p;
+        let g = x[Q1] * self.inv_vg;
+
+        // Pramlintide slows both gut transfers: k = 1 / (tmax (1 + Sf P)).
+        let conc = pramlintide::concentration_pg_per_ml(x[QP2], x[QP3]);
+        let (slow1, slow2) = if conc != 0.0 {
+            (
+                1.0 / (1.0 + self.sfp_first * conc),
+                1.0 / (1.0 + self.sfp_second * conc),
+            )
+        } else {
+            (1.0, 1.0)
+        };
+        let k1 = self.inv_tmax_g * slow1;
+        let k2 = self.inv_tmax_g * slow2;
+        let kr1 = self.inv_tmax_r * slow1;
+        let kr2 = self.inv_tmax_r * slow2;
+        let ug = k2 * x[D2];
+        let ur = kr2 * x[R2];
+
+        let mut egp = p.egp0 * (1.0 - x[X3]);
+        if self.clip_egp && egp < 0.0 {
+            egp = 0.0;
+        }
+
+        let pk = pramlintide::pk_derivatives([x[QP1], x[QP2], x[QP3]], up);
+        [
+            -x[X1] * x[Q1] + p.k12 * x[Q2] - p.f01c(g) - p.renal(g) + egp + ug + ur,
+            x[X1] * x[Q1] - (p.k12 + x[X2]) * x[Q2],
+            u - x[S1] * self.inv_tmax_i,
+            (x[S1] - x[S2]) * self.inv_tmax_i,
+            x[S2] * self.inv_tmax_i_vi - p.ke * x[I],
+            p.ka1 * (p.sf1 * x[I] - x[X1]),
+            p.ka2 * (p.sf2 * x[I] - x[X2]),
+            p.ka3 * (p.sf3 * x[I] - x[X3]),
+            -k1 * x[D1],
+            k1 * x[D1] - k2 * x[D2],
+            -kr1 * x[R1],
+            kr1 * x[R1] - kr2 * x[R2],
+            pk[0],
+            pk[1],
+            pk[2],
+        ]
+    }
+}
+
+/// One OHSU virtual patient, simulated.
+#[derive(Clone, Debug)]
+pub struct OhsuPlant {
+    rhs: Rhs,
+    settings: PlantSettings,
+    state: [f64; N_STATES],
+}
+
+impl OhsuPlant {
+    /// A plant starting from `state` (e.g. a steady state from [`super::steady_state`]).
+    pub fn new(params: OhsuParams, settings: PlantSettings, state: [f64; N_STATES]) -> Self {
+        OhsuPlant {
+            rhs: Rhs::new(params, &settings),
+            settings,
+            state,
+        }
+    }
+
+    pub fn params(&self) -> &OhsuParams {
+        &self.rhs.p
+    }
+
+    pub fn state(&self) -> &[f64; N_STATES] {
+        &self.state
+    }
+
+    /// Glucose appearance from the meal gut, mmol/kg/min (for oracle tests and traces).
+    pub fn meal_appearance_mmol_per_kg_min(&self) -> f64 {
+        let x = &self.state;
+        let conc = pramlintide::concentration_pg_per_ml(x[idx::QP2], x[idx::QP3]);
+        self.rhs.inv_tmax_g / (1.0 + self.rhs.sfp_second * conc) * x[idx::D2]
+    }
+
+    /// Active pramlintide concentration, pg/mL.
+    pub fn pramlintide_pg_per_ml(&self) -> f64 {
+        pramlintide::concentration_pg_per_ml(self.state[idx::QP2], self.state[idx::QP3])
+    }
+
+    /// Advances by `minutes` with inputs in plant units (mU/kg/min and pg/kg/min).
+    pub fn advance_rates(&mut self, minutes: f64, u: f64, up: f64) {
+        let rhs = &self.rhs;
+        let f = |x: &[f64; N_STATES]| rhs.eval(x, u, up);
+        match self.settings.integrator {
+            IntegratorKind::Euler5 => {
+                let mut left = minutes;
+                while left > 1e-9 {
+                    let h = left.min(5.0);
+                    integrator::euler_step(&mut self.state, h, f);
+                    left -= h;
+                }
+            }
+            IntegratorKind::Rk4 => {
+                let h = self.settings.rk4_substep_min;
+                let n = (minutes / h).round() as usize;
+                for _ in 0..n {
+                    integrator::rk4_step(&mut self.state, h, f);
+                }
+            }
+        }
+    }
+
+    fn check(&self, now_min: u32) -> Result<(), PlantError> {
+        for (i, &v) in self.state.iter().enumerate() {
+            // Glucose masses must stay positive; any state must stay finite.
+            if !v.is_finite() || (i <= idx::Q2 && v <= 0.0) {
+                return Err(PlantError::Diverged {
+                    time_min: now_min,
+                    state: idx::NAMES[i],
+                    value: v,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Plant for OhsuPlant {
+    fn glucose_mg_dl(&self) -> f64 {
+        self.state[idx::Q1] * self.rhs.inv_vg * MG_DL_PER_MMOL_L
+    }
+
+    fn eat(&mut self, carbs_g: f64, route: CarbRoute) {
+        let dose = carbs_g * self.rhs.p.gut_mmol_per_kg_per_g();
+        match route {
+            CarbRoute::Meal => self.state[idx::D1] += dose,
+            CarbRoute::Rescue => self.state[idx::R1] += dose,
+        }
+    }
+
+    fn advance(
+        &mut self,
+        now_min: u32,
+        period_min: u32,
+        insulin_u: f64,
+        pramlintide_mcg: f64,
+    ) -> Result<(), PlantError> {
+        let minutes = f64::from(period_min);
+        let w = self.rhs.p.weight_kg;
+        let u = insulin_u * MU_PER_U / w / minutes;
+        let up = pramlintide_mcg * PG_PER_MCG / w / minutes;
+        self.advance_rates(minutes, u, up);
+        self.check(now_min + period_min)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::closed_loop::plant::steady_state::steady_state;
+
+    pub(crate) fn nominal() -> Physiology {
+        Physiology {
+            weight_kg: 70.0,
+            sf1_per_min_per_mu_l: 0.4 * 51.2e-4,
+            sf2_per_min_per_mu_l: 0.4 * 8.2e-4,
+            sf3_per_mu_l: 0.4 * 520e-4,
+        }
+    }
+
+    fn plant_at(glucose: f64, settings: PlantSettings) -> (OhsuPlant, f64) {
+        let params = OhsuParams::from_physiology(&nominal());
+        let ss = steady_state(&params, glucose).unwrap();
+        (
+            OhsuPlant::new(params, settings, ss.state),
+            ss.insulin_mu_per_kg_min,
+        )
+    }
+
+    #[test]
+    fn gut_matches_closed_form_meal_curve() {
+        // With no pramlintide the two-compartment gut equals the OHSU closed form
+        // UG(t) = D AG t exp(-t/tmaxG) / tmaxG^2.
+        let (mut plant, u) = plant_at(115.0, PlantSettings::default());
+        plant.eat(60.0, CarbRoute::Meal);
+        let d = 60.0 * plant.params().gut_mmol_per_kg_per_g();
+        let tmax = 40.0;
+        let mut worst: f64 = 0.0;
+        for minute in 1..=480 {
+            plant.advance_rates(1.0, u, 0.0);
+            let t = f64::from(minute);
+            let exact = d * t * (-t / tmax).exp() / (tmax * tmax);
+            worst = worst.max((plant.meal_appearance_mmol_per_kg_min() - exact).abs());
+        }
+        let peak = d / tmax * (-1.0f64).exp();
+        assert!(worst < 1e-6 * peak, "worst {worst} vs peak {peak}");
+    }
+
+    #[test]
+    fn euler5_gut_is_the_ohsu_recursion() {
+        // Forward Euler with h = 5 is a known recursion: D1 decays by (1 - h/tmax) per step.
+        let settings = PlantSettings {
+            integrator: IntegratorKind::Euler5,
+            ..Default::default()
+        };
+        let (mut plant, u) = plant_at(115.0, settings);
+        plant.eat(50.0, CarbRoute::Meal);
+        let d0 = plant.state()[idx::D1];
+        for _ in 0..10 {
+            plant.advance_rates(5.0, u, 0.0);
+        }
+        let expected = d0 * (1.0f64 - 5.0 / 40.0).powi(10);
+        assert!((plant.state()[idx::D1] - expected).abs() < 1e-12 * d0);
+    }
+
+    #[test]
+    fn basal_keeps_steady_state_for_24_hours() {
+        for integrator in [IntegratorKind::Rk4, IntegratorKind::Euler5] {
+            for target in [90.0, 115.0, 160.0, 250.0] {
+                let settings = PlantSettings {
+                    integrator,
+                    ..Default::default()
+                };
+                let (mut plant, u) = plant_at(target, settings);
+                let basal_u_per_5min = u * plant.params().weight_kg / MU_PER_U * 5.0;
+                for step in 0..288 {
+                    plant.advance(step * 5, 5, basal_u_per_5min, 0.0).unwrap();
+                    let g = plant.glucose_mg_dl();
+                    assert!(
+                        (g - target).abs() < 0.1,
+                        "{integrator:?} target {target}: {g} at step {step}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pramlintide_bolus_matches_sanity_figures() {
+        // model.md: 45 mcg in 70 kg peaks near P = 388 pg/mL about 7 min after the bolus.
+        let (mut plant, u) = plant_at(115.0, PlantSettings::default());
+        let up = 45.0 * PG_PER_MCG / 70.0; // the whole bolus in the first minute
+        plant.advance_rates(1.0, u, up);
+        let (mut peak, mut t_peak) = (plant.pramlintide_pg_per_ml(), 1);
+        for minute in 2..=120 {
+            plant.advance_rates(1.0, u, 0.0);
+            let p = plant.pramlintide_pg_per_ml();
+            if p > peak {
+                peak = p;
+                t_peak = minute;
+            }
+        }
+        assert!((peak - 388.0).abs() < 0.03 * 388.0, "peak {peak}");
+        assert!((5..=10).contains(&t_peak), "t_peak {t_peak}");
+    }
+
+    #[test]
+    fn pramlintide_delays_meal_appearance_peak() {
+        // model.md: with 45 mcg at the meal, the appearance peak moves from 40 to about 178 min.
+        let peak_time = |mcg: f64| {
+            let (mut plant, u) = plant_at(115.0, PlantSettings::default());
+            plant.eat(88.0, CarbRoute::Meal);
+            plant.advance_rates(1.0, u, mcg * PG_PER_MCG / 70.0);
+            let mut best = (0.0, 0);
+            for minute in 2..=600 {
+                plant.advance_rates(1.0, u, 0.0);
+                let a = plant.meal_appearance_mmol_per_kg_min();
+                if a > best.0 {
+                    best = (a, minute);
+                }
+            }
+            best.1
+        };
+        assert!((39..=41).contains(&peak_time(0.0)));
+        let slowed = peak_time(45.0);
+        assert!((160..=195).contains(&slowed), "slowed peak at {slowed} min");
+    }
+
+    #[test]
+    fn divergence_is_an_error_not_a_panic() {
+        let (mut plant, _) = plant_at(115.0, PlantSettings::default());
+        // An absurd insulin dose drives glucose mass to zero.
+        let r = (0..200).try_for_each(|k| plant.advance(k * 5, 5, 500.0, 0.0));
+        assert!(matches!(r, Err(PlantError::Diverged { .. })));
+    }
+}

@@ -1,0 +1,153 @@
+//! Virtual patients: physiology (what the plant needs) and therapy settings (what a clinic
+//! knows), kept apart so that controllers can be given the second and never the first.
+//!
+//! Cohort CSV columns (`cohorts/README.md`): `patient_id`, physiology `weight_kg`,
+//! `sf1_per_min_per_mu_l`, `sf2_per_min_per_mu_l`, `sf3_per_mu_l`; therapy `tdir_u_per_day`,
+//! `basal_u_per_h`, `icr_g_per_u`, `cf_mg_dl_per_u` (each optional: a missing column or empty
+//! cell is derived by the OHSU rules in [`therapy`]).
+
+pub mod generate;
+pub mod import;
+pub mod mat;
+pub mod summary;
+pub mod therapy;
+
+use crate::csv_input::CsvFile;
+use crate::error::InputError;
+use std::path::Path;
+
+/// What the plant knows of a patient. Never shown to a controller.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Physiology {
+    pub weight_kg: f64,
+    pub sf1_per_min_per_mu_l: f64,
+    pub sf2_per_min_per_mu_l: f64,
+    pub sf3_per_mu_l: f64,
+}
+
+/// What a clinic knows of a patient: the settings a pump would be programmed with.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Therapy {
+    /// Total daily insulin requirement, U/day.
+    pub tdir_u_per_day: f64,
+    /// Basal rate, U/h.
+    pub basal_u_per_h: f64,
+    /// Insulin-to-carbohydrate ratio, g/U.
+    pub icr_g_per_u: f64,
+    /// Correction factor, mg/dL per U.
+    pub cf_mg_dl_per_u: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct VirtualPatient {
+    pub id: String,
+    pub physiology: Physiology,
+    pub therapy: Therapy,
+}
+
+pub const ID_COLUMN: &str = "patient_id";
+pub const PHYSIOLOGY_COLUMNS: [&str; 4] = [
+    "weight_kg",
+    "sf1_per_min_per_mu_l",
+    "sf2_per_min_per_mu_l",
+    "sf3_per_mu_l",
+];
+pub const THERAPY_COLUMNS: [&str; 4] = [
+    "tdir_u_per_day",
+    "basal_u_per_h",
+    "icr_g_per_u",
+    "cf_mg_dl_per_u",
+];
+
+/// Loads a cohort CSV, deriving any therapy setting it does not give.
+pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
+    let csv = CsvFile::read(path)?;
+    let mut known = vec![ID_COLUMN];
+    known.extend(PHYSIOLOGY_COLUMNS);
+    known.extend(THERAPY_COLUMNS);
+    csv.deny_unknown_columns(&known)?;
+    let id_col = csv.require(ID_COLUMN)?;
+    let phys_cols = PHYSIOLOGY_COLUMNS
+        .iter()
+        .map(|c| csv.require(c))
+        .collect::<Result<Vec<_>, _>>()?;
+    let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
+    if csv.rows.is_empty() {
+        return Err(InputError::new(
+            path,
+            "(records)",
+            "the cohort has no patients",
+        ));
+    }
+    let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
+    for row in &csv.rows {
+        let id = row.fields[id_col].clone();
+        if id.is_empty() || id.contains(',') || id.chars().any(char::is_whitespace) {
+            return Err(csv.error(
+                row,
+                id_col,
+                format!("`{id}` is not a valid patient id (non-empty, no spaces or commas)"),
+            ));
+        }
+        if patients.iter().any(|p| p.id == id) {
+            return Err(csv.error(row, id_col, format!("patient id `{id}` appears twice")));
+        }
+        let physiology = Physiology {
+            weight_kg: csv.positive_at(row, phys_cols[0])?,
+            sf1_per_min_per_mu_l: csv.positive_at(row, phys_cols[1])?,
+            sf2_per_min_per_mu_l: csv.positive_at(row, phys_cols[2])?,
+            sf3_per_mu_l: csv.positive_at(row, phys_cols[3])?,
+        };
+        let mut given = [None; 4];
+        for (k, col) in therapy_cols.iter().enumerate() {
+            if let Some(c) = *col {
+                given[k] = csv.optional_f64_at(row, c)?;
+                if let Some(v) = given[k]
+                    && v <= 0.0
+                {
+                    return Err(csv.error(row, c, format!("must be > 0, got {v}")));
+                }
+            }
+        }
+        let therapy = therapy::complete(&physiology, given).map_err(|e| {
+            InputError::new(path, "sf1_per_min_per_mu_l", e.to_string()).at_line(row.line)
+        })?;
+        patients.push(VirtualPatient {
+            id,
+            physiology,
+            therapy,
+        });
+    }
+    Ok(patients)
+}
+
+/// Writes a cohort CSV with every column (therapy included), rows in the given order.
+pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()> {
+    let mut text = String::new();
+    let mut header = vec![ID_COLUMN];
+    header.extend(PHYSIOLOGY_COLUMNS);
+    header.extend(THERAPY_COLUMNS);
+    text.push_str(&header.join(","));
+    text.push('\n');
+    for p in patients {
+        let ph = &p.physiology;
+        let th = &p.therapy;
+        let values = [
+            ph.weight_kg,
+            ph.sf1_per_min_per_mu_l,
+            ph.sf2_per_min_per_mu_l,
+            ph.sf3_per_mu_l,
+            th.tdir_u_per_day,
+            th.basal_u_per_h,
+            th.icr_g_per_u,
+            th.cf_mg_dl_per_u,
+        ];
+        text.push_str(&p.id);
+        for v in values {
+            text.push(',');
+            text.push_str(&v.to_string());
+        }
+        text.push('\n');
+    }
+    crate::table::atomic::write(out, text.as_bytes())
+}

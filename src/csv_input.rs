@@ -1,0 +1,157 @@
+//! Reading user CSV files with errors that name the file, line and column: the one place
+//! where cohort, meal and CGM files are tokenised.
+
+use crate::error::InputError;
+use std::path::{Path, PathBuf};
+
+/// A CSV file held in memory with its header and each record's line number.
+#[derive(Debug)]
+pub struct CsvFile {
+    pub path: PathBuf,
+    pub headers: Vec<String>,
+    pub rows: Vec<CsvRow>,
+}
+
+#[derive(Debug)]
+pub struct CsvRow {
+    /// 1-based line in the file.
+    pub line: usize,
+    pub fields: Vec<String>,
+}
+
+impl CsvFile {
+    /// Reads `path`; fields are trimmed; a record of the wrong width is an error.
+    pub fn read(path: &Path) -> Result<Self, InputError> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| InputError::new(path, "(file)", format!("cannot read file: {e}")))?;
+        Self::parse(path, &bytes)
+    }
+
+    /// Parses CSV bytes that came from `path`.
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<Self, InputError> {
+        // Tolerate a UTF-8 byte-order mark, as spreadsheet exports often carry one.
+        let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .flexible(false)
+            .from_reader(bytes);
+        let headers: Vec<String> = reader
+            .headers()
+            .map_err(|e| csv_error(path, e))?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        if headers.iter().all(String::is_empty) {
+            return Err(
+                InputError::new(path, "(header)", "the file is empty or has no header").at_line(1),
+            );
+        }
+        for (i, h) in headers.iter().enumerate() {
+            if headers[..i].contains(h) {
+                return Err(
+                    InputError::new(path, h.clone(), "column appears twice in the header")
+                        .at_line(1),
+                );
+            }
+        }
+        let mut rows = Vec::new();
+        for record in reader.records() {
+            let record = record.map_err(|e| csv_error(path, e))?;
+            let line = record.position().map_or(0, |p| p.line() as usize);
+            rows.push(CsvRow {
+                line,
+                fields: record.iter().map(str::to_string).collect(),
+            });
+        }
+        Ok(CsvFile {
+            path: path.to_path_buf(),
+            headers,
+            rows,
+        })
+    }
+
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.headers.iter().position(|h| h == name)
+    }
+
+    /// The index of a column that must be present.
+    pub fn require(&self, name: &str) -> Result<usize, InputError> {
+        self.column(name).ok_or_else(|| {
+            InputError::new(
+                &self.path,
+                name,
+                format!(
+                    "required column is missing (header: {})",
+                    self.headers.join(",")
+                ),
+            )
+            .at_line(1)
+        })
+    }
+
+    /// Rejects header names outside `known` (catches typos such as `weigth_kg`).
+    pub fn deny_unknown_columns(&self, known: &[&str]) -> Result<(), InputError> {
+        match self.headers.iter().find(|h| !known.contains(&h.as_str())) {
+            Some(h) => Err(InputError::new(
+                &self.path,
+                h.clone(),
+                format!("unknown column; expected some of: {}", known.join(", ")),
+            )
+            .at_line(1)),
+            None => Ok(()),
+        }
+    }
+
+    /// An error located at a row and column.
+    pub fn error(&self, row: &CsvRow, col: usize, message: impl Into<String>) -> InputError {
+        InputError::new(&self.path, self.headers[col].clone(), message).at_line(row.line)
+    }
+
+    /// A finite number in `col`.
+    pub fn f64_at(&self, row: &CsvRow, col: usize) -> Result<f64, InputError> {
+        let text = &row.fields[col];
+        match text.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(self.error(row, col, format!("`{text}` is not a finite number"))),
+            Err(_) if text.is_empty() => Err(self.error(row, col, "value is missing")),
+            Err(_) => Err(self.error(row, col, format!("`{text}` is not a number"))),
+        }
+    }
+
+    /// A finite number in `col`, or `None` if the cell is empty.
+    pub fn optional_f64_at(&self, row: &CsvRow, col: usize) -> Result<Option<f64>, InputError> {
+        if row.fields[col].is_empty() {
+            Ok(None)
+        } else {
+            self.f64_at(row, col).map(Some)
+        }
+    }
+
+    /// A number in `col` that must be strictly positive.
+    pub fn positive_at(&self, row: &CsvRow, col: usize) -> Result<f64, InputError> {
+        let v = self.f64_at(row, col)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.error(row, col, format!("must be > 0, got {v}")))
+        }
+    }
+}
+
+fn csv_error(path: &Path, e: csv::Error) -> InputError {
+    let line = e.position().map(|p| p.line() as usize);
+    let message = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => {
+            format!("record has {len} fields, the header has {expected_len}")
+        }
+        csv::ErrorKind::Utf8 { .. } => "the file is not valid UTF-8 text".to_string(),
+        _ => e.to_string(),
+    };
+    let err = InputError::new(path, "(record)", message);
+    match line {
+        Some(l) => err.at_line(l),
+        None => err,
+    }
+}

@@ -1,0 +1,106 @@
+//! Input errors: everything wrong with what the user gave us, located by file, line, column
+//! and field. The CLI maps these to exit code 2 and writes nothing.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A problem in a user-supplied file or argument.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct InputError {
+    /// The file at fault, or `None` for a command-line argument.
+    pub file: Option<PathBuf>,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// 1-based column, when known.
+    pub column: Option<usize>,
+    /// The field (TOML key path, CSV column, MAT variable, CLI flag).
+    pub field: String,
+    pub message: String,
+}
+
+impl InputError {
+    pub fn new(file: &Path, field: impl Into<String>, message: impl Into<String>) -> Self {
+        InputError {
+            file: Some(file.to_path_buf()),
+            line: None,
+            column: None,
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An error in a command-line argument.
+    pub fn arg(flag: impl Into<String>, message: impl Into<String>) -> Self {
+        InputError {
+            file: None,
+            line: None,
+            column: None,
+            field: flag.into(),
+            message: message.into(),
+        }
+    }
+
+    pub fn at_line(mut self, line: usize) -> Self {
+        self.line = Some(line);
+        self
+    }
+
+    pub fn at(mut self, line: usize, column: usize) -> Self {
+        self.line = Some(line);
+        self.column = Some(column);
+        self
+    }
+}
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.file {
+            Some(path) => write!(f, "{}", path.display())?,
+            None => write!(f, "command line")?,
+        }
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+            if let Some(col) = self.column {
+                write!(f, ":{col}")?;
+            }
+        }
+        write!(f, ": field `{}`: {}", self.field, self.message)
+    }
+}
+
+/// 1-based (line, column) of a byte offset in `text`.
+pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rfind('\n').map_or(offset, |nl| offset - nl - 1) + 1;
+    (line, column)
+}
+
+/// Reads a whole file, mapping failures to an [`InputError`] on `field`.
+pub fn read_to_string(path: &Path, field: &str) -> Result<String, InputError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| InputError::new(path, field, format!("cannot read file: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_column_counts_from_one() {
+        let t = "a = 1\nbb = 2\n";
+        assert_eq!(line_column(t, 0), (1, 1));
+        assert_eq!(line_column(t, 6), (2, 1));
+        assert_eq!(line_column(t, 8), (2, 3));
+    }
+
+    #[test]
+    fn display_names_file_line_and_field() {
+        let e = InputError::new(Path::new("s.toml"), "meals.min_days", "must be >= 1").at(3, 12);
+        assert_eq!(
+            e.to_string(),
+            "s.toml:3:12: field `meals.min_days`: must be >= 1"
+        );
+    }
+}

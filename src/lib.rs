@@ -1,0 +1,20 @@
+//! `trial`: in-silico clinical trials of automated insulin and pramlintide delivery for type 1
+//! diabetes. The data flow, in module order:
+//!
+//! scenario (TOML) -> cohort (virtual patients) -> for each arm x patient, in parallel
+//! ([`engine`]): plant -> CGM -> controller -> pumps -> plant every 5 min ([`closed_loop`])
+//! -> outcomes ([`metrics`]) -> tables ([`table`]: CSV, Parquet, Markdown).
+
+pub mod cli;
+pub mod closed_loop;
+pub mod cohort;
+pub mod csv_input;
+pub mod engine;
+pub mod error;
+pub mod meals;
+pub mod metrics;
+pub mod rng;
+pub mod scenario;
+pub mod stats;
+pub mod table;
+pub mod units;

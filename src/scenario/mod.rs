@@ -1,0 +1,452 @@
+//! Scenarios: a TOML file naming a cohort, the meals, the devices and the arms. [`load`]
+//! parses and validates the whole run (including the cohort and meal files) before anything is
+//! simulated, so a typo cannot kill a sweep at patient 9000. Errors name the file, line,
+//! column and field.
+
+pub mod spec;
+
+use crate::closed_loop::cgm::{SensorKind, SensorSettings};
+use crate::closed_loop::controller::{Controller, StandardTherapy, StandardTherapySettings};
+use crate::closed_loop::plant::PlantSettings;
+use crate::closed_loop::pump::PumpLimits;
+use crate::closed_loop::rescue::RescueSettings;
+use crate::closed_loop::{AnnounceSettings, LoopSettings};
+use crate::cohort::{self, VirtualPatient};
+use crate::error::{InputError, line_column};
+use crate::meals::generator::{self, GeneratorSettings};
+use crate::meals::{MealEvent, MealSchedule, import};
+use crate::rng::{Rng, Stream};
+use crate::units::MIN_PER_DAY;
+use sha2::{Digest, Sha256};
+use spec::{ControllerKind, MealSource, ScenarioSpec};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// A file the run read, with its hash (recorded in run.json).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct InputFile {
+    pub role: &'static str,
+    pub path: PathBuf,
+    pub sha256: String,
+}
+
+/// Where each patient's meals come from.
+#[derive(Clone, Debug)]
+pub enum Meals {
+    Generated(GeneratorSettings),
+    Logged {
+        events: BTreeMap<String, Vec<MealEvent>>,
+        /// Days for every patient; `None`: through each patient's last logged day.
+        days: Option<u32>,
+    },
+}
+
+impl Meals {
+    /// The schedule of one patient: the same in every arm.
+    pub fn schedule(&self, patient_id: &str, patient_seed: u64) -> MealSchedule {
+        match self {
+            Meals::Generated(settings) => {
+                generator::generate(*settings, &mut Rng::stream(patient_seed, Stream::Meals))
+            }
+            Meals::Logged { events, days } => {
+                let events = events.get(patient_id).cloned().unwrap_or_default();
+                let days = days
+                    .unwrap_or_else(|| events.last().map_or(1, |e| e.minutes / MIN_PER_DAY + 1));
+                let end = days * MIN_PER_DAY;
+                MealSchedule {
+                    days,
+                    events: events.into_iter().filter(|e| e.minutes < end).collect(),
+                }
+            }
+        }
+    }
+}
+
+/// A controller and its settings, ready to build one instance per patient.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ControllerConfig {
+    StandardTherapy(StandardTherapySettings),
+}
+
+impl ControllerConfig {
+    pub fn build(&self, _patient: &VirtualPatient) -> Box<dyn Controller> {
+        match self {
+            ControllerConfig::StandardTherapy(s) => Box::new(StandardTherapy::new(*s)),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Arm {
+    pub name: String,
+    pub controller: ControllerConfig,
+    pub announce: AnnounceSettings,
+}
+
+/// A validated scenario with its cohort and meals loaded.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    pub name: String,
+    pub description: Option<String>,
+    pub path: PathBuf,
+    pub seed: u64,
+    pub patients: Vec<VirtualPatient>,
+    pub meals: Meals,
+    pub settings: LoopSettings,
+    pub arms: Vec<Arm>,
+    pub inputs: Vec<InputFile>,
+}
+
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+fn hashed(role: &'static str, path: &Path) -> Result<InputFile, InputError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| InputError::new(path, "(file)", format!("cannot read: {e}")))?;
+    Ok(InputFile {
+        role,
+        path: path.to_path_buf(),
+        sha256: sha256_hex(&bytes),
+    })
+}
+
+/// The dotted key at a byte offset of a TOML text: the key on that line, under the nearest
+/// table header above it.
+fn key_at(text: &str, offset: usize) -> String {
+    let (line_no, _) = line_column(text, offset);
+    let lines: Vec<&str> = text.lines().collect();
+    let line = lines.get(line_no - 1).copied().unwrap_or("").trim();
+    let header = |l: &str| {
+        l.trim()
+            .trim_start_matches('[')
+            .trim_end_matches(']')
+            .trim()
+            .to_string()
+    };
+    if line.starts_with('[') {
+        return header(line);
+    }
+    let key = line
+        .split('=')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .trim_matches('"')
+        .to_string();
+    let table = lines[..line_no.saturating_sub(1)]
+        .iter()
+        .rev()
+        .find(|l| l.trim_start().starts_with('['))
+        .map(|l| header(l));
+    match table {
+        Some(t) if !key.is_empty() => format!("{t}.{key}"),
+        Some(t) => t,
+        None if key.is_empty() => "(document)".to_string(),
+        None => key,
+    }
+}
+
+/// Locates a spanned value for an error (`field` given explicitly).
+fn at<T>(
+    path: &Path,
+    text: &str,
+    spanned: &Spanned<T>,
+    field: &str,
+    message: String,
+) -> InputError {
+    let e = InputError::new(path, field, message);
+    let span = spanned.span();
+    if span.end == 0 {
+        // A default value: nothing to point at.
+        return e;
+    }
+    let (l, c) = line_column(text, span.start);
+    e.at(l, c)
+}
+
+fn resolve(base: &Path, p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
+
+/// Parses and validates a scenario file, loading its cohort and meal files.
+pub fn load(path: &Path) -> Result<Scenario, InputError> {
+    let text = crate::error::read_to_string(path, "(file)")?;
+    let spec: ScenarioSpec = toml::from_str(&text).map_err(|e| {
+        let mut err = InputError::new(path, "(syntax)", e.message().to_string());
+        if let Some(span) = e.span() {
+            let (l, c) = line_column(&text, span.start);
+            err = err.at(l, c);
+            err.field = key_at(&text, span.start);
+        }
+        err
+    })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut inputs = vec![hashed("scenario", path)?];
+
+    // Cohort.
+    let cohort_path = resolve(base, spec.cohort.get_ref());
+    if !cohort_path.is_file() {
+        return Err(at(
+            path,
+            &text,
+            &spec.cohort,
+            "cohort",
+            format!("cohort file {} does not exist", cohort_path.display()),
+        ));
+    }
+    let patients = cohort::load(&cohort_path)?;
+    inputs.push(hashed("cohort", &cohort_path)?);
+
+    // Meals.
+    let m = &spec.meals;
+    let meals = match m.source {
+        MealSource::Generate => {
+            if let Some(p) = &m.path {
+                return Err(at(
+                    path,
+                    &text,
+                    p,
+                    "meals.path",
+                    "only used with source = \"csv\"".into(),
+                ));
+            }
+            if let Some(d) = &m.days {
+                return Err(at(
+                    path,
+                    &text,
+                    d,
+                    "meals.days",
+                    "with source = \"generate\" use min_days and max_days".into(),
+                ));
+            }
+            let (lo, hi) = (m.min_days.get_ref().0, m.max_days.get_ref().0);
+            if lo > hi {
+                let culprit = if m.max_days.span().end > 0 {
+                    &m.max_days
+                } else {
+                    &m.min_days
+                };
+                return Err(at(
+                    path,
+                    &text,
+                    culprit,
+                    "meals.max_days",
+                    format!("max_days ({hi}) is below min_days ({lo})"),
+                ));
+            }
+            Meals::Generated(GeneratorSettings {
+                min_days: lo,
+                max_days: hi,
+            })
+        }
+        MealSource::Csv => {
+            let Some(p) = &m.path else {
+                return Err(InputError::new(
+                    path,
+                    "meals.path",
+                    "source = \"csv\" needs a path to the meal log",
+                ));
+            };
+            let meal_path = resolve(base, p.get_ref());
+            if !meal_path.is_file() {
+                return Err(at(
+                    path,
+                    &text,
+                    p,
+                    "meals.path",
+                    format!("meal log {} does not exist", meal_path.display()),
+                ));
+            }
+            let events = import::read_csv(&meal_path)?;
+            if let Some(unknown) = events
+                .keys()
+                .find(|id| !patients.iter().any(|p| &p.id == *id))
+            {
+                return Err(InputError::new(
+                    &meal_path,
+                    "patient_id",
+                    format!(
+                        "patient `{unknown}` is not in the cohort {}",
+                        cohort_path.display()
+                    ),
+                ));
+            }
+            if let Some(missing) = patients.iter().find(|p| !events.contains_key(&p.id)) {
+                return Err(InputError::new(
+                    &meal_path,
+                    "patient_id",
+                    format!("cohort patient `{}` has no meals in the log", missing.id),
+                ));
+            }
+            inputs.push(hashed("meals", &meal_path)?);
+            Meals::Logged {
+                events,
+                days: m.days.as_ref().map(|d| d.get_ref().0),
+            }
+        }
+    };
+
+    // Devices and plant.
+    let sim = &spec.simulation;
+    let clip = match &spec.sensor.clip_mg_dl {
+        Some(c) => {
+            let [lo, hi] = *c.get_ref();
+            if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi) {
+                return Err(at(
+                    path,
+                    &text,
+                    c,
+                    "sensor.clip_mg_dl",
+                    format!("[{lo}, {hi}] is not a range 0 < low < high"),
+                ));
+            }
+            Some((lo, hi))
+        }
+        None if spec.sensor.kind == SensorKind::Ideal => None,
+        None => Some((40.0, 400.0)),
+    };
+    let p = &spec.pumps;
+    for (name, inc, max) in [
+        (
+            "pumps.insulin_increment_u",
+            p.insulin_increment_u.0,
+            p.insulin_max_per_step_u.0,
+        ),
+        (
+            "pumps.pramlintide_increment_mcg",
+            p.pramlintide_increment_mcg.0,
+            p.pramlintide_max_per_step_mcg.0,
+        ),
+    ] {
+        if inc > max {
+            return Err(InputError::new(
+                path,
+                name,
+                format!("increment {inc} exceeds the maximum per step {max}"),
+            ));
+        }
+    }
+    let r = &spec.rescue;
+    let settings = LoopSettings {
+        start_glucose_mg_dl: sim.start_glucose_mg_dl.0,
+        plant: PlantSettings {
+            integrator: sim.integrator,
+            rk4_substep_min: sim.rk4_substep_min.0,
+            clip_egp: sim.clip_egp,
+            gut_slowing: sim.pramlintide_gut,
+            rescue_tmax_min: r.tmax_min.0,
+        },
+        sensor: SensorSettings {
+            kind: spec.sensor.kind,
+            clip_mg_dl: clip,
+            lag_min: spec.sensor.lag_min.0,
+        },
+        insulin_pump: PumpLimits {
+            increment: p.insulin_increment_u.0,
+            max_per_period: p.insulin_max_per_step_u.0,
+        },
+        pramlintide_pump: PumpLimits {
+            increment: p.pramlintide_increment_mcg.0,
+            max_per_period: p.pramlintide_max_per_step_mcg.0,
+        },
+        rescue: RescueSettings {
+            enabled: r.enabled,
+            threshold_mg_dl: r.threshold_mg_dl.0,
+            carbs_g: r.carbs_g.0,
+            delay_min: r.delay_min.0,
+            recheck_min: r.recheck_min.0,
+        },
+    };
+
+    // Arms.
+    if spec.arms.get_ref().is_empty() {
+        return Err(at(
+            path,
+            &text,
+            &spec.arms,
+            "arms",
+            "a scenario needs at least one [[arms]]".into(),
+        ));
+    }
+    let mut arms: Vec<Arm> = Vec::new();
+    for a in spec.arms.get_ref() {
+        let name = a.name.get_ref();
+        let valid = !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+        if !valid {
+            return Err(at(
+                path,
+                &text,
+                &a.name,
+                "arms.name",
+                format!("`{name}`: use letters, digits, `_`, `-` or `.`"),
+            ));
+        }
+        if arms.iter().any(|x| &x.name == name) {
+            return Err(at(
+                path,
+                &text,
+                &a.name,
+                "arms.name",
+                format!("arm `{name}` is defined twice"),
+            ));
+        }
+        let controller = match a.controller {
+            ControllerKind::StandardTherapy => {
+                ControllerConfig::StandardTherapy(StandardTherapySettings {
+                    correction: a.standard_therapy.correction,
+                    correction_target_mg_dl: a.standard_therapy.correction_target_mg_dl.0,
+                })
+            }
+        };
+        arms.push(Arm {
+            name: name.clone(),
+            controller,
+            announce: AnnounceSettings {
+                fraction: a.announce.fraction.0,
+                delay_min: a.announce.delay_min.0,
+            },
+        });
+    }
+
+    let name = spec.name.clone().unwrap_or_else(|| {
+        path.file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().to_string())
+    });
+    Ok(Scenario {
+        name,
+        description: spec.description,
+        path: path.to_path_buf(),
+        seed: spec.seed,
+        patients,
+        meals,
+        settings,
+        arms,
+        inputs,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_at_finds_dotted_keys() {
+        let t = "seed = 1\n[meals]\nsource = \"generate\"\nmin_days = 0\n";
+        let off = t.find("min_days").unwrap();
+        assert_eq!(key_at(t, off), "meals.min_days");
+        assert_eq!(key_at(t, 0), "seed");
+        assert_eq!(key_at(t, t.find("[meals]").unwrap()), "meals");
+    }
+}

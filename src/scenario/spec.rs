@@ -1,0 +1,396 @@
+//! The TOML scenario file as serde structs (`*Spec`): every key, its unit and its default.
+//! Unknown keys are errors. Range checks that concern one value happen while parsing (so the
+//! error carries the value's line and column); checks across values are in `validate`.
+
+use crate::closed_loop::cgm::SensorKind;
+use crate::closed_loop::plant::IntegratorKind;
+use crate::closed_loop::plant::pramlintide::GutSlowing;
+use serde::{Deserialize, Deserializer};
+use std::path::PathBuf;
+use toml::Spanned;
+
+/// The whole scenario file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// Shown in reports; defaults to the file's stem.
+    pub name: Option<String>,
+    pub description: Option<String>,
+    /// Trial seed: the root of every random stream (default 1). `--seed` overrides it.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Cohort CSV, relative to the scenario file.
+    pub cohort: Spanned<PathBuf>,
+    pub meals: MealsSpec,
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+    #[serde(default)]
+    pub sensor: SensorSpec,
+    #[serde(default)]
+    pub pumps: PumpsSpec,
+    #[serde(default)]
+    pub rescue: RescueSpec,
+    /// At least one arm.
+    pub arms: Spanned<Vec<ArmSpec>>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MealSource {
+    /// The T1DEXI-like generator.
+    Generate,
+    /// A meal log (`path`).
+    Csv,
+}
+
+/// `[meals]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MealsSpec {
+    pub source: MealSource,
+    /// generate: fewest days per patient (default 3).
+    #[serde(default = "default_min_days")]
+    pub min_days: Spanned<Days>,
+    /// generate: most days per patient (default 12).
+    #[serde(default = "default_max_days")]
+    pub max_days: Spanned<Days>,
+    /// csv: the meal log, relative to the scenario file.
+    pub path: Option<Spanned<PathBuf>>,
+    /// csv: days to simulate for every patient (default: through each patient's last logged day).
+    pub days: Option<Spanned<Days>>,
+}
+
+fn default_min_days() -> Spanned<Days> {
+    Spanned::new(0..0, Days(3))
+}
+fn default_max_days() -> Spanned<Days> {
+    Spanned::new(0..0, Days(12))
+}
+
+/// `[simulation]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Every patient starts at its steady state for this glucose, mg/dL (default 160, as OHSU).
+    #[serde(default = "default_start_glucose")]
+    pub start_glucose_mg_dl: Bounded<40, 400>,
+    /// `rk4` (default; accurate) or `euler5` (the OHSU code's forward Euler at 5 min).
+    #[serde(default = "default_integrator")]
+    pub integrator: IntegratorKind,
+    /// RK4 substep, minutes: 0.25, 0.5, 1, 2.5 or 5 (default 1).
+    #[serde(default = "default_substep")]
+    pub rk4_substep_min: Substep,
+    /// Clip endogenous glucose production at zero (default false, as OHSU).
+    #[serde(default)]
+    pub clip_egp: bool,
+    /// Which pramlintide sensitivity slows which gut transfer: `seed` (default), `swapped`, `none`.
+    #[serde(default)]
+    pub pramlintide_gut: GutSlowing,
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        SimulationSpec {
+            start_glucose_mg_dl: default_start_glucose(),
+            integrator: default_integrator(),
+            rk4_substep_min: default_substep(),
+            clip_egp: false,
+            pramlintide_gut: GutSlowing::Seed,
+        }
+    }
+}
+
+fn default_start_glucose() -> Bounded<40, 400> {
+    Bounded(160.0)
+}
+fn default_integrator() -> IntegratorKind {
+    IntegratorKind::Rk4
+}
+fn default_substep() -> Substep {
+    Substep(1.0)
+}
+
+/// `[sensor]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    /// `ideal` (default, OHSU-faithful), `breton2008` or `dexcom_g6`.
+    #[serde(default = "default_sensor")]
+    pub kind: SensorKind,
+    /// Reporting range [low, high], mg/dL. Default: none for `ideal`, [40, 400] otherwise.
+    pub clip_mg_dl: Option<Spanned<[f64; 2]>>,
+    /// Blood-to-interstitial lag time constant, minutes (default 0: none).
+    #[serde(default)]
+    pub lag_min: Bounded<0, 60>,
+}
+
+impl Default for SensorSpec {
+    fn default() -> Self {
+        SensorSpec {
+            kind: SensorKind::Ideal,
+            clip_mg_dl: None,
+            lag_min: Bounded(0.0),
+        }
+    }
+}
+
+fn default_sensor() -> SensorKind {
+    SensorKind::Ideal
+}
+
+/// `[pumps]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PumpsSpec {
+    /// Insulin increment, U (default 0.05).
+    #[serde(default = "default_insulin_increment")]
+    pub insulin_increment_u: Positive<1>,
+    /// Most insulin in one 5-min period, U (default 25: a maximum bolus).
+    #[serde(default = "default_insulin_max")]
+    pub insulin_max_per_step_u: Positive<100>,
+    /// Pramlintide increment, mcg (default 0.3: 0.05 U of a 6 mcg/U co-formulation).
+    #[serde(default = "default_pram_increment")]
+    pub pramlintide_increment_mcg: Positive<60>,
+    /// Most pramlintide in one 5-min period, mcg (default 150: 25 U x 6 mcg/U).
+    #[serde(default = "default_pram_max")]
+    pub pramlintide_max_per_step_mcg: Positive<1000>,
+}
+
+impl Default for PumpsSpec {
+    fn default() -> Self {
+        PumpsSpec {
+            insulin_increment_u: default_insulin_increment(),
+            insulin_max_per_step_u: default_insulin_max(),
+            pramlintide_increment_mcg: default_pram_increment(),
+            pramlintide_max_per_step_mcg: default_pram_max(),
+        }
+    }
+}
+
+fn default_insulin_increment() -> Positive<1> {
+    Positive(0.05)
+}
+fn default_insulin_max() -> Positive<100> {
+    Positive(25.0)
+}
+fn default_pram_increment() -> Positive<60> {
+    Positive(0.3)
+}
+fn default_pram_max() -> Positive<1000> {
+    Positive(150.0)
+}
+
+/// `[rescue]` (the OHSU rule; on by default)
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RescueSpec {
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+    /// CGM below this triggers a rescue, mg/dL (default 70).
+    #[serde(default = "default_rescue_threshold")]
+    pub threshold_mg_dl: Bounded<40, 120>,
+    /// Carbohydrate per rescue, g (default 20).
+    #[serde(default = "default_rescue_carbs")]
+    pub carbs_g: Bounded<1, 100>,
+    /// Minutes from the low reading to eating (default 20).
+    #[serde(default = "default_rescue_delay")]
+    pub delay_min: Minutes,
+    /// Minutes after a rescue is eaten before glucose is checked again (default 40).
+    #[serde(default = "default_rescue_recheck")]
+    pub recheck_min: Minutes,
+    /// Time-to-peak of rescue absorption, min (default 20).
+    #[serde(default = "default_rescue_tmax")]
+    pub tmax_min: Bounded<1, 120>,
+}
+
+impl Default for RescueSpec {
+    fn default() -> Self {
+        RescueSpec {
+            enabled: true,
+            threshold_mg_dl: default_rescue_threshold(),
+            carbs_g: default_rescue_carbs(),
+            delay_min: default_rescue_delay(),
+            recheck_min: default_rescue_recheck(),
+            tmax_min: default_rescue_tmax(),
+        }
+    }
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_rescue_threshold() -> Bounded<40, 120> {
+    Bounded(70.0)
+}
+fn default_rescue_carbs() -> Bounded<1, 100> {
+    Bounded(20.0)
+}
+fn default_rescue_delay() -> Minutes {
+    Minutes(20)
+}
+fn default_rescue_recheck() -> Minutes {
+    Minutes(40)
+}
+fn default_rescue_tmax() -> Bounded<1, 120> {
+    Bounded(20.0)
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// Basal + meal boluses by ICR for announced meals.
+    StandardTherapy,
+}
+
+/// `[[arms]]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSpec {
+    /// Unique; letters, digits, `_`, `-`, `.`.
+    pub name: Spanned<String>,
+    pub controller: ControllerKind,
+    #[serde(default)]
+    pub announce: AnnounceSpec,
+    /// Options of `controller = "standard_therapy"`.
+    #[serde(default)]
+    pub standard_therapy: StandardTherapySpec,
+}
+
+/// `[arms.announce]`: which meals the user tells the device about.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnnounceSpec {
+    /// Probability that a meal is announced: 1 all (default), 0 none.
+    #[serde(default = "default_fraction")]
+    pub fraction: Bounded<0, 1>,
+    /// Minutes between the meal and its announcement (default 0).
+    #[serde(default)]
+    pub delay_min: Minutes,
+}
+
+impl Default for AnnounceSpec {
+    fn default() -> Self {
+        AnnounceSpec {
+            fraction: default_fraction(),
+            delay_min: Minutes(0),
+        }
+    }
+}
+
+fn default_fraction() -> Bounded<0, 1> {
+    Bounded(1.0)
+}
+
+/// `[arms.standard_therapy]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StandardTherapySpec {
+    /// Add (CGM - target) / CF to meal boluses when positive (default false).
+    #[serde(default)]
+    pub correction: bool,
+    /// mg/dL (default 120).
+    #[serde(default = "default_correction_target")]
+    pub correction_target_mg_dl: Bounded<70, 250>,
+}
+
+impl Default for StandardTherapySpec {
+    fn default() -> Self {
+        StandardTherapySpec {
+            correction: false,
+            correction_target_mg_dl: default_correction_target(),
+        }
+    }
+}
+
+fn default_correction_target() -> Bounded<70, 250> {
+    Bounded(120.0)
+}
+
+/// A number checked against [LO, HI] while parsing, so errors carry its location.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Bounded<const LO: i64, const HI: i64>(pub f64);
+
+impl<'de, const LO: i64, const HI: i64> Deserialize<'de> for Bounded<LO, HI> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = f64::deserialize(d)?;
+        if v.is_finite() && (LO as f64..=HI as f64).contains(&v) {
+            Ok(Bounded(v))
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "{v} is outside [{LO}, {HI}]"
+            )))
+        }
+    }
+}
+
+/// A number checked to lie in (0, HI] while parsing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Positive<const HI: i64>(pub f64);
+
+impl<'de, const HI: i64> Deserialize<'de> for Positive<HI> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = f64::deserialize(d)?;
+        if v.is_finite() && v > 0.0 && v <= HI as f64 {
+            Ok(Positive(v))
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "{v} is outside (0, {HI}]"
+            )))
+        }
+    }
+}
+
+/// A whole number of days, 1..=365.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Days(pub u32);
+
+impl<'de> Deserialize<'de> for Days {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = i64::deserialize(d)?;
+        if (1..=365).contains(&v) {
+            Ok(Days(v as u32))
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "{v} days is outside [1, 365]"
+            )))
+        }
+    }
+}
+
+/// A whole number of minutes, 0..=1440.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Minutes(pub u32);
+
+impl<'de> Deserialize<'de> for Minutes {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = i64::deserialize(d)?;
+        if (0..=1440).contains(&v) {
+            Ok(Minutes(v as u32))
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "{v} minutes is outside [0, 1440]"
+            )))
+        }
+    }
+}
+
+/// An RK4 substep that divides the 5-min control period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Substep(pub f64);
+
+impl<'de> Deserialize<'de> for Substep {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = f64::deserialize(d)?;
+        if [0.25, 0.5, 1.0, 2.5, 5.0].contains(&v) {
+            Ok(Substep(v))
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "{v} is not one of 0.25, 0.5, 1, 2.5, 5 (min)"
+            )))
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! The run tables, defined once: `patients` (one row per arm x patient), `summary` (one row
+//! per arm: mean and SD across the arm's successful patients) and `traces` (one row per
+//! arm x patient x 5-min step). CSV and Parquet are written from the same [`Table`].
+
+use super::markdown;
+use super::{ColumnData, Table};
+use crate::engine::{PatientResult, Status};
+use crate::metrics::COLUMNS;
+use crate::stats;
+use crate::units::CONTROL_PERIOD_MIN;
+
+/// Leading columns of `patients`, before the outcome columns.
+pub const PATIENT_KEY_COLUMNS: [&str; 5] = ["arm", "patient_id", "status", "error", "days"];
+
+pub fn patients(results: &[PatientResult]) -> Table {
+    let mut t = Table::default();
+    t.push(
+        "arm",
+        ColumnData::Text(results.iter().map(|r| r.arm.clone()).collect()),
+    );
+    t.push(
+        "patient_id",
+        ColumnData::Text(results.iter().map(|r| r.patient_id.clone()).collect()),
+    );
+    t.push(
+        "status",
+        ColumnData::Text(
+            results
+                .iter()
+                .map(|r| {
+                    if r.status == Status::Ok {
+                        "ok"
+                    } else {
+                        "failed"
+                    }
+                    .to_string()
+                })
+                .collect(),
+        ),
+    );
+    t.push(
+        "error",
+        ColumnData::Text(
+            results
+                .iter()
+                .map(|r| match &r.status {
+                    Status::Ok => String::new(),
+                    Status::Failed(m) => m.clone(),
+                })
+                .collect(),
+        ),
+    );
+    t.push(
+        "days",
+        ColumnData::Int(results.iter().map(|r| i64::from(r.days)).collect()),
+    );
+    for (i, name) in COLUMNS.iter().enumerate() {
+        t.push(
+            name,
+            ColumnData::Float(
+                results
+                    .iter()
+                    .map(|r| r.outcome.as_ref().and_then(|o| o.values[i]))
+                    .collect(),
+            ),
+        );
+    }
+    t
+}
+
+/// Per-arm statistics of one outcome column over the arm's successful patients.
+pub struct ArmColumn {
+    pub mean: f64,
+    pub sd: f64,
+}
+
+/// Arms in scenario order with their results.
+fn by_arm(results: &[PatientResult]) -> Vec<(&str, Vec<&PatientResult>)> {
+    let mut arms: Vec<(usize, &str, Vec<&PatientResult>)> = Vec::new();
+    for r in results {
+        match arms.iter_mut().find(|a| a.0 == r.arm_index) {
+            Some(a) => a.2.push(r),
+            None => arms.push((r.arm_index, &r.arm, vec![r])),
+        }
+    }
+    arms.sort_by_key(|a| a.0);
+    arms.into_iter().map(|(_, n, rs)| (n, rs)).collect()
+}
+
+fn column_stats(rows: &[&PatientResult], col: usize) -> ArmColumn {
+    let values: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.outcome.as_ref().and_then(|o| o.values[col]))
+        .collect();
+    if values.is_empty() {
+        return ArmColumn {
+            mean: f64::NAN,
+            sd: f64::NAN,
+        };
+    }
+    ArmColumn {
+        mean: stats::mean(&values),
+        sd: stats::sd(&values),
+    }
+}
+
+pub fn summary(results: &[PatientResult]) -> Table {
+    let arms = by_arm(results);
+    let mut t = Table::default();
+    t.push(
+        "arm",
+        ColumnData::Text(arms.iter().map(|a| a.0.to_string()).collect()),
+    );
+    t.push(
+        "n_patients",
+        ColumnData::Int(arms.iter().map(|a| a.1.len() as i64).collect()),
+    );
+    t.push(
+        "n_failed",
+        ColumnData::Int(
+            arms.iter()
+                .map(|a| a.1.iter().filter(|r| r.status != Status::Ok).count() as i64)
+                .collect(),
+        ),
+    );
+    let finite = |v: f64| v.is_finite().then_some(v);
+    for (i, name) in COLUMNS.iter().enumerate() {
+        let s: Vec<ArmColumn> = arms.iter().map(|a| column_stats(&a.1, i)).collect();
+        t.push(
+            &format!("{name}_mean"),
+            ColumnData::Float(s.iter().map(|c| finite(c.mean)).collect()),
+        );
+        t.push(
+            &format!("{name}_sd"),
+            ColumnData::Float(s.iter().map(|c| finite(c.sd)).collect()),
+        );
+    }
+    t
+}
+
+/// Human labels of the outcome columns, in the seed's Table 3 wording.
+pub fn label(column: &str) -> &'static str {
+    match column {
+        "pct_below_54" => "Very low (<54 mg/dL), %",
+        "pct_below_70" => "Low (<70 mg/dL), %",
+        "pct_70_180" => "In range (70-180 mg/dL), %",
+        "pct_above_180" => "High (>180 mg/dL), %",
+        "pct_above_250" => "Very high (>250 mg/dL), %",
+        "lbgi" => "LBGI",
+        "hbgi" => "HBGI",
+        "mean_mg_dl" => "Mean CGM, mg/dL",
+        "sd_mg_dl" => "SD CGM, mg/dL",
+        "cv_pct" => "CV, %",
+        "gmi_pct" => "GMI, %",
+        "low_events_per_day" => "Low events / day",
+        "rescues_per_day" => "Rescue treatments / day",
+        "insulin_u_per_day" => "Total daily insulin, U",
+        "pramlintide_mcg_per_day" => "Total daily pramlintide, mcg",
+        _ => "",
+    }
+}
+
+/// summary.md: one column per arm, one row per outcome, cells `mean (SD)`.
+pub fn summary_markdown(title: &str, results: &[PatientResult]) -> String {
+    let arms = by_arm(results);
+    let mut header = vec!["".to_string()];
+    header.extend(arms.iter().map(|a| a.0.to_string()));
+    let mut rows = vec![{
+        let mut r = vec!["Patients (failed)".to_string()];
+        r.extend(arms.iter().map(|a| {
+            let failed = a.1.iter().filter(|x| x.status != Status::Ok).count();
+            format!("{} ({failed})", a.1.len())
+        }));
+        r
+    }];
+    for (i, name) in COLUMNS.iter().enumerate() {
+        let mut r = vec![format!("{} `{name}`", label(name))];
+        r.extend(arms.iter().map(|a| {
+            let s = column_stats(&a.1, i);
+            markdown::mean_sd(s.mean, s.sd)
+        }));
+        rows.push(r);
+    }
+    format!(
+        "# {title}\n\nMean (SD) across patients; failed patients are excluded from the statistics.\n\n{}",
+        markdown::table(&header, &rows)
+    )
+}
+
+/// traces: every step of every kept trace.
+pub fn traces(results: &[PatientResult]) -> Table {
+    let with: Vec<_> = results
+        .iter()
+        .filter_map(|r| r.trace.as_ref().map(|t| (r, t)))
+        .collect();
+    let mut t = Table::default();
+    let rep = |f: &dyn Fn(&PatientResult) -> String| -> Vec<String> {
+        with.iter()
+            .flat_map(|(r, tr)| std::iter::repeat_n(f(r), tr.cgm_mg_dl.len()))
+            .collect()
+    };
+    t.push("arm", ColumnData::Text(rep(&|r| r.arm.clone())));
+    t.push(
+        "patient_id",
+        ColumnData::Text(rep(&|r| r.patient_id.clone())),
+    );
+    t.push(
+        "minutes",
+        ColumnData::Int(
+            with.iter()
+                .flat_map(|(_, tr)| {
+                    (0..tr.cgm_mg_dl.len()).map(|k| (k as i64) * i64::from(CONTROL_PERIOD_MIN))
+                })
+                .collect(),
+        ),
+    );
+    let float = |get: &dyn Fn(&crate::closed_loop::Trace) -> &Vec<f64>| {
+        ColumnData::Float(
+            with.iter()
+                .flat_map(|(_, tr)| get(tr).iter().map(|&v| Some(v)))
+                .collect(),
+        )
+    };
+    t.push("cgm_mg_dl", float(&|tr| &tr.cgm_mg_dl));
+    t.push(
+        "plasma_glucose_mg_dl",
+        float(&|tr| &tr.plasma_glucose_mg_dl),
+    );
+    t.push("insulin_u", float(&|tr| &tr.insulin_u));
+    t.push("pramlintide_mcg", float(&|tr| &tr.pramlintide_mcg));
+    t.push("carbs_g", float(&|tr| &tr.carbs_g));
+    t.push("rescue_g", float(&|tr| &tr.rescue_g));
+    t
+}

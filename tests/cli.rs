@@ -1,0 +1,356 @@
+//! End-to-end tests through the built `trial` binary: the bad-input corpus, determinism
+//! (threads, cohort order), failure isolation, Parquet against CSV (pyarrow), metrics against
+//! an independent implementation, committed cohorts and a small golden output.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn trial(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trial"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the trial binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn run_scenario(scenario: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    trial(&args)
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn scenario_with(dir: &Path, cohort: &Path, meals: &str) -> PathBuf {
+    let text = format!(
+        "cohort = {:?}\n{meals}\n[[arms]]\nname = \"a\"\ncontroller = \"standard_therapy\"\n",
+        cohort.to_str().unwrap()
+    );
+    let p = dir.join("scenario.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
+    let corpus = root().join("tests/corpus/bad");
+    let expected = std::fs::read_to_string(corpus.join("EXPECTED.tsv")).unwrap();
+    let mut checked = 0;
+    for line in expected
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+    {
+        let cols: Vec<&str> = line.split('\t').collect();
+        let (name, field, at_line) = (cols[0], cols[1], cols[2]);
+        let file = corpus.join(name);
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let o = if name.starts_with("scenario_") {
+            run_scenario(&file, &out, &[])
+        } else if name.starts_with("cohort_") {
+            let s = scenario_with(tmp.path(), &file, "[meals]\nsource = \"generate\"");
+            run_scenario(&s, &out, &[])
+        } else if name.starts_with("meals_") {
+            let meals = format!(
+                "[meals]\nsource = \"csv\"\npath = {:?}",
+                file.to_str().unwrap()
+            );
+            let s = scenario_with(tmp.path(), &root().join("cohorts/smoke.csv"), &meals);
+            run_scenario(&s, &out, &[])
+        } else if name.starts_with("cgm_") {
+            trial(&["metrics", file.to_str().unwrap()])
+        } else {
+            panic!("unknown corpus file kind: {name}");
+        };
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: exit code; stderr: {err}");
+        assert!(
+            err.contains(name),
+            "{name}: message does not name the file: {err}"
+        );
+        assert!(
+            err.contains(&format!("field `{field}`")),
+            "{name}: message does not name `{field}`: {err}"
+        );
+        if at_line != "-" {
+            assert!(
+                err.contains(&format!("{name}:{at_line}")),
+                "{name}: message does not name line {at_line}: {err}"
+            );
+        }
+        assert!(!err.contains("panicked"), "{name}: panic: {err}");
+        assert!(!out.exists(), "{name}: output was written");
+        checked += 1;
+    }
+    assert!(checked >= 15, "the corpus has only {checked} files");
+}
+
+#[test]
+fn bad_mat_files_and_arguments_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("cohort.csv");
+    let truncated = tmp.path().join("truncated.mat");
+    let mut bytes = b"MATLAB 5.0 MAT-file, made by a test".to_vec();
+    bytes.resize(128, b' ');
+    bytes[126..128].copy_from_slice(b"IM");
+    bytes.extend_from_slice(&[14, 0, 0, 0, 200, 0, 0, 0, 1, 2, 3]);
+    std::fs::write(&truncated, bytes).unwrap();
+    let not_mat = tmp.path().join("text.mat");
+    std::fs::write(&not_mat, "hello").unwrap();
+    for f in [&truncated, &not_mat] {
+        let o = trial(&[
+            "cohort",
+            "import",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(f.file_name().unwrap().to_str().unwrap()));
+        assert!(!out.exists());
+    }
+    let smoke = root().join("scenarios/smoke.toml");
+    let o = run_scenario(
+        &smoke,
+        &tmp.path().join("r"),
+        &["--patients", "vp001,nobody"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--patients") && stderr(&o).contains("nobody"));
+    let o = run_scenario(&smoke, &tmp.path().join("r"), &["--threads", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!tmp.path().join("r").exists());
+}
+
+const TABLES: [&str; 4] = [
+    "patients.csv",
+    "summary.csv",
+    "patients.parquet",
+    "summary.parquet",
+];
+
+#[test]
+fn tables_do_not_depend_on_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = root().join("scenarios/default.toml");
+    let (a, b) = (tmp.path().join("t1"), tmp.path().join("t2"));
+    assert!(
+        run_scenario(&scenario, &a, &["--threads", "1"])
+            .status
+            .success()
+    );
+    assert!(
+        run_scenario(&scenario, &b, &["--threads", "2"])
+            .status
+            .success()
+    );
+    for t in TABLES {
+        assert!(
+            read(&a.join(t)) == read(&b.join(t)),
+            "{t} differs between 1 and 2 threads"
+        );
+    }
+}
+
+#[test]
+fn tables_do_not_depend_on_cohort_order() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cohort = std::fs::read_to_string(root().join("cohorts/ohsu99.csv")).unwrap();
+    let mut lines: Vec<&str> = cohort.lines().collect();
+    let header = lines.remove(0);
+    // A fixed shuffle: odd rows reversed, then even rows.
+    let mut shuffled: Vec<&str> = lines.iter().skip(1).step_by(2).rev().copied().collect();
+    shuffled.extend(lines.iter().step_by(2).copied());
+    let shuffled_path = tmp.path().join("shuffled.csv");
+    std::fs::write(
+        &shuffled_path,
+        format!("{header}\n{}\n", shuffled.join("\n")),
+    )
+    .unwrap();
+    let original = std::fs::read_to_string(root().join("scenarios/default.toml")).unwrap();
+    let moved = original.replace(
+        "cohort = \"../cohorts/ohsu99.csv\"",
+        &format!("cohort = {:?}", shuffled_path.to_str().unwrap()),
+    );
+    assert_ne!(original, moved);
+    let moved_path = tmp.path().join("default.toml");
+    std::fs::write(&moved_path, moved).unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    assert!(
+        run_scenario(&root().join("scenarios/default.toml"), &a, &[])
+            .status
+            .success()
+    );
+    assert!(run_scenario(&moved_path, &b, &[]).status.success());
+    for t in TABLES {
+        assert!(
+            read(&a.join(t)) == read(&b.join(t)),
+            "{t} differs for a shuffled cohort"
+        );
+    }
+}
+
+#[test]
+fn a_failing_patient_is_a_status_row_and_exit_1() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cohort = std::fs::read_to_string(root().join("cohorts/smoke.csv")).unwrap();
+    // Insulin action 2000 times the population's: the RK4 plant (1-min steps) goes unstable.
+    cohort.push_str("broken,70,4.0,0.0003,0.02,,,,\n");
+    let c = tmp.path().join("cohort.csv");
+    std::fs::write(&c, cohort).unwrap();
+    let s = scenario_with(
+        tmp.path(),
+        &c,
+        "[meals]\nsource = \"generate\"\nmin_days = 3\nmax_days = 3",
+    );
+    let out = tmp.path().join("out");
+    let o = run_scenario(&s, &out, &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let rows = std::fs::read_to_string(out.join("patients.csv")).unwrap();
+    let broken: Vec<&str> = rows
+        .lines()
+        .filter(|l| l.starts_with("a,broken,"))
+        .collect();
+    assert_eq!(broken.len(), 1);
+    assert!(
+        broken[0].contains(",failed,") && broken[0].contains("diverged"),
+        "{}",
+        broken[0]
+    );
+    assert_eq!(rows.lines().filter(|l| l.contains(",ok,")).count(), 6);
+}
+
+fn python_has_pyarrow() -> bool {
+    Command::new("python3")
+        .args(["-c", "import pyarrow"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+#[test]
+fn parquet_files_open_in_pyarrow_with_the_csv_columns_and_values() {
+    if !python_has_pyarrow() {
+        assert!(
+            std::env::var("TRIAL_REQUIRE_PYARROW").is_err(),
+            "TRIAL_REQUIRE_PYARROW is set but python3 cannot import pyarrow"
+        );
+        eprintln!(
+            "SKIPPED parquet/pyarrow comparison: python3 has no pyarrow (pip install pyarrow)"
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = run_scenario(&root().join("scenarios/smoke.toml"), &out, &["--traces"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = Command::new("python3")
+        .arg(root().join("tests/parquet_matches_csv.py"))
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        stderr(&o)
+    );
+}
+
+#[test]
+fn metrics_agree_with_an_independent_implementation_on_peer_data() {
+    let peer = root().join("../shared/peer-data");
+    if !peer.exists() {
+        eprintln!("SKIPPED metrics cross-check: {} is absent", peer.display());
+        return;
+    }
+    for f in [
+        "E_t1dcpd_adu001_guardianrt_7d.csv",
+        "F_real_dexcom_g6_cgmquantify.csv",
+    ] {
+        let path = peer.join(f);
+        let ours = trial(&["metrics", path.to_str().unwrap(), "--json"]);
+        assert!(ours.status.success(), "{}", stderr(&ours));
+        let theirs = Command::new("python3")
+            .arg(root().join("tests/independent_metrics.py"))
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(theirs.status.success(), "{}", stderr(&theirs));
+        let parse = |bytes: &[u8]| -> BTreeMap<String, serde_json::Value> {
+            serde_json::from_slice(bytes).unwrap()
+        };
+        let (a, b) = (parse(&ours.stdout), parse(&theirs.stdout));
+        for (k, v) in &b {
+            let x = a[k].as_f64().unwrap_or_else(|| panic!("{f}: {k} missing"));
+            let y = v.as_f64().unwrap();
+            assert!(
+                (x - y).abs() <= 1e-9 * y.abs().max(1.0),
+                "{f}: {k}: ours {x}, independent {y}"
+            );
+        }
+    }
+}
+
+#[test]
+fn committed_cohorts_are_reproduced_by_their_documented_commands() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (file, n, seed) in [
+        ("cohorts/ohsu99.csv", "99", "2019"),
+        ("cohorts/smoke.csv", "6", "7"),
+    ] {
+        let out = tmp.path().join("c.csv");
+        let o = trial(&[
+            "cohort",
+            "generate",
+            "--n",
+            n,
+            "--seed",
+            seed,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(
+            read(&out) == read(&root().join(file)),
+            "{file} is not what `cohort generate --n {n} --seed {seed}` makes"
+        );
+    }
+}
+
+#[test]
+fn golden_smoke_summary() {
+    // Regenerate deliberately after a model change: UPDATE_GOLDEN=1 cargo test --release golden
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    assert!(
+        run_scenario(&root().join("scenarios/smoke.toml"), &out, &[])
+            .status
+            .success()
+    );
+    let got = read(&out.join("summary.csv"));
+    let golden = root().join("tests/golden/smoke_summary.csv");
+    if std::env::var("UPDATE_GOLDEN").is_ok() {
+        std::fs::write(&golden, &got).unwrap();
+    }
+    assert!(
+        got == read(&golden),
+        "summary.csv of scenarios/smoke.toml changed; see tests/golden"
+    );
+}
