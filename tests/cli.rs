@@ -354,3 +354,20 @@ fn golden_smoke_summary() {
         "summary.csv of scenarios/smoke.toml changed; see tests/golden"
     );
 }
+
+#[test]
+fn clarity_export_reads_like_the_equivalent_plain_file() {
+    let good = root().join("tests/corpus/good");
+    let json = |f: &str| -> serde_json::Value {
+        let o = trial(&["metrics", good.join(f).to_str().unwrap(), "--json"]);
+        assert!(o.status.success(), "{f}: {}", stderr(&o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let (clarity, plain) = (json("clarity_export.csv"), json("clarity_as_plain.csv"));
+    assert_eq!(clarity, plain);
+    // 7 EGV readings (the calibration row is not one) on 9 bins, two of them empty.
+    assert_eq!(clarity["n_readings"], 7);
+    assert_eq!(clarity["n_missing"], 2);
+    // Low (40), 60, 58, 65: 20 min below 70 after the first reading, one event.
+    assert!(clarity["low_events_per_day"].as_f64().unwrap() > 0.0);
+}
