@@ -275,7 +275,10 @@ mod tests {
     fn authors_csv_extract_imports_like_their_mat_file() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/ohsu_t1d_vpp");
         if !dir.exists() {
-            eprintln!("SKIPPED authors_csv_extract_imports_like_their_mat_file: {} is absent", dir.display());
+            eprintln!(
+                "SKIPPED authors_csv_extract_imports_like_their_mat_file: {} is absent",
+                dir.display()
+            );
             return;
         }
         let mat = import(&dir.join("SingleHormone_VPP_create_2019.mat"), "vpp").unwrap();
@@ -283,7 +286,10 @@ mod tests {
         assert_eq!(mat.len(), csv.len());
         for (a, b) in mat.iter().zip(&csv) {
             assert_eq!(a.id, b.id);
-            assert!((a.physiology.sf1_per_min_per_mu_l - b.physiology.sf1_per_min_per_mu_l).abs() < 1e-15);
+            assert!(
+                (a.physiology.sf1_per_min_per_mu_l - b.physiology.sf1_per_min_per_mu_l).abs()
+                    < 1e-15
+            );
             assert!((a.physiology.weight_kg - b.physiology.weight_kg).abs() < 1e-9);
             assert!((a.therapy.tdir_u_per_day - b.therapy.tdir_u_per_day).abs() < 1e-9);
         }
