@@ -81,12 +81,14 @@ fn run_one(
     let seed = patient_seed(scenario.seed, &patient.id);
     let schedule = scenario.meals.schedule(&patient.id, seed);
     let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<LoopResult, LoopError> {
-        let mut controller = arm.controller.build(patient);
+        let plan = arm.pramlintide.plan(patient);
+        let mut controller = arm.controller.build(patient, plan);
         run_patient(
             patient,
             &schedule,
             &scenario.settings,
             arm.announce,
+            plan,
             controller.as_mut(),
             seed,
         )

@@ -371,3 +371,35 @@ fn clarity_export_reads_like_the_equivalent_plain_file() {
     // Low (40), 60, 58, 65: 20 min below 70 after the first reading, one event.
     assert!(clarity["low_events_per_day"].as_f64().unwrap() > 0.0);
 }
+
+/// Calibration step 2 (README "Calibration"): the default insulin-on-board limit is the grid
+/// value whose insulin-only TIR on ohsu99 is nearest the seed's 64.1%. Fails when a model
+/// change moves the calibration: then rerun the grid and update the default.
+#[test]
+fn default_iob_limit_is_the_calibrated_grid_value() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("calibration");
+    let o = run_scenario(
+        &root().join("scenarios/calibration/insulin_only_iob.toml"),
+        &out,
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let mut rows = summary.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let tir = header.iter().position(|h| *h == "pct_70_180_mean").unwrap();
+    let (best, best_tir) = rows
+        .map(|r| {
+            let f: Vec<&str> = r.split(',').collect();
+            (
+                f[0].trim_start_matches("iob_").parse::<f64>().unwrap(),
+                f[tir].parse::<f64>().unwrap(),
+            )
+        })
+        .min_by(|a, b| (a.1 - 64.1).abs().total_cmp(&(b.1 - 64.1).abs()))
+        .unwrap();
+    eprintln!("nearest to 64.1%: iob fraction {best} with TIR {best_tir:.2}%");
+    let default = trial::closed_loop::controller::MpcSettings::default().max_iob_fraction_tdi;
+    assert_eq!(best, default);
+}

@@ -4,15 +4,22 @@
 //! - plant only, one thread: the OHSU plant driven by basal insulin and the meals, for each
 //!   integrator, per patient-day;
 //! - closed loop: the whole engine (sensor, rescue, controller, pumps, outcomes) over every
-//!   arm x patient on `--threads` threads: wall time and cost per patient-day.
+//!   arm x patient on `--threads` threads: wall time and cost per patient-day;
+//! - the MPC (default `scenarios/bench_mpc.toml`: ohsu99, 2 days, every MPC arm): the cost of
+//!   one controller step (estimate + linearise + predict + QP + safety) as median and p99 over
+//!   all steps of its first arm, the QP's share and iterations, and each arm's closed-loop
+//!   cost per patient-day on `--threads` threads.
 
 use super::Failure;
 use super::run_cmd::apply_overrides;
+use crate::closed_loop::controller::{Command, Controller, Mpc, Observation};
 use crate::closed_loop::plant::steady_state::steady_state;
 use crate::closed_loop::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant, Plant};
+use crate::closed_loop::run_patient;
 use crate::engine::{self, RunOptions};
 use crate::error::InputError;
 use crate::rng::patient_seed;
+use crate::scenario::ControllerConfig;
 use crate::scenario::{self, Scenario};
 use crate::units::CONTROL_PERIOD_MIN;
 use anyhow::Context;
@@ -24,6 +31,9 @@ use std::time::Instant;
 pub struct BenchArgs {
     #[arg(long, default_value = "scenarios/bench.toml")]
     pub scenario: PathBuf,
+    /// Scenario of MPC arms for the controller-step measurement.
+    #[arg(long, default_value = "scenarios/bench_mpc.toml")]
+    pub mpc_scenario: PathBuf,
     /// Threads for the closed-loop measurement.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -35,9 +45,103 @@ pub struct BenchArgs {
     pub json: bool,
 }
 
-fn median(mut xs: Vec<f64>) -> f64 {
+fn median(xs: Vec<f64>) -> f64 {
+    quantile(xs, 0.5)
+}
+
+fn quantile(mut xs: Vec<f64>, q: f64) -> f64 {
     xs.sort_by(f64::total_cmp);
-    xs[xs.len() / 2]
+    xs[((xs.len() - 1) as f64 * q).round() as usize]
+}
+
+/// An MPC whose every step is timed.
+struct TimedMpc {
+    inner: Mpc,
+    step_seconds: Vec<f64>,
+    qp_seconds: Vec<f64>,
+    qp_iterations: Vec<f64>,
+}
+
+impl Controller for TimedMpc {
+    fn step(&mut self, obs: &Observation<'_>) -> Command {
+        let t = Instant::now();
+        let c = self.inner.step(obs);
+        self.step_seconds.push(t.elapsed().as_secs_f64());
+        self.qp_seconds.push(self.inner.last_step.qp_seconds);
+        self.qp_iterations
+            .push(f64::from(self.inner.last_step.qp_iterations));
+        c
+    }
+}
+
+/// Per-step figures of the first MPC arm of `s`, one thread.
+fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Value>, json: bool) {
+    let Some(arm) = s
+        .arms
+        .iter()
+        .find(|a| matches!(a.controller, ControllerConfig::Mpc(_)))
+    else {
+        return;
+    };
+    let ControllerConfig::Mpc(settings) = &arm.controller else {
+        unreachable!()
+    };
+    let (mut steps, mut qps, mut iters) = (Vec::new(), Vec::new(), Vec::new());
+    for p in &s.patients {
+        let seed = patient_seed(s.seed, &p.id);
+        let schedule = s.meals.schedule(&p.id, seed);
+        let plan = arm.pramlintide.plan(p);
+        let mut timed = TimedMpc {
+            inner: Mpc::new(
+                crate::closed_loop::controller::MpcSettings {
+                    pramlintide: plan,
+                    ..settings.clone()
+                },
+                p.physiology.weight_kg,
+                p.therapy.basal_u_per_h,
+            ),
+            step_seconds: Vec::new(),
+            qp_seconds: Vec::new(),
+            qp_iterations: Vec::new(),
+        };
+        if run_patient(
+            p,
+            &schedule,
+            &s.settings,
+            arm.announce,
+            plan,
+            &mut timed,
+            seed,
+        )
+        .is_ok()
+        {
+            steps.extend(timed.step_seconds);
+            qps.extend(timed.qp_seconds);
+            iters.extend(timed.qp_iterations);
+        }
+    }
+    if steps.is_empty() {
+        return;
+    }
+    let n = steps.len();
+    let (med, p99) = (median(steps.clone()) * 1e6, quantile(steps, 0.99) * 1e6);
+    let qp_med = median(qps) * 1e6;
+    let (it_med, it_max) = (median(iters.clone()), quantile(iters, 1.0));
+    for (k, v) in [
+        ("mpc_step_median_us", med),
+        ("mpc_step_p99_us", p99),
+        ("mpc_qp_median_us", qp_med),
+        ("mpc_qp_iterations_median", it_med),
+        ("mpc_qp_iterations_max", it_max),
+    ] {
+        report.insert(k.into(), v.into());
+    }
+    if !json {
+        println!(
+            "MPC step ({}, {n} steps, 1 thread): median {med:.1} us, p99 {p99:.1} us; QP alone median {qp_med:.1} us, {it_med} iterations (max {it_max})",
+            arm.name
+        );
+    }
 }
 
 /// Seconds to run every patient's plant alone through its meal schedule on constant basal.
@@ -131,15 +235,38 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
     report.insert("closed_loop_patient_days".into(), patient_days.into());
     report.insert("closed_loop_ms_per_patient_day".into(), per_day_ms.into());
     report.insert("closed_loop_threads".into(), args.threads.into());
-    if args.json {
-        println!("{}", serde_json::Value::Object(report));
-    } else {
+    if !args.json {
         println!(
             "closed loop ({} arm(s) x {} patients, {patient_days} patient-days) on {} threads: {wall:.3} s wall, {per_day_ms:.4} ms per patient-day",
             s.arms.len(),
             s.patients.len(),
             args.threads
         );
+    }
+
+    let m = scenario::load(&args.mpc_scenario)?;
+    mpc_steps(&m, &mut report, args.json);
+    for (i, arm) in m.arms.iter().enumerate() {
+        let mut one = m.clone();
+        one.arms = vec![m.arms[i].clone()];
+        let t = Instant::now();
+        let results = pool.install(|| engine::run(&one, &RunOptions::default()));
+        let wall = t.elapsed().as_secs_f64();
+        let days: u64 = results.iter().map(|r| u64::from(r.days)).sum();
+        let per_day_ms = wall * 1e3 / days as f64;
+        report.insert(
+            format!("arm_{}_ms_per_patient_day", arm.name),
+            per_day_ms.into(),
+        );
+        if !args.json {
+            println!(
+                "  arm {:<24} {per_day_ms:.3} ms per patient-day ({days} patient-days, {} threads)",
+                arm.name, args.threads
+            );
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::Value::Object(report));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -12,7 +12,7 @@ use crate::cohort::VirtualPatient;
 use crate::meals::MealSchedule;
 use crate::rng::{Rng, Stream};
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
-use controller::{Announcement, Controller, DeviceHistory, Observation};
+use controller::{Announcement, Controller, DeviceHistory, Observation, PramlintidePlan};
 use plant::steady_state::{SteadyStateError, steady_state};
 use plant::{CarbRoute, OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
 use pump::{Pump, PumpLimits};
@@ -59,6 +59,23 @@ pub struct LoopResult {
     pub days: u32,
     pub trace: Trace,
     pub rescues: u32,
+    /// Periods in which the controller fell back to a safe action.
+    pub fallbacks: u32,
+}
+
+/// Pramlintide to deliver this period under the arm's plan, given the insulin just delivered.
+fn pramlintide_command(
+    plan: PramlintidePlan,
+    insulin_delivered_u: f64,
+    controller_mcg: f64,
+    period_min: u32,
+) -> f64 {
+    match plan {
+        PramlintidePlan::None => 0.0,
+        PramlintidePlan::FixedRatio { mcg_per_u } => mcg_per_u * insulin_delivered_u,
+        PramlintidePlan::Basal { mcg_per_h } => mcg_per_h * f64::from(period_min) / 60.0,
+        PramlintidePlan::Independent => controller_mcg,
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -106,6 +123,7 @@ pub fn run_patient(
     schedule: &MealSchedule,
     settings: &LoopSettings,
     announce: AnnounceSettings,
+    pram: PramlintidePlan,
     controller: &mut dyn Controller,
     patient_seed: u64,
 ) -> Result<LoopResult, LoopError> {
@@ -170,7 +188,12 @@ pub fn run_patient(
             announced: &due,
         });
         let insulin = insulin_pump.deliver(command.insulin_u);
-        let pram = pram_pump.deliver(command.pramlintide_mcg);
+        let pram = pram_pump.deliver(pramlintide_command(
+            pram,
+            insulin,
+            command.pramlintide_mcg,
+            period,
+        ));
         plant.advance(now, period, insulin, pram)?;
 
         history.cgm_mg_dl.push(cgm);
@@ -188,5 +211,6 @@ pub fn run_patient(
         days: schedule.days,
         trace,
         rescues,
+        fallbacks: controller.fallbacks(),
     })
 }

@@ -14,6 +14,8 @@
 //!   interrupts a run but neither starts nor ends an event. Per day of valid data (n x 5 min).
 //! - `rescues_per_day`, `insulin_u_per_day` (delivered), `pramlintide_mcg_per_day`
 //!   (delivered): per simulated day; empty for CGM files, which carry no doses.
+//! - `controller_fallbacks_per_day`: control periods in which the algorithm failed (e.g. a QP
+//!   that did not solve) and a safe action was delivered instead, per simulated day.
 
 pub mod cgm_file;
 
@@ -21,7 +23,7 @@ use crate::closed_loop::LoopResult;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
 /// Output columns, in order.
-pub const COLUMNS: [&str; 15] = [
+pub const COLUMNS: [&str; 16] = [
     "pct_below_54",
     "pct_below_70",
     "pct_70_180",
@@ -37,6 +39,7 @@ pub const COLUMNS: [&str; 15] = [
     "rescues_per_day",
     "insulin_u_per_day",
     "pramlintide_mcg_per_day",
+    "controller_fallbacks_per_day",
 ];
 
 /// Minutes below 70 (and then at or above 70) that start (end) a level-1 low event.
@@ -144,6 +147,7 @@ pub fn from_loop(result: &LoopResult) -> Outcome {
     values[12] = Some(f64::from(result.rescues) / days);
     values[13] = Some(result.trace.insulin_u.iter().sum::<f64>() / days);
     values[14] = Some(result.trace.pramlintide_mcg.iter().sum::<f64>() / days);
+    values[15] = Some(f64::from(result.fallbacks) / days);
     Outcome { values }
 }
 

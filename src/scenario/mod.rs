@@ -6,7 +6,9 @@
 pub mod spec;
 
 use crate::closed_loop::cgm::{SensorKind, SensorSettings};
-use crate::closed_loop::controller::{Controller, StandardTherapy, StandardTherapySettings};
+use crate::closed_loop::controller::{
+    Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
+};
 use crate::closed_loop::plant::PlantSettings;
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
@@ -18,7 +20,7 @@ use crate::meals::{MealEvent, MealSchedule, import};
 use crate::rng::{Rng, Stream};
 use crate::units::MIN_PER_DAY;
 use sha2::{Digest, Sha256};
-use spec::{ControllerKind, MealSource, ScenarioSpec};
+use spec::{ControllerKind, MealSource, PramDeliverySpec, PramModelSpec, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -67,12 +69,54 @@ impl Meals {
 #[derive(Clone, Debug, PartialEq)]
 pub enum ControllerConfig {
     StandardTherapy(StandardTherapySettings),
+    Mpc(MpcSettings),
 }
 
 impl ControllerConfig {
-    pub fn build(&self, _patient: &VirtualPatient) -> Box<dyn Controller> {
+    /// One controller for one patient, told the arm's pramlintide plan for that patient.
+    pub fn build(&self, patient: &VirtualPatient, plan: PramlintidePlan) -> Box<dyn Controller> {
         match self {
             ControllerConfig::StandardTherapy(s) => Box::new(StandardTherapy::new(*s)),
+            ControllerConfig::Mpc(s) => {
+                let settings = MpcSettings {
+                    pramlintide: plan,
+                    ..s.clone()
+                };
+                Box::new(Mpc::new(
+                    settings,
+                    patient.physiology.weight_kg,
+                    patient.therapy.basal_u_per_h,
+                ))
+            }
+        }
+    }
+}
+
+/// An arm's pramlintide delivery, before it is made personal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PramlintideArm {
+    None,
+    FixedRatio {
+        mcg_per_u: f64,
+    },
+    /// mcg/h per U/h of the patient's basal insulin rate (the seed's "x IIR").
+    Basal {
+        mcg_per_h_per_u_h: f64,
+    },
+    Independent,
+}
+
+impl PramlintideArm {
+    /// The plan for one patient. IIR, the insulin infusion rate that basal pramlintide scales
+    /// with, is the patient's programmed basal rate (U/h), as in the seed.
+    pub fn plan(&self, patient: &VirtualPatient) -> PramlintidePlan {
+        match *self {
+            PramlintideArm::None => PramlintidePlan::None,
+            PramlintideArm::FixedRatio { mcg_per_u } => PramlintidePlan::FixedRatio { mcg_per_u },
+            PramlintideArm::Basal { mcg_per_h_per_u_h } => PramlintidePlan::Basal {
+                mcg_per_h: mcg_per_h_per_u_h * patient.therapy.basal_u_per_h,
+            },
+            PramlintideArm::Independent => PramlintidePlan::Independent,
         }
     }
 }
@@ -82,6 +126,7 @@ pub struct Arm {
     pub name: String,
     pub controller: ControllerConfig,
     pub announce: AnnounceSettings,
+    pub pramlintide: PramlintideArm,
 }
 
 /// A validated scenario with its cohort and meals loaded.
@@ -167,6 +212,51 @@ fn at<T>(
     }
     let (l, c) = line_column(text, span.start);
     e.at(l, c)
+}
+
+/// MPC settings: the documented defaults with the scenario's overrides.
+fn mpc_settings(spec: Option<&spec::MpcSpec>) -> MpcSettings {
+    let mut s = MpcSettings::default();
+    let Some(m) = spec else {
+        return s;
+    };
+    if let Some(v) = m.model {
+        s.pram_aware = v == PramModelSpec::Aware;
+    }
+    if let Some(v) = m.linearization {
+        s.linearization = v;
+    }
+    let set = |dst: &mut f64, v: Option<f64>| {
+        if let Some(v) = v {
+            *dst = v;
+        }
+    };
+    set(&mut s.target_mg_dl, m.target_mg_dl.map(|v| v.0));
+    set(&mut s.reference_tau_min, m.reference_tau_min.map(|v| v.0));
+    set(&mut s.insulin_weight, m.insulin_weight.map(|v| v.0));
+    set(&mut s.pramlintide_weight, m.pramlintide_weight.map(|v| v.0));
+    set(&mut s.max_basal_multiple, m.max_basal_multiple.map(|v| v.0));
+    set(
+        &mut s.max_pramlintide_mcg_per_step,
+        m.max_pramlintide_mcg_per_step.map(|v| v.0),
+    );
+    set(
+        &mut s.max_iob_fraction_tdi,
+        m.max_iob_fraction_tdi.map(|v| v.0),
+    );
+    set(
+        &mut s.disturbance_tau_min,
+        m.disturbance_tau_min.map(|v| v.0),
+    );
+    set(
+        &mut s.estimator.cgm_variance,
+        m.cgm_variance_mg_dl2.map(|v| v.0),
+    );
+    set(
+        &mut s.estimator.disturbance_sd,
+        m.disturbance_sd_mg_per_kg_min.map(|v| v.0),
+    );
+    s
 }
 
 fn resolve(base: &Path, p: &Path) -> PathBuf {
@@ -402,12 +492,50 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
                 format!("arm `{name}` is defined twice"),
             ));
         }
+        if let (ControllerKind::StandardTherapy, Some(m)) = (a.controller, &a.mpc) {
+            return Err(at(
+                path,
+                &text,
+                m,
+                "arms.mpc",
+                "only used with controller = \"mpc\"".into(),
+            ));
+        }
         let controller = match a.controller {
             ControllerKind::StandardTherapy => {
                 ControllerConfig::StandardTherapy(StandardTherapySettings {
                     correction: a.standard_therapy.correction,
                     correction_target_mg_dl: a.standard_therapy.correction_target_mg_dl.0,
                 })
+            }
+            ControllerKind::Mpc => {
+                ControllerConfig::Mpc(mpc_settings(a.mpc.as_ref().map(|m| m.get_ref())))
+            }
+        };
+        let pramlintide = match &a.pramlintide {
+            None => PramlintideArm::None,
+            Some(p) => {
+                let spec = p.get_ref();
+                let aware = matches!(&controller, ControllerConfig::Mpc(m) if m.pram_aware);
+                let fail = |msg: &str| at(path, &text, p, "arms.pramlintide", msg.to_string());
+                match spec.delivery {
+                    PramDeliverySpec::None => PramlintideArm::None,
+                    PramDeliverySpec::FixedRatio => PramlintideArm::FixedRatio {
+                        mcg_per_u: spec.mcg_per_u.map_or(6.0, |v| v.0),
+                    },
+                    PramDeliverySpec::Basal => PramlintideArm::Basal {
+                        mcg_per_h_per_u_h: spec
+                            .mcg_per_h_per_u_h
+                            .ok_or_else(|| fail("delivery = \"basal\" needs mcg_per_h_per_u_h"))?
+                            .0,
+                    },
+                    PramDeliverySpec::Independent if !aware => {
+                        return Err(fail(
+                            "delivery = \"independent\" needs controller = \"mpc\" with model = \"aware\"",
+                        ));
+                    }
+                    PramDeliverySpec::Independent => PramlintideArm::Independent,
+                }
             }
         };
         arms.push(Arm {
@@ -417,6 +545,7 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
                 fraction: a.announce.fraction.0,
                 delay_min: a.announce.delay_min.0,
             },
+            pramlintide,
         });
     }
 

@@ -244,6 +244,8 @@ fn default_rescue_tmax() -> Bounded<1, 120> {
 pub enum ControllerKind {
     /// Basal + meal boluses by ICR for announced meals.
     StandardTherapy,
+    /// The model predictive controller of Jacobs et al. 2025 (`[arms.mpc]`).
+    Mpc,
 }
 
 /// `[[arms]]`
@@ -258,6 +260,58 @@ pub struct ArmSpec {
     /// Options of `controller = "standard_therapy"`.
     #[serde(default)]
     pub standard_therapy: StandardTherapySpec,
+    /// Options of `controller = "mpc"`.
+    pub mpc: Option<Spanned<MpcSpec>>,
+    /// How pramlintide is delivered (default: none).
+    pub pramlintide: Option<Spanned<PramlintideSpec>>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PramModelSpec {
+    /// The process model ignores pramlintide.
+    Unaware,
+    /// The process model has the pramlintide PK/PD, driven by the delivered pramlintide.
+    Aware,
+}
+
+/// `[arms.mpc]`: every key optional; defaults in `MpcSettings::default()`, documented in the README.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcSpec {
+    pub model: Option<PramModelSpec>,
+    pub linearization: Option<crate::closed_loop::controller::mpc::linearize::Linearization>,
+    pub target_mg_dl: Option<Bounded<80, 180>>,
+    pub reference_tau_min: Option<Positive<600>>,
+    pub insulin_weight: Option<Positive<100000>>,
+    pub pramlintide_weight: Option<Positive<100000>>,
+    pub max_basal_multiple: Option<Bounded<1, 100>>,
+    pub max_pramlintide_mcg_per_step: Option<Positive<150>>,
+    pub max_iob_fraction_tdi: Option<Bounded<0, 1>>,
+    pub disturbance_tau_min: Option<Positive<10000>>,
+    pub cgm_variance_mg_dl2: Option<Positive<10000>>,
+    pub disturbance_sd_mg_per_kg_min: Option<Positive<100>>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PramDeliverySpec {
+    None,
+    /// Every delivered unit of insulin carries `mcg_per_u` (default 6).
+    FixedRatio,
+    /// A constant infusion of `mcg_per_h_per_u_h` x the patient's basal insulin rate.
+    Basal,
+    /// The MPC doses pramlintide as its own decision variable (needs `model = "aware"`).
+    Independent,
+}
+
+/// `[arms.pramlintide]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PramlintideSpec {
+    pub delivery: PramDeliverySpec,
+    pub mcg_per_u: Option<Positive<30>>,
+    pub mcg_per_h_per_u_h: Option<Positive<100>>,
 }
 
 /// `[arms.announce]`: which meals the user tells the device about.

@@ -156,6 +156,7 @@ pub fn label(column: &str) -> &'static str {
         "rescues_per_day" => "Rescue treatments / day",
         "insulin_u_per_day" => "Total daily insulin, U",
         "pramlintide_mcg_per_day" => "Total daily pramlintide, mcg",
+        "controller_fallbacks_per_day" => "Controller fallbacks / day",
         _ => "",
     }
 }

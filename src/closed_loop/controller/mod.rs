@@ -2,8 +2,10 @@
 //! exactly what a real device knows. The type has no field for plant states, plant parameters
 //! or true meals, so the compiler keeps controllers honest.
 
+pub mod mpc;
 pub mod standard_therapy;
 
+pub use mpc::{Mpc, MpcSettings, PramlintidePlan};
 pub use standard_therapy::{StandardTherapy, StandardTherapySettings};
 
 use crate::cohort::Therapy;
@@ -53,4 +55,8 @@ pub struct Command {
 /// A dosing algorithm, run once per control period per patient.
 pub trait Controller: Send {
     fn step(&mut self, obs: &Observation<'_>) -> Command;
+    /// Periods in which the algorithm failed and a safe fallback was delivered instead.
+    fn fallbacks(&self) -> u32 {
+        0
+    }
 }

@@ -1,0 +1,179 @@
+//! State estimation from what a device knows: an extended Kalman filter on the process model.
+//!
+//! Each period: propagate the estimate through the nonlinear model (RK4, 1-min substeps) with
+//! the insulin and pramlintide the pumps actually delivered, and the covariance through the
+//! discrete linearisation of the last period; add announced (later: detected) meals to M1;
+//! then correct with the CGM reading. Process noise enters only Q1, Q2, X and the
+//! unexplained-appearance state D, so an unannounced meal shows up as a rising D (the MPC then
+//! sees the glucose rise continue over its horizon), while the insulin and pramlintide states
+//! follow the known doses exactly.
+
+use super::model::{N, ProcessModel, ix};
+use crate::closed_loop::plant::integrator::rk4_step;
+use nalgebra::{SMatrix, SVector};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EstimatorSettings {
+    /// CGM noise variance, (mg/dL)^2.
+    pub cgm_variance: f64,
+    /// Random-walk SD of D per period, mg/kg/min.
+    pub disturbance_sd: f64,
+    /// SD of Q1 and Q2 per period, mg/kg.
+    pub glucose_sd: f64,
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        EstimatorSettings {
+            cgm_variance: 9.0,
+            disturbance_sd: 0.25,
+            glucose_sd: 0.5,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Estimator {
+    pub x: [f64; N],
+    p: SMatrix<f64, N, N>,
+    q: SMatrix<f64, N, N>,
+    r: f64,
+}
+
+impl Estimator {
+    /// Starts from the first reading with the insulin states at their basal steady state and
+    /// no unexplained appearance: the model's own physiology then says where glucose goes.
+    pub fn new(
+        model: &ProcessModel,
+        settings: &EstimatorSettings,
+        cgm_mg_dl: f64,
+        basal_model: f64,
+    ) -> Self {
+        let mut x = model.steady_state(cgm_mg_dl, basal_model);
+        x[ix::D] = 0.0;
+        let mut q = SMatrix::<f64, N, N>::zeros();
+        q[(ix::Q1, ix::Q1)] = settings.glucose_sd.powi(2);
+        q[(ix::Q2, ix::Q2)] = settings.glucose_sd.powi(2);
+        q[(ix::X, ix::X)] = (1e-4f64).powi(2);
+        q[(ix::D, ix::D)] = settings.disturbance_sd.powi(2);
+        let mut p = q * 4.0;
+        p[(ix::Q1, ix::Q1)] = 25.0;
+        Estimator {
+            x,
+            p,
+            q,
+            r: settings.cgm_variance,
+        }
+    }
+
+    /// Glucose estimate, mg/dL.
+    pub fn glucose_mg_dl(&self) -> f64 {
+        ProcessModel::glucose_mg_dl(&self.x)
+    }
+
+    /// One period forward under the delivered inputs (model units); `ad` is the discrete
+    /// transition matrix of the last linearisation.
+    pub fn predict(
+        &mut self,
+        model: &ProcessModel,
+        u_i: f64,
+        u_p: f64,
+        period_min: f64,
+        ad: &SMatrix<f64, N, N>,
+    ) {
+        let substeps = period_min.round() as usize;
+        for _ in 0..substeps {
+            rk4_step(&mut self.x, period_min / substeps as f64, |s| {
+                model.derivatives(s, u_i, u_p)
+            });
+        }
+        self.clamp();
+        self.p = ad * self.p * ad.transpose() + self.q;
+    }
+
+    /// Announced or detected carbohydrate, grams, into the first gut compartment.
+    pub fn add_meal(&mut self, carbs_g: f64) {
+        self.x[ix::M1] += carbs_g;
+    }
+
+    /// Kalman update with a CGM reading (mg/dL), Joseph form.
+    pub fn update(&mut self, cgm_mg_dl: f64) {
+        let mut h = SVector::<f64, N>::zeros();
+        h[ix::Q1] = 1.0 / super::model::VDG_DL_PER_KG;
+        let ph = self.p * h;
+        let s = h.dot(&ph) + self.r;
+        let k = ph / s;
+        let innovation = cgm_mg_dl - self.glucose_mg_dl();
+        for i in 0..N {
+            self.x[i] += k[i] * innovation;
+        }
+        let ikh = SMatrix::<f64, N, N>::identity() - k * h.transpose();
+        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * self.r;
+        self.clamp();
+    }
+
+    /// Keeps masses and concentrations physical.
+    fn clamp(&mut self) {
+        for i in [
+            ix::Q2,
+            ix::XI,
+            ix::I,
+            ix::X,
+            ix::M1,
+            ix::M2,
+            ix::QP1,
+            ix::QP2,
+            ix::QP3,
+        ] {
+            self.x[i] = self.x[i].max(0.0);
+        }
+        self.x[ix::Q1] = self.x[ix::Q1].max(10.0 * super::model::VDG_DL_PER_KG);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::linearize::{Linearization, continuous, discretize};
+    use super::super::model::u_per_h_to_model;
+    use super::*;
+    use crate::closed_loop::plant::steady_state::steady_state;
+    use crate::closed_loop::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
+    use crate::cohort::{Physiology, therapy};
+
+    #[test]
+    fn converges_to_the_plants_glucose_on_a_basal_day() {
+        // The plant at 160 mg/dL on its programmed basal; the estimator starts 40 mg/dL off.
+        let phys = Physiology {
+            weight_kg: 80.0,
+            sf1_per_min_per_mu_l: 0.0019,
+            sf2_per_min_per_mu_l: 0.0003,
+            sf3_per_mu_l: 0.019,
+        };
+        let th = therapy::derive(&phys).unwrap();
+        let params = OhsuParams::from_physiology(&phys);
+        let mut plant = OhsuPlant::new(
+            params.clone(),
+            PlantSettings::default(),
+            steady_state(&params, 160.0).unwrap().state,
+        );
+        let model = ProcessModel::new(80.0, th.basal_u_per_h, false, 10000.0);
+        let basal_u = th.basal_u_per_h / 12.0;
+        let ub = u_per_h_to_model(th.basal_u_per_h, 80.0);
+        let mut est = Estimator::new(&model, &EstimatorSettings::default(), 200.0, ub);
+        let mut worst_late: f64 = 0.0;
+        for k in 0..288 {
+            if k > 0 {
+                let (a, c) = continuous(&model, &est.x, Linearization::Foh);
+                let ad = discretize(&model, &a, &c, 5.0).ad;
+                est.predict(&model, ub, 0.0, 5.0, &ad);
+            }
+            est.update(plant.glucose_mg_dl());
+            if k >= 24 {
+                worst_late = worst_late.max((est.glucose_mg_dl() - plant.glucose_mg_dl()).abs());
+            }
+            plant.advance(k * 5, 5, basal_u, 0.0).unwrap();
+        }
+        // After 2 h the estimate follows plasma glucose within 1 mg/dL for the rest of the day.
+        assert!(worst_late < 1.0, "worst error after 2 h: {worst_late}");
+    }
+}

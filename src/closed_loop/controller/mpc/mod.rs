@@ -1,0 +1,329 @@
+//! The OHSU-style MPC of Jacobs et al. 2025 (sections 2.2-2.5): every 5 minutes, estimate the
+//! process model's state from CGM and delivered doses, linearise it about that estimate
+//! (FOH or ZOH), predict glucose over 300 min, and choose insulin (and, for the independent
+//! dual-hormone arm, pramlintide) by a condensed QP solved with clarabel; then a safety layer.
+//!
+//! Choices where the seed is open (model.md section 5), each a scenario setting:
+//! - reference: from the current estimate, a straight line to the 110 mg/dL target across the
+//!   horizon when above it, an exponential approach with `reference_tau_min` (30) when below;
+//! - control horizon: moves held over blocks of 1, 1, 2, 4 and 52 periods (5 variables per
+//!   input), the first move applied;
+//! - cost: sum over the horizon of (glucose - reference)^2 (mg/dL)^2, plus `insulin_weight`
+//!   x sum of block length x ((u - basal) / basal)^2; the independent arm adds
+//!   `pramlintide_weight` x sum of block length x (p / 1 mcg)^2;
+//! - bounds: 0 <= insulin <= `max_basal_multiple` x basal per period; 0 <= pramlintide <=
+//!   `max_pramlintide_mcg_per_step`;
+//! - safety: no insulin at all while CGM < 70 mg/dL; insulin above basal only while insulin on
+//!   board (delivered minus basal over the last 4 h, weighted linearly down to 0 at 4 h) stays
+//!   below `max_iob_fraction_tdi` x TDI;
+//! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted.
+
+pub mod estimator;
+pub mod linearize;
+pub mod model;
+pub mod qp;
+
+use super::{Command, Controller, Observation};
+use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
+use estimator::{Estimator, EstimatorSettings};
+use linearize::{Discrete, Linearization, continuous, discretize};
+use model::{N, ProcessModel, u_per_h_to_model};
+use nalgebra::{DMatrix, DVector, SMatrix};
+
+/// How pramlintide reaches the patient in this arm, as the controller must know it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PramlintidePlan {
+    /// No pramlintide.
+    None,
+    /// Every delivered unit of insulin carries this many mcg (a co-formulation).
+    FixedRatio { mcg_per_u: f64 },
+    /// A constant infusion, mcg/h.
+    Basal { mcg_per_h: f64 },
+    /// The MPC chooses pramlintide as a second decision variable.
+    Independent,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcSettings {
+    pub pram_aware: bool,
+    pub linearization: Linearization,
+    pub target_mg_dl: f64,
+    pub horizon_steps: usize,
+    /// Periods per control move; they must add up to `horizon_steps`.
+    pub blocks: Vec<usize>,
+    pub reference_tau_min: f64,
+    pub insulin_weight: f64,
+    pub pramlintide_weight: f64,
+    pub max_basal_multiple: f64,
+    pub max_pramlintide_mcg_per_step: f64,
+    pub max_iob_fraction_tdi: f64,
+    pub disturbance_tau_min: f64,
+    pub estimator: EstimatorSettings,
+    pub pramlintide: PramlintidePlan,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        MpcSettings {
+            pram_aware: false,
+            linearization: Linearization::Foh,
+            target_mg_dl: 110.0,
+            horizon_steps: 60,
+            blocks: vec![1, 1, 2, 4, 52],
+            reference_tau_min: 30.0,
+            insulin_weight: 3000.0,
+            pramlintide_weight: 1.0,
+            max_basal_multiple: 10.0,
+            max_pramlintide_mcg_per_step: 30.0,
+            max_iob_fraction_tdi: 0.025,
+            disturbance_tau_min: 10000.0,
+            estimator: EstimatorSettings::default(),
+            pramlintide: PramlintidePlan::None,
+        }
+    }
+}
+
+/// Per-step figures kept for the benchmark.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepStats {
+    pub qp_iterations: u32,
+    pub solved: bool,
+    /// Wall time of the QP solve alone (setup + solve), seconds.
+    pub qp_seconds: f64,
+}
+
+pub struct Mpc {
+    settings: MpcSettings,
+    model: ProcessModel,
+    estimator: Option<Estimator>,
+    last: Option<Discrete>,
+    /// Model units per U of insulin and per mcg of pramlintide delivered over one period.
+    per_u: f64,
+    per_mcg: f64,
+    fallbacks: u32,
+    pub last_step: StepStats,
+}
+
+const PERIOD: f64 = CONTROL_PERIOD_MIN as f64;
+/// Insulin-on-board window, periods (4 h).
+const IOB_PERIODS: usize = 48;
+
+impl Mpc {
+    pub fn new(settings: MpcSettings, weight_kg: f64, basal_u_per_h: f64) -> Self {
+        let model = ProcessModel::new(
+            weight_kg,
+            basal_u_per_h,
+            settings.pram_aware,
+            settings.disturbance_tau_min,
+        );
+        Mpc {
+            per_u: u_per_h_to_model(60.0 / PERIOD, weight_kg),
+            per_mcg: PG_PER_MCG / weight_kg / PERIOD,
+            settings,
+            model,
+            estimator: None,
+            last: None,
+            fallbacks: 0,
+            last_step: StepStats::default(),
+        }
+    }
+
+    pub fn settings(&self) -> &MpcSettings {
+        &self.settings
+    }
+
+    /// The estimated glucose, mg/dL, after the last step.
+    pub fn estimated_glucose_mg_dl(&self) -> Option<f64> {
+        self.estimator.as_ref().map(Estimator::glucose_mg_dl)
+    }
+
+    /// Reference trajectory for k = 1..=horizon.
+    fn reference(&self, g0: f64) -> Vec<f64> {
+        let (t, np) = (self.settings.target_mg_dl, self.settings.horizon_steps);
+        (1..=np)
+            .map(|k| {
+                if g0 > t {
+                    g0 + (t - g0) * k as f64 / np as f64
+                } else {
+                    t - (t - g0) * (-(k as f64) * PERIOD / self.settings.reference_tau_min).exp()
+                }
+            })
+            .collect()
+    }
+
+    /// Insulin on board above basal, U.
+    fn insulin_on_board(history: &[f64], basal_step_u: f64) -> f64 {
+        history
+            .iter()
+            .rev()
+            .take(IOB_PERIODS)
+            .enumerate()
+            .map(|(age, u)| (u - basal_step_u) * (1.0 - age as f64 / IOB_PERIODS as f64))
+            .sum()
+    }
+
+    /// Brings the estimate up to now with what the device knows.
+    fn estimate(&mut self, obs: &Observation<'_>, basal_model: f64) {
+        let pram_last = obs.history.pramlintide_mcg.last().copied().unwrap_or(0.0);
+        let ins_last = obs.history.insulin_u.last().copied().unwrap_or(0.0);
+        match (&mut self.estimator, &self.last) {
+            (Some(est), Some(last)) => est.predict(
+                &self.model,
+                ins_last * self.per_u,
+                pram_last * self.per_mcg,
+                PERIOD,
+                &last.ad,
+            ),
+            _ => {
+                self.estimator = Some(Estimator::new(
+                    &self.model,
+                    &self.settings.estimator,
+                    obs.cgm_mg_dl,
+                    basal_model,
+                ))
+            }
+        }
+        let est = self.estimator.as_mut().expect("set above");
+        for a in obs.announced {
+            est.add_meal(a.carbs_g);
+        }
+        est.update(obs.cgm_mg_dl);
+    }
+
+    /// Solves the MPC problem; returns (insulin U, pramlintide mcg) for this period.
+    fn optimise(&mut self, basal_step_u: f64, d: &Discrete, x0: &[f64; N]) -> Option<(f64, f64)> {
+        let s = &self.settings;
+        let np = s.horizon_steps;
+        let independent = s.pramlintide == PramlintidePlan::Independent && s.pram_aware;
+        // Effective input columns per decision: insulin (with its co-formulated pramlintide).
+        let mut b_ins = d.bd.column(0) * self.per_u;
+        let mut known = SMatrix::<f64, N, 1>::zeros();
+        if s.pram_aware {
+            match s.pramlintide {
+                PramlintidePlan::FixedRatio { mcg_per_u } => {
+                    b_ins += d.bd.column(1) * (mcg_per_u * self.per_mcg)
+                }
+                PramlintidePlan::Basal { mcg_per_h } => {
+                    known = d.bd.column(1) * (mcg_per_h * PERIOD / 60.0 * self.per_mcg)
+                }
+                _ => {}
+            }
+        }
+        let b_pram = d.bd.column(1) * self.per_mcg;
+        let c_row = 1.0 / model::VDG_DL_PER_KG;
+
+        // Free response (no decision inputs) and unit step responses of each channel.
+        let mut x = SMatrix::<f64, N, 1>::from_column_slice(x0);
+        let mut free = Vec::with_capacity(np);
+        let (mut vi, mut vp) = (b_ins, b_pram);
+        let (mut step_i, mut step_p) = (vec![0.0; np + 1], vec![0.0; np + 1]);
+        for k in 0..np {
+            x = d.ad * x + d.cd + known;
+            free.push(x[0] * c_row);
+            step_i[k + 1] = step_i[k] + vi[0] * c_row;
+            step_p[k + 1] = step_p[k] + vp[0] * c_row;
+            vi = d.ad * vi;
+            vp = d.ad * vp;
+        }
+        let g0 = x0[0] * c_row;
+        let r = self.reference(g0);
+
+        let nb = s.blocks.len();
+        let nv = if independent { 2 * nb } else { nb };
+        let mut gamma = DMatrix::<f64>::zeros(np, nv);
+        let mut start = 0;
+        for (j, &len) in s.blocks.iter().enumerate() {
+            let end = start + len;
+            for k in 1..=np {
+                if k > start {
+                    let hi = k - start;
+                    let lo = k - end.min(k);
+                    gamma[(k - 1, j)] = step_i[hi] - step_i[lo];
+                    if independent {
+                        gamma[(k - 1, nb + j)] = step_p[hi] - step_p[lo];
+                    }
+                }
+            }
+            start = end;
+        }
+        let err = DVector::from_iterator(np, free.iter().zip(&r).map(|(f, r)| f - r));
+        let mut h = gamma.transpose() * &gamma * 2.0;
+        let mut g = gamma.transpose() * &err * 2.0;
+        let wi = s.insulin_weight / (basal_step_u * basal_step_u);
+        for (j, &len) in s.blocks.iter().enumerate() {
+            h[(j, j)] += 2.0 * wi * len as f64;
+            g[j] -= 2.0 * wi * len as f64 * basal_step_u;
+            if independent {
+                h[(nb + j, nb + j)] += 2.0 * s.pramlintide_weight * len as f64;
+            }
+        }
+        let hi_u = s.max_basal_multiple * basal_step_u;
+        let mut lo = vec![0.0; nv];
+        let mut hi = vec![hi_u; nv];
+        if independent {
+            for v in nb..nv {
+                lo[v] = 0.0;
+                hi[v] = s.max_pramlintide_mcg_per_step;
+            }
+        }
+        let started = std::time::Instant::now();
+        let solution = qp::solve_box(&h, &g, &lo, &hi);
+        let qp_seconds = started.elapsed().as_secs_f64();
+        match solution {
+            Ok(sol) => {
+                self.last_step = StepStats {
+                    qp_iterations: sol.iterations,
+                    solved: true,
+                    qp_seconds,
+                };
+                Some((sol.u[0], if independent { sol.u[nb] } else { 0.0 }))
+            }
+            Err(_) => {
+                self.last_step = StepStats {
+                    qp_iterations: 0,
+                    solved: false,
+                    qp_seconds,
+                };
+                None
+            }
+        }
+    }
+}
+
+impl Controller for Mpc {
+    fn step(&mut self, obs: &Observation<'_>) -> Command {
+        let basal_step_u = obs.therapy.basal_u_per_h * PERIOD / 60.0;
+        let basal_model = basal_step_u * self.per_u;
+        self.estimate(obs, basal_model);
+        let x0 = self.estimator.as_ref().expect("estimated").x;
+        let (a, c) = continuous(&self.model, &x0, self.settings.linearization);
+        let d = discretize(&self.model, &a, &c, PERIOD);
+        let decision = self.optimise(basal_step_u, &d, &x0);
+        self.last = Some(d);
+
+        let (mut insulin, pram) = match decision {
+            Some(v) => v,
+            None => {
+                self.fallbacks += 1;
+                (basal_step_u, 0.0)
+            }
+        };
+        // Safety layer.
+        if obs.cgm_mg_dl < 70.0 {
+            insulin = 0.0;
+        } else if insulin > basal_step_u {
+            let iob = Self::insulin_on_board(&obs.history.insulin_u, basal_step_u);
+            let room =
+                (self.settings.max_iob_fraction_tdi * obs.therapy.tdir_u_per_day - iob).max(0.0);
+            insulin = insulin.min(basal_step_u + room);
+        }
+        Command {
+            insulin_u: insulin.max(0.0),
+            pramlintide_mcg: pram.max(0.0),
+        }
+    }
+
+    fn fallbacks(&self) -> u32 {
+        self.fallbacks
+    }
+}

@@ -1,0 +1,96 @@
+//! The condensed MPC problem, min 1/2 u'Hu + g'u subject to lo <= u <= hi, solved with
+//! clarabel (interior point). A solve that does not converge is a status, not an error.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+use nalgebra::{DMatrix, DVector};
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct QpSolution {
+    pub u: Vec<f64>,
+    pub iterations: u32,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum QpFailure {
+    Setup(String),
+    Status(SolverStatus),
+}
+
+/// Solves the box-constrained QP. `h` must be symmetric positive semidefinite.
+pub fn solve_box(
+    h: &DMatrix<f64>,
+    g: &DVector<f64>,
+    lo: &[f64],
+    hi: &[f64],
+) -> Result<QpSolution, QpFailure> {
+    let n = g.len();
+    // Upper triangle of H, column by column.
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+    for j in 0..n {
+        for i in 0..=j {
+            rowval.push(i);
+            nzval.push(h[(i, j)]);
+        }
+        colptr.push(rowval.len());
+    }
+    let p = CscMatrix::new(n, n, colptr, rowval, nzval);
+    // u <= hi and -u <= -lo as A u + s = b, s >= 0.
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+    for j in 0..n {
+        rowval.extend([j, n + j]);
+        nzval.extend([1.0, -1.0]);
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(2 * n, n, colptr, rowval, nzval);
+    let b: Vec<f64> = hi.iter().copied().chain(lo.iter().map(|l| -l)).collect();
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .iterative_refinement_enable(false)
+        .max_iter(50)
+        .build()
+        .map_err(|e| QpFailure::Setup(format!("{e:?}")))?;
+    let q: Vec<f64> = g.iter().copied().collect();
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &[NonnegativeConeT(2 * n)], settings)
+        .map_err(|e| QpFailure::Setup(format!("{e:?}")))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(QpSolution {
+            u: solver.solution.x.clone(),
+            iterations: solver.solution.iterations,
+        }),
+        s => Err(QpFailure::Status(s)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_a_box_qp_with_active_bounds() {
+        // min (u0 - 3)^2 + (u1 + 1)^2 on [0, 2]^2: u = (2, 0).
+        let h = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 2.0]);
+        let g = DVector::from_vec(vec![-6.0, 2.0]);
+        let s = solve_box(&h, &g, &[0.0, 0.0], &[2.0, 2.0]).unwrap();
+        assert!(
+            (s.u[0] - 2.0).abs() < 1e-6 && s.u[1].abs() < 1e-6,
+            "{:?}",
+            s.u
+        );
+    }
+
+    #[test]
+    fn an_unsolvable_problem_is_a_status() {
+        // Empty box: lo > hi.
+        let h = DMatrix::from_row_slice(1, 1, &[1.0]);
+        let g = DVector::from_vec(vec![0.0]);
+        assert!(matches!(
+            solve_box(&h, &g, &[1.0], &[0.0]),
+            Err(QpFailure::Status(_))
+        ));
+    }
+}

@@ -1,0 +1,213 @@
+//! Closed-loop acceptance of the MPC on the committed cohort (issue 3): basal days from
+//! 160 mg/dL, an unannounced meal, and the pram-aware model's slower predicted rise.
+
+use std::path::PathBuf;
+use trial::closed_loop::cgm::{SensorKind, SensorSettings};
+use trial::closed_loop::controller::{Controller, Mpc, MpcSettings, PramlintidePlan};
+use trial::closed_loop::plant::PlantSettings;
+use trial::closed_loop::pump::PumpLimits;
+use trial::closed_loop::rescue::RescueSettings;
+use trial::closed_loop::{AnnounceSettings, LoopResult, LoopSettings, run_patient};
+use trial::cohort::{self, VirtualPatient};
+use trial::meals::{MealEvent, MealKind, MealSchedule};
+
+fn cohort() -> Vec<VirtualPatient> {
+    cohort::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cohorts/ohsu99.csv")).unwrap()
+}
+
+fn settings() -> LoopSettings {
+    LoopSettings {
+        start_glucose_mg_dl: 160.0,
+        plant: PlantSettings::default(),
+        sensor: SensorSettings {
+            kind: SensorKind::Ideal,
+            clip_mg_dl: None,
+            lag_min: 0.0,
+        },
+        insulin_pump: PumpLimits {
+            increment: 0.05,
+            max_per_period: 25.0,
+        },
+        pramlintide_pump: PumpLimits {
+            increment: 0.3,
+            max_per_period: 150.0,
+        },
+        rescue: RescueSettings::default(),
+    }
+}
+
+const NONE: AnnounceSettings = AnnounceSettings {
+    fraction: 0.0,
+    delay_min: 0,
+};
+
+fn run(
+    p: &VirtualPatient,
+    schedule: &MealSchedule,
+    mpc: MpcSettings,
+    plan: PramlintidePlan,
+) -> LoopResult {
+    let mut c = Mpc::new(
+        MpcSettings {
+            pramlintide: plan,
+            ..mpc
+        },
+        p.physiology.weight_kg,
+        p.therapy.basal_u_per_h,
+    );
+    run_patient(
+        p,
+        schedule,
+        &settings(),
+        NONE,
+        plan,
+        &mut c as &mut dyn Controller,
+        1,
+    )
+    .unwrap()
+}
+
+#[test]
+fn basal_day_from_160_settles_in_90_140_within_4_h_without_lows() {
+    let schedule = MealSchedule {
+        days: 1,
+        events: vec![],
+    };
+    let mut worst_settle = 0;
+    let mut failures = Vec::new();
+    for p in cohort() {
+        let r = run(&p, &schedule, MpcSettings::default(), PramlintidePlan::None);
+        let cgm = &r.trace.cgm_mg_dl;
+        let min = cgm.iter().copied().fold(f64::INFINITY, f64::min);
+        // First step from which every later reading is in 90-140.
+        let settle = (0..cgm.len())
+            .find(|&k| cgm[k..].iter().all(|g| (90.0..=140.0).contains(g)))
+            .unwrap_or(cgm.len());
+        worst_settle = worst_settle.max(settle);
+        if settle > 48 || min < 70.0 {
+            failures.push(format!(
+                "{}: settles at {} min, min {min:.1}",
+                p.id,
+                settle * 5
+            ));
+        }
+    }
+    eprintln!("slowest settling: {} min", worst_settle * 5);
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn unannounced_meal_raises_insulin_within_30_min_of_the_glucose_rise() {
+    let meal_min = 360;
+    let schedule = MealSchedule {
+        days: 1,
+        events: vec![MealEvent {
+            minutes: meal_min,
+            carbs_g: 60.0,
+            kind: MealKind::Meal,
+        }],
+    };
+    let mut failures = Vec::new();
+    let mut worst = 0;
+    for p in cohort() {
+        let r = run(&p, &schedule, MpcSettings::default(), PramlintidePlan::None);
+        let (cgm, ins) = (&r.trace.cgm_mg_dl, &r.trace.insulin_u);
+        let k0 = (meal_min / 5) as usize;
+        let basal_step = p.therapy.basal_u_per_h / 12.0;
+        // The rise: the first reading 5 mg/dL above the reading at the meal.
+        let rise = (k0..cgm.len())
+            .find(|&k| cgm[k] >= cgm[k0] + 5.0)
+            .expect("a 60 g meal raises glucose");
+        // Insulin above basal (beyond one pump increment of rounding) within 30 min of it.
+        let respond = (rise..rise + 7).find(|&k| ins[k] > basal_step + 0.05);
+        match respond {
+            Some(k) => worst = worst.max(k - rise),
+            None => failures.push(format!(
+                "{}: no insulin above basal within 30 min of the rise at {} min",
+                p.id,
+                rise * 5
+            )),
+        }
+    }
+    eprintln!("slowest response: {} min after the rise", worst * 5);
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config { cases: 12, ..Default::default() })]
+    /// Whatever the meals and the sensor noise, doses stay within [0, limit] and no insulin
+    /// above basal is delivered while the CGM reads below 70 mg/dL, in every pramlintide arm.
+    #[test]
+    fn doses_respect_limits_and_the_low_glucose_rule(
+        patient in 0usize..99,
+        meals in proptest::collection::vec((0u32..1440, 5.0f64..150.0), 0..6),
+        plan in 0usize..4,
+        seed in 0u64..1000,
+    ) {
+        let p = &cohort()[patient];
+        let mut events: Vec<MealEvent> = meals.iter().map(|&(m, g)| MealEvent { minutes: m, carbs_g: g, kind: MealKind::Meal }).collect();
+        events.sort_by_key(|e| e.minutes);
+        let schedule = MealSchedule { days: 1, events };
+        let (plan, aware) = [
+            (PramlintidePlan::None, false),
+            (PramlintidePlan::FixedRatio { mcg_per_u: 6.0 }, true),
+            (PramlintidePlan::Basal { mcg_per_h: 6.0 * p.therapy.basal_u_per_h }, true),
+            (PramlintidePlan::Independent, true),
+        ][plan];
+        let mut s = settings();
+        s.sensor = SensorSettings { kind: SensorKind::DexcomG6, clip_mg_dl: Some((40.0, 400.0)), lag_min: 0.0 };
+        let mpc = MpcSettings { pram_aware: aware, pramlintide: plan, ..MpcSettings::default() };
+        let mut c = Mpc::new(mpc.clone(), p.physiology.weight_kg, p.therapy.basal_u_per_h);
+        let r = run_patient(p, &schedule, &s, NONE, plan, &mut c as &mut dyn Controller, seed).unwrap();
+        let basal_step = p.therapy.basal_u_per_h / 12.0;
+        let cap = (mpc.max_basal_multiple * basal_step).min(s.insulin_pump.max_per_period);
+        for k in 0..r.trace.cgm_mg_dl.len() {
+            let (u, pr, g) = (r.trace.insulin_u[k], r.trace.pramlintide_mcg[k], r.trace.cgm_mg_dl[k]);
+            proptest::prop_assert!(u >= 0.0 && u <= cap + 0.05 + 1e-9, "insulin {u} at step {k}");
+            proptest::prop_assert!(pr >= 0.0 && pr <= s.pramlintide_pump.max_per_period + 1e-9, "pramlintide {pr}");
+            if g < 70.0 {
+                proptest::prop_assert!(u <= basal_step + 1e-9, "insulin {u} while CGM {g}");
+            }
+        }
+    }
+}
+
+/// Calibration step 1 (README "Calibration"): the default insulin_weight, 3000, is the
+/// largest of the round weights 1000..=5000 with which every ohsu99 patient settles from
+/// 160 mg/dL into 90-140 mg/dL within 4 h on a basal day.
+#[test]
+fn default_insulin_weight_is_the_largest_that_settles_within_4_h() {
+    let schedule = MealSchedule {
+        days: 1,
+        events: vec![],
+    };
+    let worst_settle_min = |w: f64| {
+        cohort()
+            .iter()
+            .map(|p| {
+                let mpc = MpcSettings {
+                    insulin_weight: w,
+                    ..MpcSettings::default()
+                };
+                let cgm = run(p, &schedule, mpc, PramlintidePlan::None)
+                    .trace
+                    .cgm_mg_dl;
+                let k = (0..cgm.len())
+                    .find(|&k| cgm[k..].iter().all(|g| (90.0..=140.0).contains(g)))
+                    .unwrap_or(cgm.len());
+                k * 5
+            })
+            .max()
+            .unwrap()
+    };
+    let grid = [1000.0, 2000.0, 3000.0, 4000.0, 5000.0];
+    let settles: Vec<usize> = grid.iter().map(|&w| worst_settle_min(w)).collect();
+    eprintln!("worst settling (min) for weights {grid:?}: {settles:?}");
+    let largest = grid
+        .iter()
+        .zip(&settles)
+        .filter(|(_, s)| **s <= 240)
+        .map(|(w, _)| *w)
+        .fold(0.0, f64::max);
+    assert_eq!(largest, MpcSettings::default().insulin_weight);
+}
