@@ -148,24 +148,26 @@ const TABLES: [&str; 4] = [
 
 #[test]
 fn tables_do_not_depend_on_thread_count() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scenario = root().join("scenarios/default.toml");
-    let (a, b) = (tmp.path().join("t1"), tmp.path().join("t2"));
-    assert!(
-        run_scenario(&scenario, &a, &["--threads", "1"])
-            .status
-            .success()
-    );
-    assert!(
-        run_scenario(&scenario, &b, &["--threads", "2"])
-            .status
-            .success()
-    );
-    for t in TABLES {
+    for name in ["default", "smoke_mpc"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let scenario = root().join(format!("scenarios/{name}.toml"));
+        let (a, b) = (tmp.path().join("t1"), tmp.path().join("t2"));
         assert!(
-            read(&a.join(t)) == read(&b.join(t)),
-            "{t} differs between 1 and 2 threads"
+            run_scenario(&scenario, &a, &["--threads", "1"])
+                .status
+                .success()
         );
+        assert!(
+            run_scenario(&scenario, &b, &["--threads", "2"])
+                .status
+                .success()
+        );
+        for t in TABLES {
+            assert!(
+                read(&a.join(t)) == read(&b.join(t)),
+                "{name}: {t} differs between 1 and 2 threads"
+            );
+        }
     }
 }
 
