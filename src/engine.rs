@@ -96,7 +96,7 @@ fn run_one(
     let (status, outcome, trace) = match outcome {
         Ok(Ok(result)) => (
             Status::Ok,
-            Some(metrics::from_loop(&result)),
+            Some(metrics::from_loop(&result, &schedule.events)),
             keep_trace.then_some(result.trace),
         ),
         Ok(Err(e)) => (Status::Failed(e.to_string()), None, None),

@@ -11,6 +11,7 @@ pub mod cohort;
 pub mod csv_input;
 pub mod engine;
 pub mod error;
+pub mod mdd;
 pub mod meals;
 pub mod metrics;
 pub mod rng;

@@ -37,6 +37,9 @@ pub struct BenchArgs {
     /// Threads for the closed-loop measurement.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Meal-detector weights for the inference and dosing measurements.
+    #[arg(long, default_value = "models/mdd_insulin_only.json")]
+    pub model: PathBuf,
     /// Repetitions; the median is reported.
     #[arg(long, default_value_t = 5)]
     pub repeat: usize,
@@ -72,6 +75,57 @@ impl Controller for TimedMpc {
             .push(f64::from(self.inner.last_step.qp_iterations));
         c
     }
+}
+
+/// The detector's forward pass and the twin's dose search, one thread.
+fn detector_costs(
+    model: &std::path::Path,
+    report: &mut serde_json::Map<String, serde_json::Value>,
+    json: bool,
+) -> Result<(), Failure> {
+    use crate::closed_loop::controller::PramlintidePlan;
+    use crate::closed_loop::controller::mpc::model::{ProcessModel, ix, u_per_h_to_model};
+    use crate::closed_loop::meal_detector::dosing::{DosingSettings, Twin};
+    use crate::closed_loop::meal_detector::features::N_FEATURES;
+    use crate::closed_loop::meal_detector::network::Network;
+    let net = Network::load(model)?;
+    let mut rng = crate::rng::Rng::from_seed(3);
+    let inputs: Vec<[f64; N_FEATURES]> = (0..1000)
+        .map(|_| std::array::from_fn(|_| rng.normal()))
+        .collect();
+    let calls = 200_000;
+    let t = Instant::now();
+    let mut acc = 0.0;
+    for k in 0..calls {
+        acc += net.forward(&inputs[k % inputs.len()]).logit;
+    }
+    std::hint::black_box(acc);
+    let forward_ns = t.elapsed().as_secs_f64() * 1e9 / calls as f64;
+
+    let m = ProcessModel::new(75.0, 1.0, false, 10000.0);
+    let mut x = m.steady_state(150.0, u_per_h_to_model(1.0, 75.0));
+    x[ix::M1] = 60.0;
+    let twin = Twin {
+        model: &m,
+        per_u: u_per_h_to_model(12.0, 75.0),
+        per_mcg: crate::units::PG_PER_MCG / 75.0 / 5.0,
+        basal_step_u: 1.0 / 12.0,
+        pram: PramlintidePlan::None,
+    };
+    let searches = 300;
+    let t = Instant::now();
+    for _ in 0..searches {
+        std::hint::black_box(twin.choose(&x, 60.0, 12.0, &DosingSettings::default()));
+    }
+    let dosing_us = t.elapsed().as_secs_f64() * 1e6 / f64::from(searches);
+    report.insert("mdd_forward_ns".into(), forward_ns.into());
+    report.insert("mdd_dose_search_us".into(), dosing_us.into());
+    if !json {
+        println!(
+            "meal detector forward pass: {forward_ns:.0} ns per call; dose search (11 candidates x 4 h twin): {dosing_us:.0} us"
+        );
+    }
+    Ok(())
 }
 
 /// Per-step figures of the first MPC arm of `s`, one thread.
@@ -244,6 +298,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
         );
     }
 
+    detector_costs(&args.model, &mut report, args.json)?;
     let m = scenario::load(&args.mpc_scenario)?;
     mpc_steps(&m, &mut report, args.json);
     for (i, arm) in m.arms.iter().enumerate() {

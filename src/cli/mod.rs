@@ -3,6 +3,7 @@
 
 mod bench;
 mod cohort_cmd;
+mod mdd_cmd;
 mod metrics_cmd;
 mod run_cmd;
 
@@ -32,6 +33,9 @@ pub enum Command {
     Metrics(metrics_cmd::MetricsArgs),
     /// Measure simulation cost per patient-day (plant alone and closed loop).
     Bench(bench::BenchArgs),
+    /// Meal detection: training data, training, evaluation.
+    #[command(subcommand)]
+    Mdd(mdd_cmd::MddCommand),
 }
 
 /// How a command ended, mapped to the exit code.
@@ -62,6 +66,7 @@ pub fn main() -> ExitCode {
         Command::Cohort(c) => cohort_cmd::run(c),
         Command::Metrics(a) => metrics_cmd::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Mdd(c) => mdd_cmd::run(c),
     };
     match result {
         Ok(code) => code,

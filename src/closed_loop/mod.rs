@@ -4,6 +4,7 @@
 
 pub mod cgm;
 pub mod controller;
+pub mod meal_detector;
 pub mod plant;
 pub mod pump;
 pub mod rescue;
@@ -61,6 +62,8 @@ pub struct LoopResult {
     pub rescues: u32,
     /// Periods in which the controller fell back to a safe action.
     pub fallbacks: u32,
+    /// Meal detections, if the controller has a detector (`None` otherwise).
+    pub detections: Option<Vec<meal_detector::Detection>>,
 }
 
 /// Pramlintide to deliver this period under the arm's plan, given the insulin just delivered.
@@ -212,5 +215,6 @@ pub fn run_patient(
         trace,
         rescues,
         fallbacks: controller.fallbacks(),
+        detections: controller.detections().map(<[_]>::to_vec),
     })
 }

@@ -16,14 +16,18 @@
 //!   (delivered): per simulated day; empty for CGM files, which carry no doses.
 //! - `controller_fallbacks_per_day`: control periods in which the algorithm failed (e.g. a QP
 //!   that did not solve) and a safe action was delivered instead, per simulated day.
+//! - `mdd_sensitivity`, `mdd_fp_per_day`, `mdd_u_per_day`, `mdd_delay_min`,
+//!   `mdd_carb_error_g` (mean absolute error of the carbohydrate estimate over true
+//!   positives): the meal detector's score ([`mdd`]); empty when the arm has no detector.
 
 pub mod cgm_file;
+pub mod mdd;
 
 use crate::closed_loop::LoopResult;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
 /// Output columns, in order.
-pub const COLUMNS: [&str; 16] = [
+pub const COLUMNS: [&str; 21] = [
     "pct_below_54",
     "pct_below_70",
     "pct_70_180",
@@ -40,6 +44,11 @@ pub const COLUMNS: [&str; 16] = [
     "insulin_u_per_day",
     "pramlintide_mcg_per_day",
     "controller_fallbacks_per_day",
+    "mdd_sensitivity",
+    "mdd_fp_per_day",
+    "mdd_u_per_day",
+    "mdd_delay_min",
+    "mdd_carb_error_g",
 ];
 
 /// Minutes below 70 (and then at or above 70) that start (end) a level-1 low event.
@@ -137,8 +146,8 @@ pub fn low_events(samples: &[Option<f64>], sample_min: f64) -> u32 {
     events
 }
 
-/// Outcomes of a simulated patient.
-pub fn from_loop(result: &LoopResult) -> Outcome {
+/// Outcomes of a simulated patient who ate `meals`.
+pub fn from_loop(result: &LoopResult, meals: &[crate::meals::MealEvent]) -> Outcome {
     let samples: Vec<Option<f64>> = result.trace.cgm_mg_dl.iter().map(|&g| Some(g)).collect();
     let glucose = glucose_columns(&samples, f64::from(CONTROL_PERIOD_MIN));
     let days = f64::from(result.days);
@@ -148,6 +157,14 @@ pub fn from_loop(result: &LoopResult) -> Outcome {
     values[13] = Some(result.trace.insulin_u.iter().sum::<f64>() / days);
     values[14] = Some(result.trace.pramlintide_mcg.iter().sum::<f64>() / days);
     values[15] = Some(f64::from(result.fallbacks) / days);
+    if let Some(detections) = &result.detections {
+        let s = mdd::score(detections, meals, result.days);
+        values[16] = s.sensitivity;
+        values[17] = Some(s.fp_per_day);
+        values[18] = Some(s.u_per_day);
+        values[19] = s.mean_delay_min;
+        values[20] = s.carb_mae_g;
+    }
     Outcome { values }
 }
 

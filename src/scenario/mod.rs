@@ -9,6 +9,9 @@ use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::controller::{
     Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
 };
+use crate::closed_loop::meal_detector::MddSettings;
+use crate::closed_loop::meal_detector::dosing::DosingSettings;
+use crate::closed_loop::meal_detector::network::Network;
 use crate::closed_loop::plant::PlantSettings;
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
@@ -23,6 +26,7 @@ use sha2::{Digest, Sha256};
 use spec::{ControllerKind, MealSource, PramDeliverySpec, PramModelSpec, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use toml::Spanned;
 
 /// A file the run read, with its hash (recorded in run.json).
@@ -512,6 +516,45 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
                 ControllerConfig::Mpc(mpc_settings(a.mpc.as_ref().map(|m| m.get_ref())))
             }
         };
+        let mut controller = controller;
+        if let Some(m) = &a.mdd {
+            let ControllerConfig::Mpc(settings) = &mut controller else {
+                return Err(at(
+                    path,
+                    &text,
+                    m,
+                    "arms.mdd",
+                    "meal detection needs controller = \"mpc\"".into(),
+                ));
+            };
+            let spec = m.get_ref();
+            let model_path = resolve(base, spec.model.get_ref());
+            if !model_path.is_file() {
+                return Err(at(
+                    path,
+                    &text,
+                    &spec.model,
+                    "arms.mdd.model",
+                    format!("weights file {} does not exist", model_path.display()),
+                ));
+            }
+            let network = Arc::new(Network::load(&model_path)?);
+            if !inputs.iter().any(|i| i.path == model_path) {
+                inputs.push(hashed("mdd_model", &model_path)?);
+            }
+            settings.mdd = Some(MddSettings {
+                network,
+                threshold: spec.threshold.map_or(0.65, |v| v.0),
+                lockout_min: spec.lockout_min.map_or(120, |v| v.0),
+                carbs_range_g: (5.0, 150.0),
+                dosing: DosingSettings {
+                    target_high_mg_dl: spec
+                        .dose_target_high_mg_dl
+                        .map_or(DosingSettings::default().target_high_mg_dl, |v| v.0),
+                    ..DosingSettings::default()
+                },
+            });
+        }
         let pramlintide = match &a.pramlintide {
             None => PramlintideArm::None,
             Some(p) => {

@@ -264,6 +264,22 @@ pub struct ArmSpec {
     pub mpc: Option<Spanned<MpcSpec>>,
     /// How pramlintide is delivered (default: none).
     pub pramlintide: Option<Spanned<PramlintideSpec>>,
+    /// Meal detection and dosing for `controller = "mpc"` (default: off).
+    pub mdd: Option<Spanned<MddSpec>>,
+}
+
+/// `[arms.mdd]`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MddSpec {
+    /// Weights file (`models/*.json`), relative to the scenario file.
+    pub model: Spanned<PathBuf>,
+    /// Meal probability at which the detector fires (default 0.65, calibrated).
+    pub threshold: Option<Bounded<0, 1>>,
+    /// Minutes after a detection during which it cannot fire again (default 120, calibrated).
+    pub lockout_min: Option<Minutes>,
+    /// Dosing objective: predicted glucose above this costs, mg/dL (default 290, calibrated).
+    pub dose_target_high_mg_dl: Option<Bounded<100, 300>>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]

@@ -157,6 +157,11 @@ pub fn label(column: &str) -> &'static str {
         "insulin_u_per_day" => "Total daily insulin, U",
         "pramlintide_mcg_per_day" => "Total daily pramlintide, mcg",
         "controller_fallbacks_per_day" => "Controller fallbacks / day",
+        "mdd_sensitivity" => "MDD sensitivity",
+        "mdd_fp_per_day" => "MDD FP / day",
+        "mdd_u_per_day" => "MDD units / day",
+        "mdd_delay_min" => "MDD detection delay, min",
+        "mdd_carb_error_g" => "MDD carbohydrate error, g",
         _ => "",
     }
 }

@@ -59,4 +59,8 @@ pub trait Controller: Send {
     fn fallbacks(&self) -> u32 {
         0
     }
+    /// The meal detector's log, if this controller has one.
+    fn detections(&self) -> Option<&[crate::closed_loop::meal_detector::Detection]> {
+        None
+    }
 }

@@ -24,6 +24,8 @@ pub mod model;
 pub mod qp;
 
 use super::{Command, Controller, Observation};
+use crate::closed_loop::meal_detector::dosing::Twin;
+use crate::closed_loop::meal_detector::{Detection, MddSettings, MealDetector, features};
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
 use estimator::{Estimator, EstimatorSettings};
 use linearize::{Discrete, Linearization, continuous, discretize};
@@ -60,6 +62,8 @@ pub struct MpcSettings {
     pub disturbance_tau_min: f64,
     pub estimator: EstimatorSettings,
     pub pramlintide: PramlintidePlan,
+    /// Meal detection and dosing, if on.
+    pub mdd: Option<MddSettings>,
 }
 
 impl Default for MpcSettings {
@@ -79,6 +83,7 @@ impl Default for MpcSettings {
             disturbance_tau_min: 10000.0,
             estimator: EstimatorSettings::default(),
             pramlintide: PramlintidePlan::None,
+            mdd: None,
         }
     }
 }
@@ -101,6 +106,7 @@ pub struct Mpc {
     per_u: f64,
     per_mcg: f64,
     fallbacks: u32,
+    detector: Option<MealDetector>,
     pub last_step: StepStats,
 }
 
@@ -119,6 +125,7 @@ impl Mpc {
         Mpc {
             per_u: u_per_h_to_model(60.0 / PERIOD, weight_kg),
             per_mcg: PG_PER_MCG / weight_kg / PERIOD,
+            detector: settings.mdd.clone().map(MealDetector::new),
             settings,
             model,
             estimator: None,
@@ -190,8 +197,52 @@ impl Mpc {
         est.update(obs.cgm_mg_dl);
     }
 
-    /// Solves the MPC problem; returns (insulin U, pramlintide mcg) for this period.
-    fn optimise(&mut self, basal_step_u: f64, d: &Discrete, x0: &[f64; N]) -> Option<(f64, f64)> {
+    /// Runs the meal detector; on a detection the meal enters the model and the twin
+    /// chooses its bolus (U), returned.
+    fn detect_and_dose(&mut self, obs: &Observation<'_>, basal_step_u: f64) -> f64 {
+        let Some(detector) = self.detector.as_mut() else {
+            return 0.0;
+        };
+        let h = &obs.history.cgm_mg_dl;
+        let mut cgm: Vec<f64> = h[h.len().saturating_sub(features::WINDOW)..].to_vec();
+        cgm.push(obs.cgm_mg_dl);
+        let x = features::features(
+            &cgm,
+            &obs.history.insulin_u,
+            obs.minute_of_day,
+            obs.therapy.tdir_u_per_day,
+        );
+        let Some(carbs_g) = detector.detect(obs.time_min, &x) else {
+            return 0.0;
+        };
+        let est = self.estimator.as_mut().expect("estimated before detection");
+        est.add_meal(carbs_g);
+        let twin = Twin {
+            model: &self.model,
+            per_u: self.per_u,
+            per_mcg: self.per_mcg,
+            basal_step_u,
+            pram: self.settings.pramlintide,
+        };
+        let dosing = detector.settings().dosing;
+        let choice = twin.choose(&est.x, carbs_g, obs.therapy.icr_g_per_u, &dosing);
+        detector.log.push(Detection {
+            time_min: obs.time_min,
+            carbs_g,
+            bolus_u: choice.dose_u,
+        });
+        choice.dose_u
+    }
+
+    /// Solves the MPC problem, knowing that `bolus_u` is also delivered this period; returns
+    /// (insulin U beyond the bolus, pramlintide mcg) for this period.
+    fn optimise(
+        &mut self,
+        basal_step_u: f64,
+        d: &Discrete,
+        x0: &[f64; N],
+        bolus_u: f64,
+    ) -> Option<(f64, f64)> {
         let s = &self.settings;
         let np = s.horizon_steps;
         let independent = s.pramlintide == PramlintidePlan::Independent && s.pram_aware;
@@ -219,6 +270,9 @@ impl Mpc {
         let (mut step_i, mut step_p) = (vec![0.0; np + 1], vec![0.0; np + 1]);
         for k in 0..np {
             x = d.ad * x + d.cd + known;
+            if k == 0 {
+                x += b_ins * bolus_u;
+            }
             free.push(x[0] * c_row);
             step_i[k + 1] = step_i[k] + vi[0] * c_row;
             step_p[k + 1] = step_p[k] + vp[0] * c_row;
@@ -295,10 +349,11 @@ impl Controller for Mpc {
         let basal_step_u = obs.therapy.basal_u_per_h * PERIOD / 60.0;
         let basal_model = basal_step_u * self.per_u;
         self.estimate(obs, basal_model);
+        let bolus = self.detect_and_dose(obs, basal_step_u);
         let x0 = self.estimator.as_ref().expect("estimated").x;
         let (a, c) = continuous(&self.model, &x0, self.settings.linearization);
         let d = discretize(&self.model, &a, &c, PERIOD);
-        let decision = self.optimise(basal_step_u, &d, &x0);
+        let decision = self.optimise(basal_step_u, &d, &x0, bolus);
         self.last = Some(d);
 
         let (mut insulin, pram) = match decision {
@@ -308,14 +363,17 @@ impl Controller for Mpc {
                 (basal_step_u, 0.0)
             }
         };
-        // Safety layer.
-        if obs.cgm_mg_dl < 70.0 {
-            insulin = 0.0;
-        } else if insulin > basal_step_u {
+        // Safety layer: the MPC's share obeys the insulin-on-board limit; a meal bolus has
+        // passed its own (the twin's 70 mg/dL floor); nothing at all below 70 mg/dL.
+        if insulin > basal_step_u {
             let iob = Self::insulin_on_board(&obs.history.insulin_u, basal_step_u);
             let room =
                 (self.settings.max_iob_fraction_tdi * obs.therapy.tdir_u_per_day - iob).max(0.0);
             insulin = insulin.min(basal_step_u + room);
+        }
+        insulin += bolus;
+        if obs.cgm_mg_dl < 70.0 {
+            insulin = 0.0;
         }
         Command {
             insulin_u: insulin.max(0.0),
@@ -325,5 +383,9 @@ impl Controller for Mpc {
 
     fn fallbacks(&self) -> u32 {
         self.fallbacks
+    }
+
+    fn detections(&self) -> Option<&[Detection]> {
+        self.detector.as_ref().map(|d| d.log.as_slice())
     }
 }

@@ -1,0 +1,228 @@
+//! `trial mdd dataset | train | eval`: make training data from simulations, train the meal
+//! detector, and score it on a held-out scenario.
+
+use super::run_cmd::apply_overrides;
+use super::{Failure, check_output_file};
+use crate::closed_loop::meal_detector::network::Network;
+use crate::engine::{self, RunOptions, Status};
+use crate::error::InputError;
+use crate::mdd::dataset::{self, Rows};
+use crate::mdd::train::{self, TrainSettings};
+use crate::metrics::COLUMNS;
+use crate::rng::patient_seed;
+use crate::scenario::{self, ControllerConfig, sha256_hex};
+use crate::table::{atomic, parquet};
+use anyhow::Context;
+use clap::Subcommand;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+#[derive(Subcommand, Debug)]
+pub enum MddCommand {
+    /// Simulate one arm of a scenario and write labelled feature windows (Parquet).
+    Dataset {
+        scenario: PathBuf,
+        /// The arm whose days become training data (default: the first).
+        #[arg(long)]
+        arm: Option<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Train the detector on a dataset; writes the weights with their provenance.
+    Train {
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 12)]
+        epochs: usize,
+    },
+    /// Run a scenario's MDD arms and report sensitivity, FP/day, units/day, delay, carb error.
+    Eval {
+        scenario: PathBuf,
+        /// Use this weights file in every MDD arm instead of the scenario's.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Override every MDD arm's threshold.
+        #[arg(long)]
+        threshold: Option<f64>,
+        /// Override every MDD arm's lock-out, minutes.
+        #[arg(long)]
+        lockout_min: Option<u32>,
+    },
+}
+
+pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
+    match cmd {
+        MddCommand::Dataset { scenario, arm, out } => {
+            check_output_file("--out", &out)?;
+            let mut s = scenario::load(&scenario)?;
+            apply_overrides(&mut s, None, None)?;
+            if let Some(name) = &arm {
+                let Some(a) = s.arms.iter().find(|a| &a.name == name).cloned() else {
+                    return Err(
+                        InputError::arg("--arm", format!("scenario has no arm `{name}`")).into(),
+                    );
+                };
+                s.arms = vec![a];
+            } else {
+                s.arms.truncate(1);
+            }
+            let results = engine::run(
+                &s,
+                &RunOptions {
+                    keep_traces: true,
+                    progress: true,
+                },
+            );
+            let mut rows = Rows::default();
+            for r in results.iter().filter(|r| r.status == Status::Ok) {
+                let p = s
+                    .patients
+                    .iter()
+                    .find(|p| p.id == r.patient_id)
+                    .expect("ran this patient");
+                let schedule = s.meals.schedule(&p.id, patient_seed(s.seed, &p.id));
+                rows.add(
+                    &p.id,
+                    r.trace.as_ref().expect("kept"),
+                    &schedule.events,
+                    p.therapy.tdir_u_per_day,
+                );
+            }
+            let bytes = parquet::to_bytes(&rows.to_table()).context("encoding the dataset")?;
+            atomic::write(&out, &bytes).with_context(|| format!("writing {}", out.display()))?;
+            let positives = rows.label_meal.iter().sum::<f64>();
+            eprintln!(
+                "{} rows ({} with a meal in the last {} min) from arm `{}`; sha256 {}",
+                rows.len(),
+                positives,
+                dataset::LABEL_WINDOW_MIN,
+                s.arms[0].name,
+                sha256_hex(&bytes)
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        MddCommand::Train {
+            data,
+            out,
+            seed,
+            epochs,
+        } => {
+            check_output_file("--out", &out)?;
+            if epochs == 0 {
+                return Err(InputError::arg("--epochs", "must be at least 1").into());
+            }
+            let rows = dataset::read_parquet(&data)?;
+            if rows.is_empty() {
+                return Err(InputError::new(&data, "(rows)", "the dataset is empty").into());
+            }
+            let bytes = std::fs::read(&data).context("reading the dataset")?;
+            let settings = TrainSettings {
+                seed,
+                epochs,
+                ..Default::default()
+            };
+            let (mut net, report) = train::train(&rows, &settings);
+            net.training = serde_json::json!({
+                "command": format!("trial mdd train {} --out {} --seed {seed} --epochs {epochs}", data.display(), out.display()),
+                "data_sha256": sha256_hex(&bytes),
+                "trial_version": env!("CARGO_PKG_VERSION"),
+                "settings": settings,
+                "report": report,
+            });
+            atomic::write(&out, net.to_json().as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            eprintln!(
+                "trained on {} rows ({:.1}% positive): loss {:.4} -> {:.4}, validation {:.4}",
+                report.train_rows,
+                100.0 * report.positive_fraction,
+                report.train_loss[0],
+                report.train_loss.last().copied().unwrap_or(f64::NAN),
+                report.validation_loss
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        MddCommand::Eval {
+            scenario,
+            model,
+            threshold,
+            lockout_min,
+        } => {
+            let mut s = scenario::load(&scenario)?;
+            if let Some(t) = threshold
+                && !(0.0..=1.0).contains(&t)
+            {
+                return Err(InputError::arg("--threshold", "must be in [0, 1]").into());
+            }
+            let network = match &model {
+                Some(p) => Some(Arc::new(Network::load(p)?)),
+                None => None,
+            };
+            s.arms
+                .retain(|a| matches!(&a.controller, ControllerConfig::Mpc(m) if m.mdd.is_some()));
+            if s.arms.is_empty() {
+                return Err(
+                    InputError::new(&scenario, "arms.mdd", "no arm has a meal detector").into(),
+                );
+            }
+            for a in &mut s.arms {
+                if let ControllerConfig::Mpc(m) = &mut a.controller
+                    && let Some(mdd) = &mut m.mdd
+                {
+                    if let Some(n) = &network {
+                        mdd.network = n.clone();
+                    }
+                    if let Some(t) = threshold {
+                        mdd.threshold = t;
+                    }
+                    if let Some(l) = lockout_min {
+                        mdd.lockout_min = l;
+                    }
+                }
+            }
+            let results = engine::run(
+                &s,
+                &RunOptions {
+                    keep_traces: false,
+                    progress: true,
+                },
+            );
+            let table = crate::table::schema::summary(&results);
+            let cols = [
+                "pct_70_180",
+                "mdd_sensitivity",
+                "mdd_fp_per_day",
+                "mdd_u_per_day",
+                "mdd_delay_min",
+                "mdd_carb_error_g",
+            ];
+            println!("| arm | {} |", cols.join(" | "));
+            println!("|---|{}", "---|".repeat(cols.len()));
+            for (i, a) in s.arms.iter().enumerate() {
+                let cell = |c: &str| match (
+                    table.column(&format!("{c}_mean")),
+                    table.column(&format!("{c}_sd")),
+                ) {
+                    (
+                        Some(crate::table::ColumnData::Float(m)),
+                        Some(crate::table::ColumnData::Float(sd)),
+                    ) => crate::table::markdown::mean_sd(
+                        m[i].unwrap_or(f64::NAN),
+                        sd[i].unwrap_or(f64::NAN),
+                    ),
+                    _ => "-".into(),
+                };
+                println!(
+                    "| {} | {} |",
+                    a.name,
+                    cols.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
+                );
+            }
+            debug_assert!(cols.iter().all(|c| COLUMNS.contains(c)));
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,170 @@
+//! Meal dosing with a digital twin (Mosquera-Lopez et al. 2023, as used by the seed): for a
+//! detected meal, candidate boluses from 0 to carbs / ICR in tenths are replayed on the MPC's
+//! own personalised process model from its current estimate (so insulin and pramlintide on
+//! board are accounted for), 4 h ahead, with basal insulin after the bolus and the arm's
+//! pramlintide. The chosen dose minimises
+//!   J = sum over 5-min steps of max(0, g - high)^2 + 10 max(0, 90 - g)^2,
+//! with `high` = `target_high_mg_dl` (calibrated on the insulin-only arm, README),
+//! the smaller dose winning ties; the safety layer drops every candidate whose predicted
+//! glucose goes below 70 mg/dL (0 U is always allowed).
+
+use crate::closed_loop::controller::PramlintidePlan;
+use crate::closed_loop::controller::mpc::model::{N, ProcessModel};
+use crate::closed_loop::plant::integrator::rk4_step;
+use crate::units::CONTROL_PERIOD_MIN;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DosingSettings {
+    /// Candidates: 0, 1/steps, ..., 1 x carbs / ICR.
+    pub grid_steps: usize,
+    pub horizon_min: u32,
+    pub floor_mg_dl: f64,
+    /// Predicted glucose above this costs (mg/dL).
+    pub target_high_mg_dl: f64,
+}
+
+impl Default for DosingSettings {
+    fn default() -> Self {
+        DosingSettings {
+            grid_steps: 10,
+            horizon_min: 240,
+            floor_mg_dl: 70.0,
+            target_high_mg_dl: 290.0,
+        }
+    }
+}
+
+/// The inputs the twin needs besides its state.
+#[derive(Clone, Copy, Debug)]
+pub struct Twin<'a> {
+    pub model: &'a ProcessModel,
+    /// Model units (mU/kg/min) per U delivered in one period, and (pg/kg/min) per mcg.
+    pub per_u: f64,
+    pub per_mcg: f64,
+    pub basal_step_u: f64,
+    pub pram: PramlintidePlan,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct DoseChoice {
+    pub dose_u: f64,
+    /// Lowest predicted glucose under the chosen dose, mg/dL.
+    pub predicted_min_mg_dl: f64,
+    /// Candidates the safety layer dropped.
+    pub rejected: usize,
+}
+
+impl Twin<'_> {
+    /// Predicted glucose every 5 min for `bolus_u` given now, then basal.
+    pub fn replay(&self, x0: &[f64; N], bolus_u: f64, horizon_min: u32) -> Vec<f64> {
+        let mut x = *x0;
+        let steps = horizon_min / CONTROL_PERIOD_MIN;
+        let period = f64::from(CONTROL_PERIOD_MIN);
+        (0..steps)
+            .map(|k| {
+                let ins_u = self.basal_step_u + if k == 0 { bolus_u } else { 0.0 };
+                let pram_mcg = match self.pram {
+                    PramlintidePlan::FixedRatio { mcg_per_u } => mcg_per_u * ins_u,
+                    PramlintidePlan::Basal { mcg_per_h } => mcg_per_h * period / 60.0,
+                    PramlintidePlan::None | PramlintidePlan::Independent => 0.0,
+                };
+                let (ui, up) = (ins_u * self.per_u, pram_mcg * self.per_mcg);
+                for _ in 0..CONTROL_PERIOD_MIN {
+                    rk4_step(&mut x, 1.0, |s| self.model.derivatives(s, ui, up));
+                }
+                ProcessModel::glucose_mg_dl(&x)
+            })
+            .collect()
+    }
+
+    /// The dose for a detected meal of `carbs_g` (already in `x0`'s gut).
+    pub fn choose(
+        &self,
+        x0: &[f64; N],
+        carbs_g: f64,
+        icr_g_per_u: f64,
+        s: &DosingSettings,
+    ) -> DoseChoice {
+        let full = carbs_g / icr_g_per_u;
+        let mut best: Option<(f64, f64, f64)> = None;
+        let mut rejected = 0;
+        for i in 0..=s.grid_steps {
+            let dose = full * i as f64 / s.grid_steps as f64;
+            let g = self.replay(x0, dose, s.horizon_min);
+            let min = g.iter().copied().fold(f64::INFINITY, f64::min);
+            if i > 0 && min < s.floor_mg_dl {
+                rejected += 1;
+                continue;
+            }
+            let cost: f64 = g
+                .iter()
+                .map(|&v| {
+                    (v - s.target_high_mg_dl).max(0.0).powi(2) + 10.0 * (90.0 - v).max(0.0).powi(2)
+                })
+                .sum();
+            if best.is_none_or(|b| cost < b.1) {
+                best = Some((dose, cost, min));
+            }
+        }
+        let (dose_u, _, predicted_min_mg_dl) = best.expect("the zero dose is always a candidate");
+        DoseChoice {
+            dose_u,
+            predicted_min_mg_dl,
+            rejected,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::closed_loop::controller::mpc::model::{ix, u_per_h_to_model};
+    use proptest::prelude::*;
+
+    fn twin(model: &ProcessModel, basal: f64) -> Twin<'_> {
+        Twin {
+            model,
+            per_u: u_per_h_to_model(12.0, model.weight_kg),
+            per_mcg: 1e6 / model.weight_kg / 5.0,
+            basal_step_u: basal / 12.0,
+            pram: PramlintidePlan::None,
+        }
+    }
+
+    #[test]
+    fn a_meal_at_target_gets_a_bolus_and_none_without_carbs() {
+        let m = ProcessModel::new(70.0, 1.0, false, 10000.0);
+        let t = twin(&m, 1.0);
+        let mut x = m.steady_state(120.0, u_per_h_to_model(1.0, 70.0));
+        x[ix::M1] = 60.0;
+        let s = DosingSettings {
+            target_high_mg_dl: 140.0,
+            ..DosingSettings::default()
+        };
+        let c = t.choose(&x, 60.0, 10.0, &s);
+        assert!(c.dose_u > 0.0 && c.dose_u <= 6.0, "{c:?}");
+        let empty = m.steady_state(120.0, u_per_h_to_model(1.0, 70.0));
+        assert_eq!(t.choose(&empty, 60.0, 10.0, &s).dose_u, 0.0);
+    }
+
+    proptest! {
+        /// The safety layer never lets through a dose whose twin prediction drops below 70.
+        #[test]
+        fn no_dose_predicted_below_70_gets_through(
+            g0 in 60.0f64..300.0, carbs in 5.0f64..150.0, icr in 3.0f64..30.0,
+            weight in 40.0f64..120.0, basal in 0.3f64..3.0, on_board in 0.0f64..5.0,
+        ) {
+            let m = ProcessModel::new(weight, basal, false, 10000.0);
+            let t = twin(&m, basal);
+            let mut x = m.steady_state(g0, u_per_h_to_model(basal, weight));
+            x[ix::M1] = carbs;
+            x[ix::XI] += on_board * t.per_u * 5.0;
+            let s = DosingSettings::default();
+            let c = t.choose(&x, carbs, icr, &s);
+            if c.dose_u > 0.0 {
+                let g = t.replay(&x, c.dose_u, s.horizon_min);
+                prop_assert!(g.iter().all(|&v| v >= 70.0), "dose {} predicts {:?}", c.dose_u, g.iter().copied().fold(f64::INFINITY, f64::min));
+            }
+        }
+    }
+}

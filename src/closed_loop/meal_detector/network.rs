@@ -1,0 +1,225 @@
+//! The meal-detection network: fully connected layers (tanh) with two linear outputs, a meal
+//! logit and a carbohydrate estimate (in units of `carb_scale_g`), as Mosquera-Lopez et al.
+//! 2023 describe. Inference is written by hand from exported weights (well under a
+//! microsecond per call); training is in `crate::mdd`.
+//!
+//! The weights file is JSON (format `trial-mdd-v1`): the feature names it was trained on,
+//! the layers, and a `training` record (command, data hash, seed, figures).
+
+use super::features::{N_FEATURES, NAMES};
+use crate::error::InputError;
+use std::path::Path;
+
+pub const FORMAT: &str = "trial-mdd-v1";
+/// Widest layer a weights file may have.
+pub const MAX_WIDTH: usize = 256;
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Layer {
+    /// Row-major, `outputs x inputs`.
+    pub w: Vec<Vec<f64>>,
+    pub b: Vec<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Network {
+    pub format: String,
+    pub features: Vec<String>,
+    /// The carbohydrate head predicts grams / carb_scale_g.
+    pub carb_scale_g: f64,
+    pub layers: Vec<Layer>,
+    /// Provenance: command, data hash, seed, loss, ... (free-form).
+    #[serde(default)]
+    pub training: serde_json::Value,
+}
+
+/// The two outputs of one forward pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Output {
+    pub logit: f64,
+    pub carbs_g: f64,
+}
+
+impl Output {
+    pub fn probability(&self) -> f64 {
+        1.0 / (1.0 + (-self.logit).exp())
+    }
+}
+
+impl Network {
+    /// A network of the given layer widths (inputs first, 2 outputs last) with weights from `init`.
+    pub fn new(
+        widths: &[usize],
+        carb_scale_g: f64,
+        mut init: impl FnMut(usize, usize) -> f64,
+    ) -> Self {
+        let layers = widths
+            .windows(2)
+            .map(|w| Layer {
+                w: (0..w[1])
+                    .map(|_| (0..w[0]).map(|_| init(w[0], w[1])).collect())
+                    .collect(),
+                b: vec![0.0; w[1]],
+            })
+            .collect();
+        Network {
+            format: FORMAT.to_string(),
+            features: NAMES.iter().map(|s| s.to_string()).collect(),
+            carb_scale_g,
+            layers,
+            training: serde_json::Value::Null,
+        }
+    }
+
+    /// Forward pass keeping every layer's activations (inputs first): for training.
+    pub fn activations(&self, x: &[f64]) -> Vec<Vec<f64>> {
+        let mut acts = vec![x.to_vec()];
+        let last = self.layers.len() - 1;
+        for (li, layer) in self.layers.iter().enumerate() {
+            let input = acts.last().expect("at least the input");
+            let out: Vec<f64> = layer
+                .w
+                .iter()
+                .zip(&layer.b)
+                .map(|(row, b)| {
+                    let z = b + row.iter().zip(input).map(|(w, x)| w * x).sum::<f64>();
+                    if li == last { z } else { z.tanh() }
+                })
+                .collect();
+            acts.push(out);
+        }
+        acts
+    }
+
+    /// One forward pass without allocating (the in-loop path); same arithmetic, in the
+    /// same order, as [`Network::activations`].
+    pub fn forward(&self, x: &[f64; N_FEATURES]) -> Output {
+        let (mut a, mut b) = ([0.0f64; MAX_WIDTH], [0.0f64; MAX_WIDTH]);
+        a[..N_FEATURES].copy_from_slice(x);
+        let mut width = N_FEATURES;
+        let last = self.layers.len() - 1;
+        for (li, layer) in self.layers.iter().enumerate() {
+            for (o, (row, bias)) in layer.w.iter().zip(&layer.b).enumerate() {
+                let z = bias + row.iter().zip(&a[..width]).map(|(w, x)| w * x).sum::<f64>();
+                b[o] = if li == last { z } else { z.tanh() };
+            }
+            width = layer.b.len();
+            std::mem::swap(&mut a, &mut b);
+        }
+        Output {
+            logit: a[0],
+            carbs_g: a[1] * self.carb_scale_g,
+        }
+    }
+
+    /// Loads and checks a weights file; every problem names the file and the field.
+    pub fn load(path: &Path) -> Result<Self, InputError> {
+        let text = crate::error::read_to_string(path, "(file)")?;
+        let net: Network = serde_json::from_str(&text).map_err(|e| {
+            InputError::new(path, "(json)", format!("not a weights file: {e}"))
+                .at(e.line(), e.column())
+        })?;
+        if net.format != FORMAT {
+            return Err(InputError::new(
+                path,
+                "format",
+                format!("`{}` is not `{FORMAT}`", net.format),
+            ));
+        }
+        if net.features != NAMES {
+            return Err(InputError::new(
+                path,
+                "features",
+                "trained on other features than this version computes",
+            ));
+        }
+        if !(net.carb_scale_g.is_finite() && net.carb_scale_g > 0.0) {
+            return Err(InputError::new(
+                path,
+                "carb_scale_g",
+                "must be a positive number",
+            ));
+        }
+        let mut width = N_FEATURES;
+        for (i, l) in net.layers.iter().enumerate() {
+            let bad = l.b.is_empty()
+                || l.b.len() > MAX_WIDTH
+                || l.w.len() != l.b.len()
+                || l.w.iter().any(|r| r.len() != width);
+            if bad {
+                return Err(InputError::new(
+                    path,
+                    format!("layers[{i}]"),
+                    format!(
+                        "expected {} x {width} weights and as many biases",
+                        l.b.len()
+                    ),
+                ));
+            }
+            if l.w.iter().flatten().chain(&l.b).any(|v| !v.is_finite()) {
+                return Err(InputError::new(
+                    path,
+                    format!("layers[{i}]"),
+                    "weights must be finite",
+                ));
+            }
+            width = l.b.len();
+        }
+        if net.layers.is_empty() || width != 2 {
+            return Err(InputError::new(
+                path,
+                "layers",
+                "the last layer must have 2 outputs (meal logit, carbohydrate)",
+            ));
+        }
+        Ok(net)
+    }
+
+    /// The JSON text written to `models/` (floats in shortest round-trip form: reloads bit for bit).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a network serialises") + "\n"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_through_json_bit_for_bit() {
+        let mut k = 0.0;
+        let net = Network::new(&[N_FEATURES, 4, 2], 50.0, |_, _| {
+            k += 0.1;
+            (k * 7.3f64).sin() / 3.0
+        });
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.json");
+        std::fs::write(&p, net.to_json()).unwrap();
+        let back = Network::load(&p).unwrap();
+        assert_eq!(back, net);
+        let x = [0.3; N_FEATURES];
+        assert_eq!(back.forward(&x), net.forward(&x));
+        // The allocation-free path computes exactly what the training path does.
+        let acts = net.activations(&x).pop().unwrap();
+        assert_eq!(net.forward(&x).logit, acts[0]);
+    }
+
+    #[test]
+    fn malformed_files_name_the_field() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.json");
+        let net = Network::new(&[N_FEATURES, 3, 2], 50.0, |_, _| 0.1);
+        let mut bad = net.clone();
+        bad.layers[1].w[0].pop();
+        std::fs::write(&p, bad.to_json()).unwrap();
+        assert_eq!(Network::load(&p).unwrap_err().field, "layers[1]");
+        std::fs::write(&p, "{").unwrap();
+        assert_eq!(Network::load(&p).unwrap_err().field, "(json)");
+        assert_eq!(
+            Network::load(&dir.path().join("absent.json"))
+                .unwrap_err()
+                .field,
+            "(file)"
+        );
+    }
+}
