@@ -2,25 +2,12 @@
 //! (threads, cohort order), failure isolation, Parquet against CSV (pyarrow), metrics against
 //! an independent implementation, committed cohorts and a small golden output.
 
+mod common;
+
+use common::{root, stderr, trial};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn trial(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trial"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the trial binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
 
 fn run_scenario(scenario: &Path, out: &Path, extra: &[&str]) -> Output {
     let mut args = vec![
@@ -379,29 +366,9 @@ fn clarity_export_reads_like_the_equivalent_plain_file() {
 /// change moves the calibration: then rerun the grid and update the default.
 #[test]
 fn default_iob_limit_is_the_calibrated_grid_value() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("calibration");
-    let o = run_scenario(
-        &root().join("scenarios/calibration/insulin_only_iob.toml"),
-        &out,
-        &[],
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    let mut rows = summary.lines();
-    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
-    let tir = header.iter().position(|h| *h == "pct_70_180_mean").unwrap();
-    let (best, best_tir) = rows
-        .map(|r| {
-            let f: Vec<&str> = r.split(',').collect();
-            (
-                f[0].trim_start_matches("iob_").parse::<f64>().unwrap(),
-                f[tir].parse::<f64>().unwrap(),
-            )
-        })
-        .min_by(|a, b| (a.1 - 64.1).abs().total_cmp(&(b.1 - 64.1).abs()))
-        .unwrap();
-    eprintln!("nearest to 64.1%: iob fraction {best} with TIR {best_tir:.2}%");
+    let (best, tir) =
+        common::nearest_grid_value("scenarios/calibration/insulin_only_iob.toml", "iob_", 64.1);
+    eprintln!("nearest to 64.1%: iob fraction {best} with TIR {tir:.2}%");
     let default = trial::closed_loop::controller::MpcSettings::default().max_iob_fraction_tdi;
     assert_eq!(best, default);
 }

@@ -2,13 +2,11 @@
 //! ../shared is present, against the authors' own 99 patients), within sampling error.
 //! Run with `--nocapture` to see the figures.
 
-use std::path::PathBuf;
+mod common;
+
+use common::root;
 use trial::cohort::{self, VirtualPatient, generate};
 use trial::stats;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn columns(ps: &[VirtualPatient]) -> [(&'static str, Vec<f64>); 4] {
     [

@@ -1,20 +1,9 @@
 //! Meal detection end to end through the binary: the committed weights are reproduced from
 //! scratch, a malformed weights file is a clear input error, and the evaluation runs.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod common;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn trial(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trial"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the trial binary runs")
-}
+use common::{root, trial};
 
 fn json(path: &std::path::Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
@@ -174,33 +163,9 @@ fn default_threshold_and_lockout_are_the_calibrated_grid_point() {
 /// grid value whose insulin-only TIR on ohsu99 is nearest the seed's 64.1%.
 #[test]
 fn default_dose_target_is_the_calibrated_grid_value() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("cal");
-    let o = trial(&[
-        "run",
-        "scenarios/calibration/insulin_only_mdd_dosing.toml",
-        "--out",
-        out.to_str().unwrap(),
-        "-q",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    let mut rows = summary.lines();
-    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
-    let tir = header.iter().position(|h| *h == "pct_70_180_mean").unwrap();
-    let (best, best_tir) = rows
-        .map(|r| {
-            let f: Vec<&str> = r.split(',').collect();
-            (
-                f[0].trim_start_matches("dose_high_")
-                    .parse::<f64>()
-                    .unwrap(),
-                f[tir].parse::<f64>().unwrap(),
-            )
-        })
-        .min_by(|a, b| (a.1 - 64.1).abs().total_cmp(&(b.1 - 64.1).abs()))
-        .unwrap();
-    eprintln!("nearest to 64.1%: dose target {best} with TIR {best_tir:.2}%");
+    let scenario = "scenarios/calibration/insulin_only_mdd_dosing.toml";
+    let (best, tir) = common::nearest_grid_value(scenario, "dose_high_", 64.1);
+    eprintln!("nearest to 64.1%: dose target {best} with TIR {tir:.2}%");
     let default =
         trial::closed_loop::meal_detector::dosing::DosingSettings::default().target_high_mg_dl;
     assert_eq!(best, default);
