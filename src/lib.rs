@@ -8,6 +8,7 @@
 pub mod cli;
 pub mod closed_loop;
 pub mod cohort;
+pub mod compare;
 pub mod csv_input;
 pub mod engine;
 pub mod error;

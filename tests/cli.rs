@@ -372,3 +372,75 @@ fn default_iob_limit_is_the_calibrated_grid_value() {
     let default = trial::closed_loop::controller::MpcSettings::default().max_iob_fraction_tdi;
     assert_eq!(best, default);
 }
+
+#[test]
+fn compare_reproduces_summary_means_and_refuses_mismatched_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    assert!(
+        run_scenario(&root().join("scenarios/smoke_mpc.toml"), &a, &[])
+            .status
+            .success()
+    );
+    let o = trial(&[
+        "compare",
+        a.to_str().unwrap(),
+        "--metrics",
+        "pct_70_180,mean_mg_dl",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Every arm's mean over the paired rows equals summary.csv's (no patient failed).
+    let summary = std::fs::read_to_string(a.join("summary.csv")).unwrap();
+    let mut lines = summary.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "pct_70_180_mean").unwrap();
+    let means: BTreeMap<String, f64> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].to_string(), f[col].parse().unwrap())
+        })
+        .collect();
+    let cmp = std::fs::read_to_string(a.join("compare.csv")).unwrap();
+    let mut checked = 0;
+    for l in cmp.lines().skip(1).filter(|l| l.contains(",pct_70_180,")) {
+        let f: Vec<&str> = l.split(',').collect();
+        let (arm_b, arm_a) = f[0].split_once(" - ").unwrap();
+        let (ma, mb): (f64, f64) = (f[3].parse().unwrap(), f[4].parse().unwrap());
+        assert!(
+            (ma - means[arm_a]).abs() < 1e-9 && (mb - means[arm_b]).abs() < 1e-9,
+            "{l}"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, means.len() - 1);
+    // The same run twice: no difference at all.
+    let o = trial(&[
+        "compare",
+        a.to_str().unwrap(),
+        a.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let same = std::fs::read_to_string(b.join("compare.csv")).unwrap();
+    assert!(
+        same.lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(5) == Some("0")),
+        "{same}"
+    );
+    // A run of another cohort is refused.
+    let other = tmp.path().join("other");
+    assert!(
+        run_scenario(
+            &root().join("scenarios/smoke_mpc.toml"),
+            &other,
+            &["--patients", "vp001,vp002"]
+        )
+        .status
+        .success()
+    );
+    let o = trial(&["compare", a.to_str().unwrap(), other.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not the same cohort"), "{}", stderr(&o));
+}

@@ -3,6 +3,7 @@
 
 mod bench;
 mod cohort_cmd;
+mod compare_cmd;
 mod mdd_cmd;
 mod metrics_cmd;
 mod run_cmd;
@@ -33,6 +34,8 @@ pub enum Command {
     Metrics(metrics_cmd::MetricsArgs),
     /// Measure simulation cost per patient-day (plant alone and closed loop).
     Bench(bench::BenchArgs),
+    /// Paired per-patient comparisons between arms or runs (t-test, Wilcoxon, Bonferroni).
+    Compare(compare_cmd::CompareArgs),
     /// Meal detection: training data, training, evaluation.
     #[command(subcommand)]
     Mdd(mdd_cmd::MddCommand),
@@ -67,6 +70,7 @@ pub fn main() -> ExitCode {
         Command::Metrics(a) => metrics_cmd::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Mdd(c) => mdd_cmd::run(c),
+        Command::Compare(a) => compare_cmd::run(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,311 @@
+//! `trial compare`: paired per-patient differences between arms (same patients, same meals)
+//! of one run, or between the same arms of two runs (paired by patient id and arm name), read
+//! from `patients.parquet`. Per comparison and metric: n, the two means, the mean difference
+//! with its 95% t interval, paired t-test and Wilcoxon signed-rank p-values, and both
+//! Bonferroni-corrected over every comparison x metric reported.
+
+pub mod paired;
+
+use crate::error::InputError;
+use crate::metrics::COLUMNS;
+use crate::table::{ColumnData, Table, markdown};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The outcome columns compared by default (the seed's headline rows).
+pub const DEFAULT_METRICS: [&str; 8] = [
+    "pct_70_180",
+    "pct_below_70",
+    "pct_above_180",
+    "pct_above_250",
+    "lbgi",
+    "hbgi",
+    "mean_mg_dl",
+    "insulin_u_per_day",
+];
+
+/// The successful rows of one run: per metric, (arm, patient) -> value; arms in file order.
+pub struct Run {
+    pub arms: Vec<String>,
+    values: BTreeMap<String, BTreeMap<(String, String), f64>>,
+}
+
+impl Run {
+    /// Reads `DIR/patients.parquet` for the given metrics.
+    pub fn read(dir: &Path, metrics: &[String]) -> Result<Run, InputError> {
+        use polars::prelude::*;
+        let path = dir.join("patients.parquet");
+        let file = std::fs::File::open(&path).map_err(|e| {
+            InputError::new(
+                &path,
+                "(file)",
+                format!("cannot read: {e} (is this a run directory?)"),
+            )
+        })?;
+        let df = ParquetReader::new(file)
+            .finish()
+            .map_err(|e| InputError::new(&path, "(parquet)", format!("not a Parquet file: {e}")))?;
+        let text = |name: &str| -> Result<Vec<String>, InputError> {
+            let c = df
+                .column(name)
+                .map_err(|_| InputError::new(&path, name, "column is missing"))?;
+            let s = c
+                .str()
+                .map_err(|_| InputError::new(&path, name, "column is not text"))?;
+            Ok(s.iter().map(|v| v.unwrap_or("").to_string()).collect())
+        };
+        let (arm, pid, status) = (text("arm")?, text("patient_id")?, text("status")?);
+        let mut arms: Vec<String> = Vec::new();
+        for a in &arm {
+            if !arms.contains(a) {
+                arms.push(a.clone());
+            }
+        }
+        let mut values = BTreeMap::new();
+        for m in metrics {
+            let c = df
+                .column(m)
+                .map_err(|_| InputError::new(&path, m.clone(), "column is missing"))?;
+            let c = c
+                .f64()
+                .map_err(|_| InputError::new(&path, m.clone(), "column is not numeric"))?;
+            let mut map = BTreeMap::new();
+            for (i, v) in c.iter().enumerate() {
+                if let (Some(v), "ok") = (v, status[i].as_str()) {
+                    map.insert((arm[i].clone(), pid[i].clone()), v);
+                }
+            }
+            values.insert(m.clone(), map);
+        }
+        Ok(Run { arms, values })
+    }
+
+    fn patients(&self, arm: &str) -> Vec<String> {
+        let any = self.values.values().next();
+        let mut ids: Vec<String> = any
+            .map(|m| {
+                m.keys()
+                    .filter(|(a, _)| a == arm)
+                    .map(|(_, p)| p.clone())
+                    .collect()
+            })
+            .unwrap_or_default();
+        ids.dedup();
+        ids
+    }
+}
+
+/// One comparison: `b - a`, each side an (run index, arm) pair.
+#[derive(Clone, Debug)]
+pub struct Comparison {
+    pub label: String,
+    pub a: (usize, String),
+    pub b: (usize, String),
+}
+
+/// The comparisons implied by the arguments (see the module documentation).
+pub fn plan(
+    runs: &[Run],
+    arms: Option<&[String]>,
+    first: &Path,
+    second: Option<&Path>,
+) -> Result<Vec<Comparison>, InputError> {
+    let check_arm = |r: usize, a: &str| -> Result<(), InputError> {
+        if runs[r].arms.iter().any(|x| x == a) {
+            Ok(())
+        } else {
+            Err(InputError::arg(
+                "--arms",
+                format!(
+                    "run {} has no arm `{a}` (it has {})",
+                    [first, second.unwrap_or(first)][r].display(),
+                    runs[r].arms.join(", ")
+                ),
+            ))
+        }
+    };
+    if runs.len() == 1 {
+        let chosen: Vec<String> = arms.map_or_else(|| runs[0].arms.clone(), |a| a.to_vec());
+        for a in &chosen {
+            check_arm(0, a)?;
+        }
+        if chosen.len() < 2 {
+            return Err(InputError::arg(
+                "--arms",
+                "name at least two arms: the first is the reference",
+            ));
+        }
+        Ok(chosen[1..]
+            .iter()
+            .map(|b| Comparison {
+                label: format!("{b} - {}", chosen[0]),
+                a: (0, chosen[0].clone()),
+                b: (0, b.clone()),
+            })
+            .collect())
+    } else {
+        let common: Vec<String> = match arms {
+            Some(a) => a.to_vec(),
+            None => runs[0]
+                .arms
+                .iter()
+                .filter(|a| runs[1].arms.contains(a))
+                .cloned()
+                .collect(),
+        };
+        if common.is_empty() {
+            return Err(InputError::arg("RUN2", "the two runs share no arm name"));
+        }
+        for a in &common {
+            check_arm(0, a)?;
+            check_arm(1, a)?;
+            let (p0, p1) = (runs[0].patients(a), runs[1].patients(a));
+            if p0 != p1 {
+                let only = p0
+                    .iter()
+                    .find(|p| !p1.contains(p))
+                    .or_else(|| p1.iter().find(|p| !p0.contains(p)));
+                return Err(InputError::arg(
+                    "RUN2",
+                    format!(
+                        "arm `{a}` has different patients in the two runs (e.g. `{}`): they are not the same cohort",
+                        only.map_or("?", |s| s.as_str())
+                    ),
+                ));
+            }
+        }
+        Ok(common
+            .iter()
+            .map(|a| Comparison {
+                label: format!("{a}: run 2 - run 1"),
+                a: (0, a.clone()),
+                b: (1, a.clone()),
+            })
+            .collect())
+    }
+}
+
+/// Computes every comparison x metric; returns the CSV table and the Markdown report.
+pub fn compare(runs: &[Run], comparisons: &[Comparison], metrics: &[String]) -> (Table, String) {
+    struct Row {
+        label: String,
+        metric: String,
+        mean_a: f64,
+        mean_b: f64,
+        p: paired::Paired,
+    }
+    let mut rows = Vec::new();
+    for c in comparisons {
+        for m in metrics {
+            let (va, vb) = (&runs[c.a.0].values[m], &runs[c.b.0].values[m]);
+            let mut a_vals = Vec::new();
+            let mut diffs = Vec::new();
+            let mut b_vals = Vec::new();
+            for ((arm, pid), x) in va.iter().filter(|((arm, _), _)| *arm == c.a.1) {
+                if let Some(y) = vb.get(&(c.b.1.clone(), pid.clone())) {
+                    let _ = arm;
+                    a_vals.push(*x);
+                    b_vals.push(*y);
+                    diffs.push(y - x);
+                }
+            }
+            rows.push(Row {
+                label: c.label.clone(),
+                metric: m.clone(),
+                mean_a: crate::stats::mean(&a_vals),
+                mean_b: crate::stats::mean(&b_vals),
+                p: paired::paired(&diffs),
+            });
+        }
+    }
+    let k = rows.len() as f64;
+    let bonf = |p: f64| (p * k).min(1.0);
+    let mut t = Table::default();
+    t.push(
+        "comparison",
+        ColumnData::Text(rows.iter().map(|r| r.label.clone()).collect()),
+    );
+    t.push(
+        "metric",
+        ColumnData::Text(rows.iter().map(|r| r.metric.clone()).collect()),
+    );
+    t.push(
+        "n",
+        ColumnData::Int(rows.iter().map(|r| r.p.n as i64).collect()),
+    );
+    let f = |g: &dyn Fn(&Row) -> f64| {
+        ColumnData::Float(
+            rows.iter()
+                .map(|r| Some(g(r)).filter(|v| v.is_finite()))
+                .collect(),
+        )
+    };
+    t.push("mean_a", f(&|r| r.mean_a));
+    t.push("mean_b", f(&|r| r.mean_b));
+    t.push("mean_diff", f(&|r| r.p.mean_diff));
+    t.push("ci95_low", f(&|r| r.p.ci95.0));
+    t.push("ci95_high", f(&|r| r.p.ci95.1));
+    t.push("t_p", f(&|r| r.p.t_p));
+    t.push("wilcoxon_p", f(&|r| r.p.wilcoxon_p));
+    t.push("t_p_bonferroni", f(&|r| bonf(r.p.t_p)));
+    t.push("wilcoxon_p_bonferroni", f(&|r| bonf(r.p.wilcoxon_p)));
+    let header: Vec<String> = [
+        "comparison",
+        "metric",
+        "n",
+        "mean a",
+        "mean b",
+        "difference (95% CI)",
+        "t p (Bonf.)",
+        "Wilcoxon p (Bonf.)",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let fmt_p = |p: f64| {
+        if p < 1e-4 {
+            format!("{p:.1e}")
+        } else {
+            format!("{p:.4}")
+        }
+    };
+    let md_rows: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                r.label.clone(),
+                format!("`{}`", r.metric),
+                r.p.n.to_string(),
+                format!("{:.2}", r.mean_a),
+                format!("{:.2}", r.mean_b),
+                format!(
+                    "{:+.2} ({:+.2}, {:+.2})",
+                    r.p.mean_diff, r.p.ci95.0, r.p.ci95.1
+                ),
+                format!("{} ({})", fmt_p(r.p.t_p), fmt_p(bonf(r.p.t_p))),
+                format!(
+                    "{} ({})",
+                    fmt_p(r.p.wilcoxon_p),
+                    fmt_p(bonf(r.p.wilcoxon_p))
+                ),
+            ]
+        })
+        .collect();
+    let md = format!(
+        "# Paired comparisons\n\nDifferences are b - a over patients that succeeded in both; Bonferroni over {} tests.\n\n{}",
+        rows.len(),
+        markdown::table(&header, &md_rows)
+    );
+    (t, md)
+}
+
+/// Checks metric names against the outcome columns.
+pub fn check_metrics(metrics: &[String]) -> Result<(), InputError> {
+    match metrics.iter().find(|m| !COLUMNS.contains(&m.as_str())) {
+        Some(m) => Err(InputError::arg(
+            "--metrics",
+            format!("`{m}` is not an outcome column ({})", COLUMNS.join(", ")),
+        )),
+        None => Ok(()),
+    }
+}
