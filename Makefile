@@ -2,7 +2,7 @@
 export CARGO_TARGET_DIR ?= $(HOME)/.cache/trial-target
 TRIAL := $(CARGO_TARGET_DIR)/release/trial
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper
 
 build:
 	cargo build --release
@@ -37,3 +37,11 @@ golden:
 
 ci:
 	bash .ci/run
+
+# Regenerate the seed's Tables 3 and 4 with the comparison to the paper (runs/table3, runs/table4).
+paper: build
+	$(TRIAL) run scenarios/table3.toml --quiet
+	$(TRIAL) paper runs/table3 --table table3 > /dev/null
+	$(TRIAL) run scenarios/table4.toml --quiet
+	$(TRIAL) paper runs/table4 --table table4 > /dev/null
+	@echo "wrote runs/table3/table3.md and runs/table4/table4.md"

@@ -15,6 +15,7 @@ pub mod error;
 pub mod mdd;
 pub mod meals;
 pub mod metrics;
+pub mod paper;
 pub mod rng;
 pub mod scenario;
 pub mod stats;

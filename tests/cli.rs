@@ -444,3 +444,33 @@ fn compare_reproduces_summary_means_and_refuses_mismatched_runs() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("not the same cohort"), "{}", stderr(&o));
 }
+
+#[test]
+fn paper_report_puts_ours_beside_the_published_cells() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    // smoke_mpc's arms carry table3's names (without a detector: a mechanics check only).
+    assert!(
+        run_scenario(&root().join("scenarios/smoke_mpc.toml"), &run, &[])
+            .status
+            .success()
+    );
+    let o = trial(&["paper", run.to_str().unwrap(), "--table", "table3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(run.join("table3.md")).unwrap();
+    assert!(
+        md.contains("| In range (70-180 mg/dL), % `pct_70_180` |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("91.59 (8.58)"),
+        "the paper's pram-aware TIR is shown"
+    );
+    assert_eq!(
+        md.matches("- `").count(),
+        3,
+        "one verdict per non-reference arm"
+    );
+    let o = trial(&["paper", run.to_str().unwrap(), "--table", "table9"]);
+    assert_eq!(o.status.code(), Some(2));
+}

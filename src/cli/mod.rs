@@ -6,6 +6,7 @@ mod cohort_cmd;
 mod compare_cmd;
 mod mdd_cmd;
 mod metrics_cmd;
+mod paper_cmd;
 mod run_cmd;
 
 use crate::error::InputError;
@@ -36,6 +37,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Paired per-patient comparisons between arms or runs (t-test, Wilcoxon, Bonferroni).
     Compare(compare_cmd::CompareArgs),
+    /// A run beside the seed's published table (ours, paper, difference, ordering verdicts).
+    Paper(paper_cmd::PaperArgs),
     /// Meal detection: training data, training, evaluation.
     #[command(subcommand)]
     Mdd(mdd_cmd::MddCommand),
@@ -71,6 +74,7 @@ pub fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::Mdd(c) => mdd_cmd::run(c),
         Command::Compare(a) => compare_cmd::run(a),
+        Command::Paper(a) => paper_cmd::run(a),
     };
     match result {
         Ok(code) => code,

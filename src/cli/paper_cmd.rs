@@ -1,0 +1,28 @@
+//! `trial paper RUN [--published FILE] [--table table3]`: writes RUN/<table>.md.
+
+use super::Failure;
+use crate::paper;
+use crate::table::atomic;
+use anyhow::Context;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args, Debug)]
+pub struct PaperArgs {
+    /// A run directory (summary.csv) whose arms are named as in the published table.
+    pub run: PathBuf,
+    #[arg(long, default_value = "scenarios/published/jacobs2025.toml")]
+    pub published: PathBuf,
+    /// Which published table (e.g. table3, table4).
+    #[arg(long)]
+    pub table: String,
+}
+
+pub fn run(args: PaperArgs) -> Result<ExitCode, Failure> {
+    let published = paper::load_published(&args.published)?;
+    let md = paper::report(&args.run, &published, &args.table)?;
+    let out = args.run.join(format!("{}.md", args.table));
+    atomic::write(&out, md.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
+    println!("{md}");
+    Ok(ExitCode::SUCCESS)
+}
