@@ -57,7 +57,10 @@ pub fn load_published(path: &Path) -> Result<Published, InputError> {
 }
 
 /// Our summary: arm -> column -> (mean, SD).
-fn ours(run: &Path) -> Result<BTreeMap<String, BTreeMap<String, (f64, f64)>>, InputError> {
+/// Per arm, per outcome column: (mean, SD).
+type ArmSummaries = BTreeMap<String, BTreeMap<String, (f64, f64)>>;
+
+fn ours(run: &Path) -> Result<ArmSummaries, InputError> {
     let csv = CsvFile::read(&run.join("summary.csv"))?;
     let arm = csv.require("arm")?;
     let mut out = BTreeMap::new();
