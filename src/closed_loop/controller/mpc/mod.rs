@@ -17,6 +17,10 @@
 //!   board (delivered minus basal over the last 4 h, weighted linearly down to 0 at 4 h) stays
 //!   below `max_iob_fraction_tdi` x TDI;
 //! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted.
+//!
+//! With meal detection on (`mdd`), a detection adds the estimated meal to the model's gut and
+//! a twin-chosen bolus (`crate::closed_loop::meal_detector::dosing`) to this period's insulin;
+//! the QP then plans knowing that bolus, and the IOB limit applies to the MPC's own share.
 
 pub mod estimator;
 pub mod linearize;
