@@ -201,9 +201,8 @@ pub fn compare(runs: &[Run], comparisons: &[Comparison], metrics: &[String]) -> 
             let mut a_vals = Vec::new();
             let mut diffs = Vec::new();
             let mut b_vals = Vec::new();
-            for ((arm, pid), x) in va.iter().filter(|((arm, _), _)| *arm == c.a.1) {
+            for ((_, pid), x) in va.iter().filter(|((arm, _), _)| *arm == c.a.1) {
                 if let Some(y) = vb.get(&(c.b.1.clone(), pid.clone())) {
-                    let _ = arm;
                     a_vals.push(*x);
                     b_vals.push(*y);
                     diffs.push(y - x);
