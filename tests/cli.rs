@@ -474,3 +474,42 @@ fn paper_report_puts_ours_beside_the_published_cells() {
     let o = trial(&["paper", run.to_str().unwrap(), "--table", "table9"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_sweep_expands_into_the_arms_it_stands_for() {
+    // smoke_mpc.toml with its five explicit basal arms replaced by one swept arm.
+    let text = std::fs::read_to_string(root().join("scenarios/smoke_mpc.toml")).unwrap();
+    let first_basal = text.find("\n[[arms]]\nname = \"basal_pram_2\"").unwrap();
+    let swept = format!(
+        "{}\n[[arms]]\nname = \"basal_pram\"\ncontroller = \"mpc\"\n[arms.mpc]\nmodel = \"aware\"\n[arms.announce]\nfraction = 0.0\n[arms.pramlintide]\ndelivery = \"basal\"\nmcg_per_h_per_u_h = 1.0\n\n[[sweeps]]\narm = \"basal_pram\"\nsetting = \"pramlintide.mcg_per_h_per_u_h\"\nvalues = [2, 4, 6, 8, 10]\n",
+        &text[..first_basal]
+    )
+    .replace("cohort = \"../cohorts/smoke.csv\"", &format!("cohort = {:?}", root().join("cohorts/smoke.csv").to_str().unwrap()));
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = tmp.path().join("swept.toml");
+    std::fs::write(&scenario, swept).unwrap();
+    let (a, b) = (tmp.path().join("explicit"), tmp.path().join("swept"));
+    assert!(
+        run_scenario(&root().join("scenarios/smoke_mpc.toml"), &a, &[])
+            .status
+            .success()
+    );
+    let o = run_scenario(&scenario, &b, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        read(&a.join("patients.csv")) == read(&b.join("patients.csv")),
+        "the sweep differs from the explicit arms"
+    );
+    // A sweep over a setting the arm does not have is refused with its location.
+    let bad = std::fs::read_to_string(&scenario)
+        .unwrap()
+        .replace("pramlintide.mcg_per_h_per_u_h\"", "pramlintide.mcg_per_u\"");
+    std::fs::write(&scenario, bad).unwrap();
+    let o = run_scenario(&scenario, &tmp.path().join("bad"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("field `sweeps.setting`") && stderr(&o).contains("not fixed_ratio"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -218,6 +218,123 @@ fn at<T>(
     e.at(l, c)
 }
 
+/// Settings a sweep can vary, with their valid ranges.
+pub const SWEEP_SETTINGS: [(&str, f64, f64); 8] = [
+    ("pramlintide.mcg_per_u", 0.0, 30.0),
+    ("pramlintide.mcg_per_h_per_u_h", 0.0, 100.0),
+    ("announce.fraction", 0.0, 1.0),
+    ("mpc.insulin_weight", 0.0, 100_000.0),
+    ("mpc.max_iob_fraction_tdi", 0.0, 1.0),
+    ("mdd.threshold", 0.0, 1.0),
+    ("mdd.lockout_min", 0.0, 1440.0),
+    ("mdd.dose_target_high_mg_dl", 100.0, 300.0),
+];
+
+fn mpc(arm: &mut Arm) -> Result<&mut MpcSettings, String> {
+    match &mut arm.controller {
+        ControllerConfig::Mpc(m) => Ok(m),
+        _ => Err("the arm's controller is not the MPC".into()),
+    }
+}
+
+/// Sets one sweepable setting of an arm; `Err` says why it does not apply.
+fn set_arm_setting(arm: &mut Arm, setting: &str, v: f64) -> Result<(), String> {
+    match setting {
+        "pramlintide.mcg_per_u" => match &mut arm.pramlintide {
+            PramlintideArm::FixedRatio { mcg_per_u } => *mcg_per_u = v,
+            _ => return Err("the arm's pramlintide delivery is not fixed_ratio".into()),
+        },
+        "pramlintide.mcg_per_h_per_u_h" => match &mut arm.pramlintide {
+            PramlintideArm::Basal { mcg_per_h_per_u_h } => *mcg_per_h_per_u_h = v,
+            _ => return Err("the arm's pramlintide delivery is not basal".into()),
+        },
+        "announce.fraction" => arm.announce.fraction = v,
+        "mpc.insulin_weight" => mpc(arm)?.insulin_weight = v,
+        "mpc.max_iob_fraction_tdi" => mpc(arm)?.max_iob_fraction_tdi = v,
+        "mdd.threshold" | "mdd.lockout_min" | "mdd.dose_target_high_mg_dl" => {
+            let mdd = mpc(arm)?.mdd.as_mut().ok_or("the arm has no [arms.mdd]")?;
+            match setting {
+                "mdd.threshold" => mdd.threshold = v,
+                "mdd.lockout_min" if v.fract() == 0.0 => mdd.lockout_min = v as u32,
+                "mdd.lockout_min" => return Err("lock-out must be whole minutes".into()),
+                _ => mdd.dosing.target_high_mg_dl = v,
+            }
+        }
+        _ => unreachable!("checked against SWEEP_SETTINGS"),
+    }
+    Ok(())
+}
+
+/// Replaces the sweep's arm by one arm per value.
+fn expand_sweep(
+    path: &Path,
+    text: &str,
+    arms: &mut Vec<Arm>,
+    sweep: &spec::SweepSpec,
+) -> Result<(), InputError> {
+    let (name, setting) = (sweep.arm.get_ref(), sweep.setting.get_ref().as_str());
+    let Some(index) = arms.iter().position(|a| &a.name == name) else {
+        return Err(at(
+            path,
+            text,
+            &sweep.arm,
+            "sweeps.arm",
+            format!("no arm named `{name}`"),
+        ));
+    };
+    let Some(&(_, lo, hi)) = SWEEP_SETTINGS.iter().find(|s| s.0 == setting) else {
+        let known: Vec<&str> = SWEEP_SETTINGS.iter().map(|s| s.0).collect();
+        return Err(at(
+            path,
+            text,
+            &sweep.setting,
+            "sweeps.setting",
+            format!("`{setting}` cannot be swept; one of {}", known.join(", ")),
+        ));
+    };
+    if sweep.values.get_ref().is_empty() {
+        return Err(at(
+            path,
+            text,
+            &sweep.values,
+            "sweeps.values",
+            "no values".into(),
+        ));
+    }
+    let mut expanded = Vec::new();
+    for &v in sweep.values.get_ref() {
+        if !(v.is_finite() && lo <= v && v <= hi) {
+            return Err(at(
+                path,
+                text,
+                &sweep.values,
+                "sweeps.values",
+                format!("{v} is outside [{lo}, {hi}] for {setting}"),
+            ));
+        }
+        let mut arm = arms[index].clone();
+        set_arm_setting(&mut arm, setting, v)
+            .map_err(|m| at(path, text, &sweep.setting, "sweeps.setting", m))?;
+        arm.name = format!("{name}_{v}");
+        if arms
+            .iter()
+            .chain(&expanded)
+            .any(|a: &Arm| a.name == arm.name)
+        {
+            return Err(at(
+                path,
+                text,
+                &sweep.values,
+                "sweeps.values",
+                format!("arm `{}` would exist twice", arm.name),
+            ));
+        }
+        expanded.push(arm);
+    }
+    arms.splice(index..=index, expanded);
+    Ok(())
+}
+
 /// MPC settings: the documented defaults with the scenario's overrides.
 fn mpc_settings(spec: Option<&spec::MpcSpec>) -> MpcSettings {
     let mut s = MpcSettings::default();
@@ -590,6 +707,10 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
             },
             pramlintide,
         });
+    }
+
+    for sweep in &spec.sweeps {
+        expand_sweep(path, &text, &mut arms, sweep)?;
     }
 
     let name = spec.name.clone().unwrap_or_else(|| {

@@ -32,6 +32,19 @@ pub struct ScenarioSpec {
     pub rescue: RescueSpec,
     /// At least one arm.
     pub arms: Spanned<Vec<ArmSpec>>,
+    /// Grids over one setting of one arm, expanded into arms (`[[sweeps]]`).
+    #[serde(default)]
+    pub sweeps: Vec<SweepSpec>,
+}
+
+/// `[[sweeps]]`: the arm named `arm` is replaced by one arm per value of `setting`, named
+/// `<arm>_<value>`, in place.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    pub arm: Spanned<String>,
+    pub setting: Spanned<String>,
+    pub values: Spanned<Vec<f64>>,
 }
 
 fn default_seed() -> u64 {
