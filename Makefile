@@ -2,7 +2,7 @@
 export CARGO_TARGET_DIR ?= $(HOME)/.cache/trial-target
 TRIAL := $(CARGO_TARGET_DIR)/release/trial
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures
 
 build:
 	cargo build --release
@@ -45,3 +45,9 @@ paper: build
 	$(TRIAL) run scenarios/table4.toml --quiet
 	$(TRIAL) paper runs/table4 --table table4 > /dev/null
 	@echo "wrote runs/table3/table3.md and runs/table4/table4.md"
+
+# The figures in docs/ (needs runs/table3 with traces: make figures after make paper is not enough).
+figures: build
+	$(TRIAL) run scenarios/table3.toml --traces --quiet
+	$(TRIAL) plot runs/table3 --figure profile --arms insulin_only,fixed_ratio_6_aware --out docs/profile_table3.svg
+	$(TRIAL) plot runs/table3 --figure meal --patient vp010 --meal-min 3615 --out docs/meal_vp010.svg

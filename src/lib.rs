@@ -16,6 +16,7 @@ pub mod mdd;
 pub mod meals;
 pub mod metrics;
 pub mod paper;
+pub mod plot;
 pub mod rng;
 pub mod scenario;
 pub mod stats;

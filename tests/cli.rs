@@ -513,3 +513,72 @@ fn a_sweep_expands_into_the_arms_it_stands_for() {
         stderr(&o)
     );
 }
+
+#[test]
+fn plots_draw_every_arm_from_the_traces() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    assert!(
+        run_scenario(
+            &root().join("scenarios/smoke_mpc.toml"),
+            &run,
+            &["--traces"]
+        )
+        .status
+        .success()
+    );
+    let svg = tmp.path().join("profile.svg");
+    let o = trial(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--figure",
+        "profile",
+        "--arms",
+        "insulin_only,basal_pram_10",
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert_eq!(
+        text.matches("<polyline").count(),
+        2,
+        "one median line per arm"
+    );
+    assert!(text.contains("basal_pram_10") && text.ends_with("</svg>"));
+    let meal = tmp.path().join("meal.svg");
+    let o = trial(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--figure",
+        "meal",
+        "--patient",
+        "vp001",
+        "--meal-min",
+        "480",
+        "--out",
+        meal.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // CGM, insulin and pramlintide lines for each of the 9 arms.
+    assert_eq!(
+        std::fs::read_to_string(&meal)
+            .unwrap()
+            .matches("<polyline")
+            .count(),
+        27
+    );
+    let o = trial(&[
+        "plot",
+        run.to_str().unwrap(),
+        "--figure",
+        "meal",
+        "--patient",
+        "nobody",
+        "--meal-min",
+        "480",
+        "--out",
+        meal.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}

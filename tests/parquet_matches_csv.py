@@ -27,7 +27,7 @@ for name in ["patients", "summary"]:
                 assert float(cv) == pv or (math.isnan(pv) and cv == "NaN"), f"{name}.{col}[{i}]: {pv!r} vs {cv!r}"
 traces = pq.read_table(run / "traces.parquet")
 expected = ["arm", "patient_id", "minutes", "cgm_mg_dl", "plasma_glucose_mg_dl", "insulin_u",
-            "pramlintide_mcg", "carbs_g", "rescue_g"]
+            "pramlintide_mcg", "carbs_g", "rescue_g", "mdd_bolus_u"]
 assert traces.column_names == expected, traces.column_names
 with open(run / "patients.csv", newline="") as f:
     steps = sum(int(r["days"]) * 288 for r in csv.DictReader(f))

@@ -7,6 +7,7 @@ mod compare_cmd;
 mod mdd_cmd;
 mod metrics_cmd;
 mod paper_cmd;
+mod plot_cmd;
 mod run_cmd;
 
 use crate::error::InputError;
@@ -39,6 +40,8 @@ pub enum Command {
     Compare(compare_cmd::CompareArgs),
     /// A run beside the seed's published table (ours, paper, difference, ordering verdicts).
     Paper(paper_cmd::PaperArgs),
+    /// Figures (SVG) from a run made with --traces: one meal under each arm, or glucose profiles.
+    Plot(plot_cmd::PlotArgs),
     /// Meal detection: training data, training, evaluation.
     #[command(subcommand)]
     Mdd(mdd_cmd::MddCommand),
@@ -75,6 +78,7 @@ pub fn main() -> ExitCode {
         Command::Mdd(c) => mdd_cmd::run(c),
         Command::Compare(a) => compare_cmd::run(a),
         Command::Paper(a) => paper_cmd::run(a),
+        Command::Plot(a) => plot_cmd::run(a),
     };
     match result {
         Ok(code) => code,

@@ -53,6 +53,9 @@ pub struct Trace {
     pub carbs_g: Vec<f64>,
     /// Rescue carbohydrate eaten during the period, g.
     pub rescue_g: Vec<f64>,
+    /// Meal bolus chosen by the detector at this period, U (0 when it did not fire or
+    /// there is no detector).
+    pub mdd_bolus_u: Vec<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -205,6 +208,10 @@ pub fn run_patient(
         trace.plasma_glucose_mg_dl.push(plasma);
         trace.carbs_g.push(carbs);
         trace.rescue_g.push(rescue);
+    }
+    trace.mdd_bolus_u = vec![0.0; steps];
+    for d in controller.detections().unwrap_or(&[]) {
+        trace.mdd_bolus_u[(d.time_min / period) as usize] = d.bolus_u;
     }
     // The device's own record is the trace's CGM and dose columns.
     trace.cgm_mg_dl = history.cgm_mg_dl;

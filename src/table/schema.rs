@@ -236,5 +236,6 @@ pub fn traces(results: &[PatientResult]) -> Table {
     t.push("pramlintide_mcg", float(&|tr| &tr.pramlintide_mcg));
     t.push("carbs_g", float(&|tr| &tr.carbs_g));
     t.push("rescue_g", float(&|tr| &tr.rescue_g));
+    t.push("mdd_bolus_u", float(&|tr| &tr.mdd_bolus_u));
     t
 }

@@ -1,0 +1,450 @@
+//! `trial plot`: the seed's two kinds of figure as SVG, drawn by a small writer here (plain
+//! SVG lines, polygons and text; no font embedding, no plotting crate to build):
+//! - `meal`: one patient's response to one meal under each arm: CGM, insulin and pramlintide
+//!   delivered, and the detector's boluses (like the seed's Figure 2);
+//! - `profile`: glucose by time of day across all patients and days, median with 25-75% and
+//!   5-95% bands, arms overlaid (like the seed's Figure 3).
+//!
+//! Both read `traces.parquet` of a run made with `--traces`.
+
+use crate::error::InputError;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::Path;
+
+const COLOURS: [&str; 8] = [
+    "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
+];
+
+/// One arm's trace of one patient: minutes and the columns used here.
+#[derive(Clone, Debug, Default)]
+pub struct ArmTrace {
+    pub minutes: Vec<f64>,
+    pub cgm: Vec<f64>,
+    pub insulin: Vec<f64>,
+    pub pram: Vec<f64>,
+    pub bolus: Vec<f64>,
+}
+
+/// Arms in file order, each with its patients' traces.
+pub type Traces = Vec<(String, BTreeMap<String, ArmTrace>)>;
+
+/// Reads traces.parquet.
+pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
+    use polars::prelude::*;
+    let path = run.join("traces.parquet");
+    let file = std::fs::File::open(&path).map_err(|e| {
+        InputError::new(
+            &path,
+            "(file)",
+            format!("cannot read: {e} (run with --traces)"),
+        )
+    })?;
+    let df = ParquetReader::new(file)
+        .finish()
+        .map_err(|e| InputError::new(&path, "(parquet)", format!("not a Parquet file: {e}")))?;
+    let text = |n: &str| -> Result<Vec<String>, InputError> {
+        let c = df
+            .column(n)
+            .map_err(|_| InputError::new(&path, n, "column is missing"))?;
+        let s = c
+            .str()
+            .map_err(|_| InputError::new(&path, n, "column is not text"))?;
+        Ok(s.iter().map(|v| v.unwrap_or("").to_string()).collect())
+    };
+    let num = |n: &str| -> Result<Vec<f64>, InputError> {
+        let c = df
+            .column(n)
+            .map_err(|_| InputError::new(&path, n, "column is missing"))?;
+        let c = c
+            .cast(&DataType::Float64)
+            .map_err(|_| InputError::new(&path, n, "column is not numeric"))?;
+        Ok(c.f64()
+            .map_err(|_| InputError::new(&path, n, "column is not numeric"))?
+            .iter()
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect())
+    };
+    let (arm, pid) = (text("arm")?, text("patient_id")?);
+    let (minutes, cgm, ins, pram, bolus) = (
+        num("minutes")?,
+        num("cgm_mg_dl")?,
+        num("insulin_u")?,
+        num("pramlintide_mcg")?,
+        num("mdd_bolus_u")?,
+    );
+    let mut out: Traces = Vec::new();
+    for i in 0..arm.len() {
+        if !out.iter().any(|(a, _)| *a == arm[i]) {
+            out.push((arm[i].clone(), BTreeMap::new()));
+        }
+        let entry = out
+            .iter_mut()
+            .find(|(a, _)| *a == arm[i])
+            .expect("pushed")
+            .1
+            .entry(pid[i].clone())
+            .or_default();
+        entry.minutes.push(minutes[i]);
+        entry.cgm.push(cgm[i]);
+        entry.insulin.push(ins[i]);
+        entry.pram.push(pram[i]);
+        entry.bolus.push(bolus[i]);
+    }
+    Ok(out)
+}
+
+/// A rectangular plotting panel in SVG coordinates with data ranges.
+struct Panel {
+    x0: f64,
+    y0: f64,
+    w: f64,
+    h: f64,
+    xr: (f64, f64),
+    yr: (f64, f64),
+}
+
+impl Panel {
+    fn x(&self, v: f64) -> f64 {
+        self.x0 + (v - self.xr.0) / (self.xr.1 - self.xr.0) * self.w
+    }
+    fn y(&self, v: f64) -> f64 {
+        self.y0 + self.h - (v - self.yr.0) / (self.yr.1 - self.yr.0) * self.h
+    }
+    fn frame(
+        &self,
+        svg: &mut String,
+        ylabel: &str,
+        xlabel: &str,
+        yticks: &[f64],
+        xticks: &[(f64, String)],
+    ) {
+        let _ = write!(
+            svg,
+            r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#333"/>"##,
+            self.x0, self.y0, self.w, self.h
+        );
+        for &t in yticks {
+            let y = self.y(t);
+            let _ = write!(
+                svg,
+                r##"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" font-size="11" text-anchor="end">{t}</text>"##,
+                self.x0,
+                self.x0 + self.w,
+                self.x0 - 4.0,
+                y + 4.0
+            );
+        }
+        for (t, label) in xticks {
+            let x = self.x(*t);
+            let _ = write!(
+                svg,
+                r##"<line x1="{x}" y1="{}" x2="{x}" y2="{}" stroke="#ddd"/><text x="{x}" y="{}" font-size="11" text-anchor="middle">{label}</text>"##,
+                self.y0,
+                self.y0 + self.h,
+                self.y0 + self.h + 14.0
+            );
+        }
+        let _ = write!(
+            svg,
+            r##"<text x="{}" y="{}" font-size="12" transform="rotate(-90 {} {})" text-anchor="middle">{ylabel}</text>"##,
+            self.x0 - 42.0,
+            self.y0 + self.h / 2.0,
+            self.x0 - 42.0,
+            self.y0 + self.h / 2.0
+        );
+        let _ = write!(
+            svg,
+            r##"<text x="{}" y="{}" font-size="12" text-anchor="middle">{xlabel}</text>"##,
+            self.x0 + self.w / 2.0,
+            self.y0 + self.h + 30.0
+        );
+    }
+    fn line(&self, svg: &mut String, xs: &[f64], ys: &[f64], colour: &str, width: f64) {
+        let pts: Vec<String> = xs
+            .iter()
+            .zip(ys)
+            .filter(|(_, y)| y.is_finite())
+            .map(|(x, y)| format!("{:.1},{:.1}", self.x(*x), self.y(*y)))
+            .collect();
+        let _ = write!(
+            svg,
+            r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{width}"/>"#,
+            pts.join(" ")
+        );
+    }
+    fn band(
+        &self,
+        svg: &mut String,
+        xs: &[f64],
+        lo: &[f64],
+        hi: &[f64],
+        colour: &str,
+        opacity: f64,
+    ) {
+        let mut pts: Vec<String> = xs
+            .iter()
+            .zip(hi)
+            .map(|(x, y)| format!("{:.1},{:.1}", self.x(*x), self.y(*y)))
+            .collect();
+        pts.extend(
+            xs.iter()
+                .zip(lo)
+                .rev()
+                .map(|(x, y)| format!("{:.1},{:.1}", self.x(*x), self.y(*y))),
+        );
+        let _ = write!(
+            svg,
+            r#"<polygon points="{}" fill="{colour}" fill-opacity="{opacity}" stroke="none"/>"#,
+            pts.join(" ")
+        );
+    }
+}
+
+fn legend(svg: &mut String, x: f64, y: f64, names: &[&str]) {
+    for (i, n) in names.iter().enumerate() {
+        let yy = y + 16.0 * i as f64;
+        let _ = write!(
+            svg,
+            r#"<line x1="{x}" y1="{yy}" x2="{}" y2="{yy}" stroke="{}" stroke-width="3"/><text x="{}" y="{}" font-size="12">{n}</text>"#,
+            x + 20.0,
+            COLOURS[i % COLOURS.len()],
+            x + 26.0,
+            yy + 4.0
+        );
+    }
+}
+
+fn ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
+    let mut t = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while t <= hi + 1e-9 {
+        out.push(t);
+        t += step;
+    }
+    out
+}
+
+/// Figure 2-like: one patient, one meal, every arm.
+pub fn meal_figure(
+    traces: &[(String, BTreeMap<String, ArmTrace>)],
+    patient: &str,
+    meal_min: f64,
+) -> Result<String, InputError> {
+    let (from, to) = (meal_min - 60.0, meal_min + 360.0);
+    let mut svg = String::from(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="720" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/>"#,
+    );
+    let _ = write!(
+        svg,
+        r#"<text x="450" y="22" font-size="15" text-anchor="middle">Patient {patient}: response to the meal at minute {meal_min} under each arm</text>"#
+    );
+    let xt: Vec<(f64, String)> = (-1..=6)
+        .map(|h| (meal_min + 60.0 * f64::from(h), format!("{h:+}")))
+        .collect();
+    let panels = [
+        Panel {
+            x0: 70.0,
+            y0: 40.0,
+            w: 620.0,
+            h: 300.0,
+            xr: (from, to),
+            yr: (40.0, 350.0),
+        },
+        Panel {
+            x0: 70.0,
+            y0: 400.0,
+            w: 620.0,
+            h: 110.0,
+            xr: (from, to),
+            yr: (0.0, 1.0),
+        },
+        Panel {
+            x0: 70.0,
+            y0: 570.0,
+            w: 620.0,
+            h: 110.0,
+            xr: (from, to),
+            yr: (0.0, 1.0),
+        },
+    ];
+    let mut names = Vec::new();
+    let mut series = Vec::new();
+    for (arm, patients) in traces {
+        let s = patients.get(patient).ok_or_else(|| {
+            InputError::arg(
+                "--patient",
+                format!("arm `{arm}` has no trace of patient `{patient}`"),
+            )
+        })?;
+        let idx: Vec<usize> = (0..s.minutes.len())
+            .filter(|&k| s.minutes[k] >= from && s.minutes[k] <= to)
+            .collect();
+        if idx.is_empty() {
+            return Err(InputError::arg(
+                "--meal-min",
+                format!("minute {meal_min} is outside patient `{patient}`'s trace"),
+            ));
+        }
+        names.push(arm.as_str());
+        series.push((s, idx));
+    }
+    let max_cgm = series
+        .iter()
+        .flat_map(|(s, i)| i.iter().map(|&k| s.cgm[k]))
+        .fold(300.0, f64::max);
+    let cgm_panel = Panel {
+        yr: (40.0, (max_cgm / 50.0).ceil() * 50.0 + 10.0),
+        ..panels[0]
+    };
+    let max_ins = series
+        .iter()
+        .flat_map(|(s, i)| i.iter().map(|&k| s.insulin[k] * 12.0))
+        .fold(0.5, f64::max);
+    let max_pram = series
+        .iter()
+        .flat_map(|(s, i)| i.iter().map(|&k| s.pram[k] * 12.0))
+        .fold(1.0, f64::max);
+    let ins_panel = Panel {
+        yr: (0.0, max_ins * 1.1),
+        ..panels[1]
+    };
+    let pram_panel = Panel {
+        yr: (0.0, max_pram * 1.1),
+        ..panels[2]
+    };
+    let cgm_ticks: Vec<f64> = [70.0, 180.0, 250.0]
+        .into_iter()
+        .chain(ticks(300.0, cgm_panel.yr.1, 100.0))
+        .collect();
+    cgm_panel.frame(
+        &mut svg,
+        "CGM (mg/dL)",
+        "hours from the meal",
+        &cgm_ticks,
+        &xt,
+    );
+    ins_panel.frame(
+        &mut svg,
+        "insulin (U/h)",
+        "hours from the meal",
+        &ticks(0.0, max_ins * 1.1, (max_ins / 3.0).max(0.1).ceil()),
+        &xt,
+    );
+    pram_panel.frame(
+        &mut svg,
+        "pramlintide (mcg/h)",
+        "hours from the meal",
+        &ticks(0.0, max_pram * 1.1, (max_pram / 3.0).max(1.0).ceil()),
+        &xt,
+    );
+    let x = panels[0].x(meal_min);
+    let _ = write!(
+        svg,
+        r##"<line x1="{x}" y1="40" x2="{x}" y2="680" stroke="#999" stroke-dasharray="4 3"/>"##
+    );
+    for (i, (s, idx)) in series.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let xs: Vec<f64> = idx.iter().map(|&k| s.minutes[k]).collect();
+        cgm_panel.line(
+            &mut svg,
+            &xs,
+            &idx.iter().map(|&k| s.cgm[k]).collect::<Vec<_>>(),
+            c,
+            2.0,
+        );
+        ins_panel.line(
+            &mut svg,
+            &xs,
+            &idx.iter().map(|&k| s.insulin[k] * 12.0).collect::<Vec<_>>(),
+            c,
+            1.5,
+        );
+        pram_panel.line(
+            &mut svg,
+            &xs,
+            &idx.iter().map(|&k| s.pram[k] * 12.0).collect::<Vec<_>>(),
+            c,
+            1.5,
+        );
+        for &k in idx.iter().filter(|&&k| s.bolus[k] > 0.0) {
+            let _ = write!(
+                svg,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="6" fill="none" stroke="{c}" stroke-width="2"><title>detector bolus {:.2} U</title></circle>"#,
+                cgm_panel.x(s.minutes[k]),
+                cgm_panel.y(s.cgm[k]),
+                s.bolus[k]
+            );
+        }
+    }
+    legend(&mut svg, 705.0, 60.0, &names);
+    let _ = write!(
+        svg,
+        r#"<text x="705" y="{}" font-size="11">circles: detector boluses</text></svg>"#,
+        60.0 + 16.0 * names.len() as f64 + 8.0
+    );
+    Ok(svg)
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+/// Figure 3-like: CGM by time of day across every patient-day, per arm.
+pub fn profile_figure(traces: &Traces) -> String {
+    let mut svg = String::from(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="460" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/>"#,
+    );
+    let _ = write!(
+        svg,
+        r#"<text x="450" y="22" font-size="15" text-anchor="middle">CGM by time of day across all patients and days: median, 25-75% and 5-95%</text>"#
+    );
+    let p = Panel {
+        x0: 70.0,
+        y0: 40.0,
+        w: 620.0,
+        h: 360.0,
+        xr: (0.0, 1440.0),
+        yr: (40.0, 400.0),
+    };
+    let xt: Vec<(f64, String)> = ticks(0.0, 1440.0, 180.0)
+        .into_iter()
+        .map(|t| (t, format!("{:02}:00", (t / 60.0) as u32)))
+        .collect();
+    p.frame(
+        &mut svg,
+        "CGM (mg/dL)",
+        "time of day",
+        &[70.0, 180.0, 250.0, 300.0],
+        &xt,
+    );
+    let mut names = Vec::new();
+    for (i, (arm, patients)) in traces.iter().enumerate() {
+        let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 288];
+        for s in patients.values() {
+            for (m, g) in s.minutes.iter().zip(&s.cgm) {
+                if g.is_finite() {
+                    bins[((m % 1440.0) / 5.0) as usize % 288].push(*g);
+                }
+            }
+        }
+        for b in &mut bins {
+            b.sort_by(f64::total_cmp);
+        }
+        let xs: Vec<f64> = (0..288).map(|k| k as f64 * 5.0).collect();
+        let q = |qq: f64| bins.iter().map(|b| quantile(b, qq)).collect::<Vec<f64>>();
+        let c = COLOURS[i % COLOURS.len()];
+        p.band(&mut svg, &xs, &q(0.05), &q(0.95), c, 0.10);
+        p.band(&mut svg, &xs, &q(0.25), &q(0.75), c, 0.25);
+        p.line(&mut svg, &xs, &q(0.5), c, 2.0);
+        names.push(arm.as_str());
+    }
+    legend(&mut svg, 705.0, 60.0, &names);
+    svg.push_str("</svg>");
+    svg
+}
