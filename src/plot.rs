@@ -8,6 +8,7 @@
 //! Both read `traces.parquet` of a run made with `--traces`.
 
 use crate::error::InputError;
+use crate::table::parquet::ParquetFile;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
@@ -31,41 +32,15 @@ pub type Traces = Vec<(String, BTreeMap<String, ArmTrace>)>;
 
 /// Reads traces.parquet.
 pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
-    use polars::prelude::*;
-    let path = run.join("traces.parquet");
-    let file = std::fs::File::open(&path).map_err(|e| {
-        InputError::new(
-            &path,
-            "(file)",
-            format!("cannot read: {e} (run with --traces)"),
-        )
-    })?;
-    let df = ParquetReader::new(file)
-        .finish()
-        .map_err(|e| InputError::new(&path, "(parquet)", format!("not a Parquet file: {e}")))?;
-    let text = |n: &str| -> Result<Vec<String>, InputError> {
-        let c = df
-            .column(n)
-            .map_err(|_| InputError::new(&path, n, "column is missing"))?;
-        let s = c
-            .str()
-            .map_err(|_| InputError::new(&path, n, "column is not text"))?;
-        Ok(s.iter().map(|v| v.unwrap_or("").to_string()).collect())
-    };
+    let file = ParquetFile::read(&run.join("traces.parquet"), " (run with --traces)")?;
     let num = |n: &str| -> Result<Vec<f64>, InputError> {
-        let c = df
-            .column(n)
-            .map_err(|_| InputError::new(&path, n, "column is missing"))?;
-        let c = c
-            .cast(&DataType::Float64)
-            .map_err(|_| InputError::new(&path, n, "column is not numeric"))?;
-        Ok(c.f64()
-            .map_err(|_| InputError::new(&path, n, "column is not numeric"))?
-            .iter()
+        Ok(file
+            .numbers(n)?
+            .into_iter()
             .map(|v| v.unwrap_or(f64::NAN))
             .collect())
     };
-    let (arm, pid) = (text("arm")?, text("patient_id")?);
+    let (arm, pid) = (file.text("arm")?, file.text("patient_id")?);
     let (minutes, cgm, ins, pram, bolus) = (
         num("minutes")?,
         num("cgm_mg_dl")?,

@@ -8,6 +8,7 @@ pub mod paired;
 
 use crate::error::InputError;
 use crate::metrics::COLUMNS;
+use crate::table::parquet::ParquetFile;
 use crate::table::{ColumnData, Table, markdown};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -33,28 +34,12 @@ pub struct Run {
 impl Run {
     /// Reads `DIR/patients.parquet` for the given metrics.
     pub fn read(dir: &Path, metrics: &[String]) -> Result<Run, InputError> {
-        use polars::prelude::*;
-        let path = dir.join("patients.parquet");
-        let file = std::fs::File::open(&path).map_err(|e| {
-            InputError::new(
-                &path,
-                "(file)",
-                format!("cannot read: {e} (is this a run directory?)"),
-            )
-        })?;
-        let df = ParquetReader::new(file)
-            .finish()
-            .map_err(|e| InputError::new(&path, "(parquet)", format!("not a Parquet file: {e}")))?;
-        let text = |name: &str| -> Result<Vec<String>, InputError> {
-            let c = df
-                .column(name)
-                .map_err(|_| InputError::new(&path, name, "column is missing"))?;
-            let s = c
-                .str()
-                .map_err(|_| InputError::new(&path, name, "column is not text"))?;
-            Ok(s.iter().map(|v| v.unwrap_or("").to_string()).collect())
-        };
-        let (arm, pid, status) = (text("arm")?, text("patient_id")?, text("status")?);
+        let file = ParquetFile::read(&dir.join("patients.parquet"), " (is this a run directory?)")?;
+        let (arm, pid, status) = (
+            file.text("arm")?,
+            file.text("patient_id")?,
+            file.text("status")?,
+        );
         let mut arms: Vec<String> = Vec::new();
         for a in &arm {
             if !arms.contains(a) {
@@ -63,14 +48,8 @@ impl Run {
         }
         let mut values = BTreeMap::new();
         for m in metrics {
-            let c = df
-                .column(m)
-                .map_err(|_| InputError::new(&path, m.clone(), "column is missing"))?;
-            let c = c
-                .f64()
-                .map_err(|_| InputError::new(&path, m.clone(), "column is not numeric"))?;
             let mut map = BTreeMap::new();
-            for (i, v) in c.iter().enumerate() {
+            for (i, v) in file.numbers(m)?.into_iter().enumerate() {
                 if let (Some(v), "ok") = (v, status[i].as_str()) {
                     map.insert((arm[i].clone(), pid[i].clone()), v);
                 }

@@ -84,30 +84,8 @@ impl Rows {
 
 /// Reads a dataset written by `trial mdd dataset` (features and labels only).
 pub fn read_parquet(path: &std::path::Path) -> Result<Rows, crate::error::InputError> {
-    use crate::error::InputError;
-    use polars::prelude::*;
-    let file = std::fs::File::open(path)
-        .map_err(|e| InputError::new(path, "(file)", format!("cannot read: {e}")))?;
-    let df = ParquetReader::new(file)
-        .finish()
-        .map_err(|e| InputError::new(path, "(parquet)", format!("not a Parquet file: {e}")))?;
-    let column = |name: &str| -> Result<Vec<f64>, InputError> {
-        let c = df
-            .column(name)
-            .map_err(|_| InputError::new(path, name, "column is missing"))?;
-        let c = c
-            .cast(&DataType::Float64)
-            .map_err(|_| InputError::new(path, name, "column is not numeric"))?;
-        let ca = c
-            .f64()
-            .map_err(|_| InputError::new(path, name, "column is not numeric"))?;
-        ca.iter()
-            .map(|v| {
-                v.filter(|x| x.is_finite())
-                    .ok_or_else(|| InputError::new(path, name, "missing or non-finite value"))
-            })
-            .collect()
-    };
+    let file = crate::table::parquet::ParquetFile::read(path, "")?;
+    let column = |name: &str| file.complete_numbers(name);
     let cols: Vec<Vec<f64>> = NAMES.iter().map(|n| column(n)).collect::<Result<_, _>>()?;
     let label_meal = column("label_meal")?;
     let label_carbs_g = column("label_carbs_g")?;
