@@ -80,6 +80,17 @@ struct Panel {
 }
 
 impl Panel {
+    /// A full-width panel (the figures share their left margin and width).
+    fn row(y0: f64, h: f64, xr: (f64, f64), yr: (f64, f64)) -> Self {
+        Panel {
+            x0: 70.0,
+            y0,
+            w: 620.0,
+            h,
+            xr,
+            yr,
+        }
+    }
     fn x(&self, v: f64) -> f64 {
         self.x0 + (v - self.xr.0) / (self.xr.1 - self.xr.0) * self.w
     }
@@ -218,30 +229,9 @@ pub fn meal_figure(
         .map(|h| (meal_min + 60.0 * f64::from(h), format!("{h:+}")))
         .collect();
     let panels = [
-        Panel {
-            x0: 70.0,
-            y0: 40.0,
-            w: 620.0,
-            h: 300.0,
-            xr: (from, to),
-            yr: (40.0, 350.0),
-        },
-        Panel {
-            x0: 70.0,
-            y0: 400.0,
-            w: 620.0,
-            h: 110.0,
-            xr: (from, to),
-            yr: (0.0, 1.0),
-        },
-        Panel {
-            x0: 70.0,
-            y0: 570.0,
-            w: 620.0,
-            h: 110.0,
-            xr: (from, to),
-            yr: (0.0, 1.0),
-        },
+        Panel::row(40.0, 300.0, (from, to), (40.0, 350.0)),
+        Panel::row(400.0, 110.0, (from, to), (0.0, 1.0)),
+        Panel::row(570.0, 110.0, (from, to), (0.0, 1.0)),
     ];
     let mut names = Vec::new();
     let mut series = Vec::new();
@@ -379,14 +369,7 @@ pub fn profile_figure(traces: &Traces) -> String {
         svg,
         r#"<text x="450" y="22" font-size="15" text-anchor="middle">CGM by time of day across all patients and days: median, 25-75% and 5-95%</text>"#
     );
-    let p = Panel {
-        x0: 70.0,
-        y0: 40.0,
-        w: 620.0,
-        h: 360.0,
-        xr: (0.0, 1440.0),
-        yr: (40.0, 400.0),
-    };
+    let p = Panel::row(40.0, 360.0, (0.0, 1440.0), (40.0, 400.0));
     let xt: Vec<(f64, String)> = ticks(0.0, 1440.0, 180.0)
         .into_iter()
         .map(|t| (t, format!("{:02}:00", (t / 60.0) as u32)))

@@ -171,17 +171,13 @@ impl ProcessModel {
         a
     }
 
-    /// The Jacobian DxF at `x` ("FOH", seed Eq 17-18).
+    /// The Jacobian DxF at `x` ("FOH", seed Eq 17-18): the frozen form below plus the
+    /// derivatives it leaves out, of X Q1 in Q1 and of the pramlintide slowing in P.
     pub fn jacobian(&self, x: &[f64; N]) -> [[f64; N]; N] {
-        let mut a = self.linear_part();
-        let (_, e1, e2) = self.pram_effect(x);
+        let mut a = self.frozen(x);
         a[ix::Q1][ix::Q1] = -(x[ix::X] + P1 + K21);
-        a[ix::Q1][ix::X] = -x[ix::Q1];
-        a[ix::Q1][ix::M2] = self.k_meal / e2;
-        a[ix::M1][ix::M1] = -1.0 / (TMAX_G_MIN * e1);
-        a[ix::M2][ix::M1] = 1.0 / (TMAX_G_MIN * e1);
-        a[ix::M2][ix::M2] = -1.0 / (TMAX_G_MIN * e2);
         if self.pram_aware {
+            let (_, e1, e2) = self.pram_effect(x);
             // d/dQP2 = d/dQP3 = d/dP / VP.
             let dm1 = x[ix::M1] * SF_P1 / (VP_ML_PER_KG * TMAX_G_MIN * e1 * e1);
             let dm2 = x[ix::M2] * SF_P2 / (VP_ML_PER_KG * TMAX_G_MIN * e2 * e2);
