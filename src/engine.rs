@@ -3,10 +3,11 @@
 //! cohort order. A failing patient (integration diverged, no start state, even a panic) is a
 //! row with a status; the others finish.
 
+use crate::closed_loop::controller::MpcSettings;
 use crate::closed_loop::{LoopError, LoopResult, Trace, run_patient};
 use crate::metrics::{self, Outcome};
 use crate::rng::patient_seed;
-use crate::scenario::Scenario;
+use crate::scenario::{ControllerConfig, FaultKind, Scenario};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::io::IsTerminal;
@@ -41,9 +42,27 @@ pub struct PatientResult {
 
 /// Runs every arm for every patient of the scenario.
 pub fn run(scenario: &Scenario, options: &RunOptions) -> Vec<PatientResult> {
-    let jobs: Vec<(usize, usize)> = (0..scenario.arms.len())
+    let mut results = run_jobs(scenario, &all_jobs(scenario), options, &|_| {});
+    sort(&mut results);
+    results
+}
+
+/// Every (arm index, patient index) pair of the scenario.
+pub fn all_jobs(scenario: &Scenario) -> Vec<(usize, usize)> {
+    (0..scenario.arms.len())
         .flat_map(|a| (0..scenario.patients.len()).map(move |p| (a, p)))
-        .collect();
+        .collect()
+}
+
+/// Runs the given (arm index, patient index) jobs in parallel, calling `on_done` with each
+/// result as soon as it is ready (from a worker thread). The order of the returned results
+/// is unspecified: [`sort`] them.
+pub fn run_jobs(
+    scenario: &Scenario,
+    jobs: &[(usize, usize)],
+    options: &RunOptions,
+    on_done: &(dyn Fn(&PatientResult) + Sync),
+) -> Vec<PatientResult> {
     let bar = if options.progress && std::io::stderr().is_terminal() {
         ProgressBar::with_draw_target(Some(jobs.len() as u64), ProgressDrawTarget::stderr())
     } else {
@@ -53,21 +72,35 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> Vec<PatientResult> {
         ProgressStyle::with_template("{bar:40} {pos}/{len} patient-arms  {elapsed} (eta {eta})")
             .expect("static template"),
     );
-    let mut results: Vec<PatientResult> = jobs
+    let results: Vec<PatientResult> = jobs
         .par_iter()
         .map(|&(a, p)| {
             let r = run_one(scenario, a, p, options.keep_traces);
+            on_done(&r);
             bar.inc(1);
             r
         })
         .collect();
     bar.finish_and_clear();
+    results
+}
+
+/// The one order of results: arm order of the scenario, then patient id.
+pub fn sort(results: &mut [PatientResult]) {
     results.sort_by(|x, y| {
         x.arm_index
             .cmp(&y.arm_index)
             .then_with(|| x.patient_id.cmp(&y.patient_id))
     });
-    results
+}
+
+/// A patient whose controller fell back to its safe action in more than this fraction of
+/// control periods is a failed row: its outcomes describe the fallback, not the controller.
+/// (No patient of the committed scenarios falls back at all.)
+pub const MAX_FALLBACK_FRACTION: f64 = 0.01;
+
+fn too_many_fallbacks(result: &LoopResult) -> bool {
+    f64::from(result.fallbacks) > MAX_FALLBACK_FRACTION * result.trace.cgm_mg_dl.len() as f64
 }
 
 fn run_one(
@@ -80,9 +113,20 @@ fn run_one(
     let patient = &scenario.patients[patient_index];
     let seed = patient_seed(scenario.seed, &patient.id);
     let schedule = scenario.meals.schedule(&patient.id, seed);
+    let fault = scenario.fault(&arm.name, &patient.id);
     let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<LoopResult, LoopError> {
         let plan = arm.pramlintide.plan(patient);
-        let mut controller = arm.controller.build(patient, plan);
+        let config = match (&arm.controller, fault) {
+            (_, Some(FaultKind::Panic)) => panic!("injected fault (scenario [[faults]])"),
+            (ControllerConfig::Mpc(s), Some(FaultKind::QpUnsolvable)) => {
+                ControllerConfig::Mpc(MpcSettings {
+                    fault_unsolvable_qp: true,
+                    ..s.clone()
+                })
+            }
+            (c, _) => c.clone(),
+        };
+        let mut controller = config.build(patient, plan);
         run_patient(
             patient,
             &schedule,
@@ -94,6 +138,17 @@ fn run_one(
         )
     }));
     let (status, outcome, trace) = match outcome {
+        Ok(Ok(result)) if too_many_fallbacks(&result) => (
+            Status::Failed(format!(
+                "the controller's optimisation failed in {} of {} control periods and basal \
+                 was given instead; above {}% the outcomes are not the controller's",
+                result.fallbacks,
+                result.trace.cgm_mg_dl.len(),
+                100.0 * MAX_FALLBACK_FRACTION
+            )),
+            None,
+            None,
+        ),
         Ok(Ok(result)) => (
             Status::Ok,
             Some(metrics::from_loop(&result, &schedule.events)),

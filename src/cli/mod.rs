@@ -5,6 +5,8 @@ mod bench;
 mod cohort_cmd;
 mod compare_cmd;
 mod mdd_cmd;
+mod meals_cmd;
+mod merge_cmd;
 mod metrics_cmd;
 mod paper_cmd;
 mod plot_cmd;
@@ -29,9 +31,14 @@ pub struct Cli {
 pub enum Command {
     /// Run a scenario: every arm for every patient, outcomes as CSV, Parquet and Markdown.
     Run(run_cmd::RunArgs),
+    /// Combine the part files of `run --shard` into the tables of one run.
+    Merge(merge_cmd::MergeArgs),
     /// Make, import and inspect cohorts of virtual patients.
     #[command(subcommand)]
     Cohort(cohort_cmd::CohortCommand),
+    /// Import meal logs (T1DEXI SDTM transport files).
+    #[command(subcommand)]
+    Meals(meals_cmd::MealsCommand),
     /// Outcome metrics of a CGM file (`minutes,glucose_mg_dl` or a Dexcom Clarity export).
     Metrics(metrics_cmd::MetricsArgs),
     /// Measure simulation cost per patient-day (plant alone and closed loop).
@@ -72,8 +79,10 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => run_cmd::run(a),
+        Command::Merge(a) => merge_cmd::run(a),
         Command::Cohort(c) => cohort_cmd::run(c),
         Command::Metrics(a) => metrics_cmd::run(a),
+        Command::Meals(c) => meals_cmd::run(c),
         Command::Bench(a) => bench::run(a),
         Command::Mdd(c) => mdd_cmd::run(c),
         Command::Compare(a) => compare_cmd::run(a),

@@ -3,11 +3,14 @@
 use super::Failure;
 use crate::engine::{self, RunOptions, Status};
 use crate::error::InputError;
+use crate::parts;
 use crate::scenario::{self, Scenario};
-use crate::table::{atomic, csv_out, parquet, schema};
+use crate::shard::{self, ShardSpec};
+use crate::table::{atomic, run_dir};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Mutex;
 use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
@@ -32,6 +35,20 @@ pub struct RunArgs {
     /// No progress bar and no summary on stdout.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Run only shard I of N (patients by sorted id, round robin) and leave part files for
+    /// `trial merge`. I counts from 1, as Slurm array ids do with --array=1-N.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<ShardSpec>,
+    /// Continue an interrupted run in the same --out: keep its finished (arm, patient)
+    /// results, compute the rest. Safe on a directory with nothing to resume.
+    #[arg(long, conflicts_with = "restart")]
+    pub resume: bool,
+    /// Discard the part files an interrupted run left in --out and start over.
+    #[arg(long)]
+    pub restart: bool,
+    /// Keep the part files (OUT/parts) after a complete unsharded run.
+    #[arg(long)]
+    pub keep_parts: bool,
 }
 
 /// Applies the command-line overrides to a loaded scenario.
@@ -76,6 +93,31 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         )
         .into());
     }
+    let fingerprint = parts::fingerprint(&scenario);
+    let parts_dir = out.join(shard::PARTS_DIR);
+    let cohort_ids: Vec<String> = scenario.patients.iter().map(|p| p.id.clone()).collect();
+    let manifest = args.shard.map(|spec| {
+        shard::Manifest::new(
+            &scenario.name,
+            &fingerprint,
+            spec,
+            scenario.arms.iter().map(|a| a.name.clone()).collect(),
+            &cohort_ids,
+            args.traces,
+            &scenario.inputs,
+        )
+    });
+    if let Some(m) = &manifest {
+        scenario.patients.retain(|p| m.patients.contains(&p.id));
+    }
+    let kept = previous_results(
+        &args,
+        &out,
+        &parts_dir,
+        &fingerprint,
+        manifest.as_ref(),
+        &scenario,
+    )?;
     let load_s = t0.elapsed().as_secs_f64();
 
     let pool = {
@@ -90,53 +132,63 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         keep_traces: args.traces,
         progress: !args.quiet,
     };
+    std::fs::create_dir_all(&parts_dir)
+        .with_context(|| format!("creating {}", parts_dir.display()))?;
+    if let Some(m) = &manifest {
+        let json = serde_json::to_vec_pretty(m).context("encoding shard.json")?;
+        atomic::write(&out.join(shard::MANIFEST), &json).context("writing shard.json")?;
+    }
+    let jobs: Vec<(usize, usize)> = engine::all_jobs(&scenario)
+        .into_iter()
+        .filter(|&(a, p)| {
+            !kept
+                .iter()
+                .any(|r| r.arm_index == a && r.patient_id == scenario.patients[p].id)
+        })
+        .collect();
+    let journal_error: Mutex<Option<String>> = Mutex::new(None);
+    let journal = |r: &engine::PatientResult| {
+        if let Err(e) = parts::write(&parts_dir, r, &fingerprint, &scenario.name) {
+            let mut slot = journal_error.lock().expect("not poisoned");
+            slot.get_or_insert_with(|| {
+                format!("writing a part file in {}: {e}", parts_dir.display())
+            });
+        }
+    };
     let t1 = Instant::now();
-    let results = pool.install(|| engine::run(&scenario, &options));
+    let mut results = pool.install(|| engine::run_jobs(&scenario, &jobs, &options, &journal));
     let simulate_s = t1.elapsed().as_secs_f64();
+    let resumed = kept.len();
+    results.extend(kept);
+    engine::sort(&mut results);
+    if let Some(e) = journal_error.into_inner().expect("not poisoned") {
+        if manifest.is_some() {
+            return Err(Failure::Other(anyhow::anyhow!(e)));
+        }
+        eprintln!("warning: {e}; this run cannot be resumed, its tables are unaffected");
+    }
 
     let t2 = Instant::now();
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let patients = schema::patients(&results);
-    let summary = schema::summary(&results);
-    let markdown = schema::summary_markdown(&scenario.name, &results);
-    let mut written = Vec::new();
-    let mut write = |name: &str, bytes: Vec<u8>| -> anyhow::Result<()> {
-        let p = out.join(name);
-        atomic::write(&p, &bytes).with_context(|| format!("writing {}", p.display()))?;
-        written.push(name.to_string());
-        Ok(())
+    let (written, markdown) = match &manifest {
+        Some(_) => (Vec::new(), String::new()),
+        None => run_dir::write_tables(&out, &scenario.name, &results, args.traces)?,
     };
-    write("patients.csv", csv_out::to_bytes(&patients))?;
-    write(
-        "patients.parquet",
-        parquet::to_bytes(&patients).context("encoding patients.parquet")?,
-    )?;
-    write("summary.csv", csv_out::to_bytes(&summary))?;
-    write(
-        "summary.parquet",
-        parquet::to_bytes(&summary).context("encoding summary.parquet")?,
-    )?;
-    write("summary.md", markdown.clone().into_bytes())?;
-    if args.traces {
-        let traces = schema::traces(&results);
-        write(
-            "traces.parquet",
-            parquet::to_bytes(&traces).context("encoding traces.parquet")?,
-        )?;
-    }
     let write_s = t2.elapsed().as_secs_f64();
 
     let failed = results.iter().filter(|r| r.status != Status::Ok).count();
     let patient_days: u64 = results.iter().map(|r| u64::from(r.days)).sum();
-    let manifest = serde_json::json!({
+    let run_json = serde_json::json!({
         "trial_version": env!("CARGO_PKG_VERSION"),
         "scenario": scenario.name,
         "seed": scenario.seed,
+        "fingerprint": fingerprint,
+        "shard": manifest.as_ref().map(|m| format!("{}/{}", m.shard, m.shards)),
         "threads": threads,
         "arms": scenario.arms.iter().map(|a| a.name.clone()).collect::<Vec<_>>(),
         "patients": scenario.patients.len(),
         "patient_days": patient_days,
         "failed": failed,
+        "resumed_results": resumed,
         "inputs": scenario.inputs,
         "outputs": written,
         "timings_s": {
@@ -146,25 +198,135 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
             "total": t0.elapsed().as_secs_f64(),
         },
     });
-    let json = serde_json::to_vec_pretty(&manifest).context("encoding run.json")?;
+    let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
     atomic::write(&out.join("run.json"), &json).context("writing run.json")?;
+    if manifest.is_none() && !args.keep_parts {
+        std::fs::remove_dir_all(&parts_dir)
+            .with_context(|| format!("removing {}", parts_dir.display()))?;
+    }
 
     if !args.quiet {
-        println!("{markdown}");
-        println!(
-            "{} patient-arms ({patient_days} patient-days) in {simulate_s:.2} s on {threads} threads; wrote {}",
-            results.len(),
-            out.display()
-        );
-    }
-    for r in results.iter().filter(|r| r.status != Status::Ok) {
-        if let Status::Failed(m) = &r.status {
-            eprintln!("patient {} in arm {} failed: {m}", r.patient_id, r.arm);
+        match &manifest {
+            Some(m) => println!(
+                "shard {}/{}: {} patients x {} arms ({resumed} kept from before) in \
+                 {simulate_s:.2} s on {threads} threads; parts in {}; combine the shards with \
+                 `trial merge`",
+                m.shard,
+                m.shards,
+                m.patients.len(),
+                m.arms.len(),
+                parts_dir.display()
+            ),
+            None => {
+                println!("{markdown}");
+                println!(
+                    "{} patient-arms ({patient_days} patient-days, {resumed} kept from an \
+                     interrupted run) in {simulate_s:.2} s on {threads} threads; wrote {}",
+                    results.len(),
+                    out.display()
+                );
+            }
         }
     }
-    Ok(if failed > 0 {
+    report_failures(&results);
+    // A shard's failed patients are results like any other; `trial merge` reports them.
+    Ok(if failed > 0 && manifest.is_none() {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// Tells stderr which patients failed and why.
+pub(crate) fn report_failures(results: &[engine::PatientResult]) {
+    for r in results {
+        if let Status::Failed(m) = &r.status {
+            eprintln!("patient {} in arm {} failed: {m}", r.patient_id, r.arm);
+        }
+    }
+}
+
+/// The results an interrupted run left in `parts_dir` that this run keeps (with --resume),
+/// after checking they belong to the same inputs. Without --resume, leftover parts are an
+/// error unless --restart discards them.
+fn previous_results(
+    args: &RunArgs,
+    out: &Path,
+    parts_dir: &Path,
+    fingerprint: &str,
+    manifest: Option<&shard::Manifest>,
+    scenario: &Scenario,
+) -> Result<Vec<engine::PatientResult>, Failure> {
+    let found = parts::list(parts_dir).context("listing the part files")?;
+    if args.restart {
+        if parts_dir.exists() {
+            std::fs::remove_dir_all(parts_dir)
+                .with_context(|| format!("removing {}", parts_dir.display()))?;
+        }
+        return Ok(Vec::new());
+    }
+    if !args.resume {
+        if !found.is_empty() {
+            return Err(InputError::new(
+                parts_dir,
+                "(directory)",
+                format!(
+                    "holds {} results of an unfinished run; pass --resume to keep them or \
+                     --restart to discard them",
+                    found.len()
+                ),
+            )
+            .into());
+        }
+        return Ok(Vec::new());
+    }
+    if let (Some(m), Ok(old)) = (manifest, shard::read_manifest(out))
+        && (old.shard, old.shards) != (m.shard, m.shards)
+    {
+        return Err(InputError::new(
+            &out.join(shard::MANIFEST),
+            "shard",
+            format!(
+                "this directory holds shard {}/{}, not {}/{}",
+                old.shard, old.shards, m.shard, m.shards
+            ),
+        )
+        .into());
+    }
+    parts::remove_temporaries(parts_dir).context("removing temporary part files")?;
+    let mut kept = Vec::new();
+    for path in found {
+        let part = match parts::read(&path) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("warning: {e}; recomputing it");
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("removing {}", path.display()))?;
+                continue;
+            }
+        };
+        if part.fingerprint != fingerprint {
+            return Err(InputError::new(
+                &path,
+                "fingerprint",
+                "was written by a run with other inputs, seed or trial version; \
+                 use --restart to discard the old results",
+            )
+            .into());
+        }
+        let mut r = part.result;
+        let wanted = scenario
+            .arms
+            .get(r.arm_index)
+            .is_some_and(|a| a.name == r.arm)
+            && scenario.patients.iter().any(|p| p.id == r.patient_id)
+            && (!args.traces || r.trace.is_some());
+        if wanted {
+            if !args.traces {
+                r.trace = None;
+            }
+            kept.push(r);
+        }
+    }
+    Ok(kept)
 }

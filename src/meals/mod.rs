@@ -1,9 +1,12 @@
 //! Meal schedules: what each virtual patient eats and when. Generated T1DEXI-like
-//! ([`generator`]) or read from a CSV log ([`import`]). A schedule belongs to the patient, not
+//! ([`generator`]) or read from a CSV log ([`import`]), which [`t1dexi`] makes from T1DEXI's
+//! transport files ([`xpt`]). A schedule belongs to the patient, not
 //! the arm: every arm replays the same meals (common random numbers).
 
 pub mod generator;
 pub mod import;
+pub mod t1dexi;
+pub mod xpt;
 
 /// The kind of an eating event, as logged in T1DEXI (MEAL or SNACK).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]

@@ -23,7 +23,8 @@ use crate::meals::{MealEvent, MealSchedule, import};
 use crate::rng::{Rng, Stream};
 use crate::units::MIN_PER_DAY;
 use sha2::{Digest, Sha256};
-use spec::{ControllerKind, MealSource, PramDeliverySpec, PramModelSpec, ScenarioSpec};
+pub use spec::FaultKind;
+use spec::{ControllerKind, FaultSpec, MealSource, PramDeliverySpec, PramModelSpec, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -145,6 +146,26 @@ pub struct Scenario {
     pub settings: LoopSettings,
     pub arms: Vec<Arm>,
     pub inputs: Vec<InputFile>,
+    /// Injected failures (empty in a normal run).
+    pub faults: Vec<Fault>,
+}
+
+/// One injected failure: `patient` fails by `kind` in `arm` (every arm when `None`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fault {
+    pub patient: String,
+    pub arm: Option<String>,
+    pub kind: FaultKind,
+}
+
+impl Scenario {
+    /// The fault injected into this (arm, patient), if any.
+    pub fn fault(&self, arm: &str, patient: &str) -> Option<FaultKind> {
+        self.faults
+            .iter()
+            .find(|f| f.patient == patient && f.arm.as_deref().is_none_or(|a| a == arm))
+            .map(|f| f.kind)
+    }
 }
 
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -712,6 +733,7 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
     for sweep in &spec.sweeps {
         expand_sweep(path, &text, &mut arms, sweep)?;
     }
+    let faults = faults(path, &text, &spec.faults, &arms, &patients)?;
 
     let name = spec.name.clone().unwrap_or_else(|| {
         path.file_stem()
@@ -727,7 +749,74 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
         settings,
         arms,
         inputs,
+        faults,
     })
+}
+
+/// Checks the `[[faults]]` against the arms and the cohort.
+fn faults(
+    path: &Path,
+    text: &str,
+    specs: &[FaultSpec],
+    arms: &[Arm],
+    patients: &[VirtualPatient],
+) -> Result<Vec<Fault>, InputError> {
+    let mut faults = Vec::new();
+    for f in specs {
+        let patient = f.patient.get_ref();
+        if !patients.iter().any(|p| &p.id == patient) {
+            return Err(at(
+                path,
+                text,
+                &f.patient,
+                "faults.patient",
+                format!("patient `{patient}` is not in the cohort"),
+            ));
+        }
+        let kind = *f.kind.get_ref();
+        let is_mpc = |a: &Arm| matches!(a.controller, ControllerConfig::Mpc(_));
+        let arm = match &f.arm {
+            Some(name) => {
+                let Some(arm) = arms.iter().find(|a| &a.name == name.get_ref()) else {
+                    return Err(at(
+                        path,
+                        text,
+                        name,
+                        "faults.arm",
+                        format!("there is no arm `{}`", name.get_ref()),
+                    ));
+                };
+                if kind == FaultKind::QpUnsolvable && !is_mpc(arm) {
+                    return Err(at(
+                        path,
+                        text,
+                        name,
+                        "faults.arm",
+                        format!("`qp_unsolvable` needs an MPC arm; `{}` is not", arm.name),
+                    ));
+                }
+                Some(arm.name.clone())
+            }
+            None => {
+                if kind == FaultKind::QpUnsolvable && !arms.iter().any(is_mpc) {
+                    return Err(at(
+                        path,
+                        text,
+                        &f.kind,
+                        "faults.kind",
+                        "`qp_unsolvable` needs an MPC arm and this scenario has none".into(),
+                    ));
+                }
+                None
+            }
+        };
+        faults.push(Fault {
+            patient: patient.clone(),
+            arm,
+            kind,
+        });
+    }
+    Ok(faults)
 }
 
 #[cfg(test)]

@@ -35,6 +35,30 @@ pub struct ScenarioSpec {
     /// Grids over one setting of one arm, expanded into arms (`[[sweeps]]`).
     #[serde(default)]
     pub sweeps: Vec<SweepSpec>,
+    /// Injected failures (`[[faults]]`), for testing how a pipeline handles them.
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
+}
+
+/// `[[faults]]`: make one patient fail on purpose, in one arm or (without `arm`) in every
+/// arm the fault applies to.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    pub patient: Spanned<String>,
+    pub arm: Option<Spanned<String>>,
+    pub kind: Spanned<FaultKind>,
+}
+
+/// What goes wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// Every MPC optimisation is given an empty feasible set, so the solver reports the
+    /// problem infeasible and the controller falls back to basal (MPC arms only).
+    QpUnsolvable,
+    /// The simulation of the patient panics.
+    Panic,
 }
 
 /// `[[sweeps]]`: the arm named `arm` is replaced by one arm per value of `setting`, named

@@ -6,6 +6,7 @@ pub mod atomic;
 pub mod csv_out;
 pub mod markdown;
 pub mod parquet;
+pub mod run_dir;
 pub mod schema;
 
 /// A column's values; `None` in a float column is an empty CSV cell and a Parquet null.

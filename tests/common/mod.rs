@@ -46,3 +46,16 @@ pub fn nearest_grid_value(scenario: &str, prefix: &str, target_tir_pct: f64) -> 
     })
     .unwrap()
 }
+
+/// Part files (not temporaries) in a run's parts directory; 0 if it does not exist.
+pub fn count_parts(dir: &std::path::Path) -> usize {
+    std::fs::read_dir(dir).map_or(0, |entries| {
+        entries
+            .filter_map(Result::ok)
+            .filter(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                !n.starts_with('.') && n.ends_with(".part")
+            })
+            .count()
+    })
+}

@@ -68,6 +68,9 @@ pub struct MpcSettings {
     pub pramlintide: PramlintidePlan,
     /// Meal detection and dosing, if on.
     pub mdd: Option<MddSettings>,
+    /// Injected fault (scenario `[[faults]]`): every QP gets an empty box, so the solver
+    /// reports it infeasible and the controller falls back.
+    pub fault_unsolvable_qp: bool,
 }
 
 impl Default for MpcSettings {
@@ -88,6 +91,7 @@ impl Default for MpcSettings {
             estimator: EstimatorSettings::default(),
             pramlintide: PramlintidePlan::None,
             mdd: None,
+            fault_unsolvable_qp: false,
         }
     }
 }
@@ -323,6 +327,9 @@ impl Mpc {
                 lo[v] = 0.0;
                 hi[v] = s.max_pramlintide_mcg_per_step;
             }
+        }
+        if s.fault_unsolvable_qp {
+            lo.iter_mut().zip(&hi).for_each(|(l, h)| *l = h + 1.0);
         }
         let started = std::time::Instant::now();
         let solution = qp::solve_box(&h, &g, &lo, &hi);

@@ -1,0 +1,72 @@
+//! `trial merge SHARD_DIR... --out DIR`: the tables of one run from the part files of its
+//! shards, byte-identical to an unsharded run of the same scenario.
+
+use super::Failure;
+use super::run_cmd::report_failures;
+use crate::engine::Status;
+use crate::error::InputError;
+use crate::shard;
+use crate::table::{atomic, run_dir};
+use anyhow::Context;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args, Debug)]
+pub struct MergeArgs {
+    /// The --out directories of `trial run --shard I/N`, one per shard, in any order.
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+    /// Where to write the merged tables.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No summary on stdout.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
+    if args.out.exists() && !args.out.is_dir() {
+        return Err(InputError::arg(
+            "--out",
+            format!("{} exists and is not a directory", args.out.display()),
+        )
+        .into());
+    }
+    let merged = shard::merge(&args.parts)?;
+    let m = &merged.manifest;
+    let (written, markdown) =
+        run_dir::write_tables(&args.out, &m.scenario, &merged.results, m.traces)?;
+    let failed = merged
+        .results
+        .iter()
+        .filter(|r| r.status != Status::Ok)
+        .count();
+    let run_json = serde_json::json!({
+        "trial_version": env!("CARGO_PKG_VERSION"),
+        "scenario": m.scenario,
+        "fingerprint": m.fingerprint,
+        "merged_shards": args.parts,
+        "arms": m.arms,
+        "patients": m.cohort.len(),
+        "failed": failed,
+        "inputs": m.inputs,
+        "outputs": written,
+    });
+    let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
+    atomic::write(&args.out.join("run.json"), &json).context("writing run.json")?;
+    if !args.quiet {
+        println!("{markdown}");
+        println!(
+            "merged {} shards: {} patient-arms; wrote {}",
+            m.shards,
+            merged.results.len(),
+            args.out.display()
+        );
+    }
+    report_failures(&merged.results);
+    Ok(if failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}

@@ -1,0 +1,383 @@
+//! Part files: one (arm, patient) result on disk, exactly as the engine computed it. They are
+//! the journal that makes a run resumable and the unit that shards hand to `trial merge`.
+//!
+//! Layout of `a<arm index>-<patient id>-<hash>.part`:
+//!
+//! ```text
+//! trial-part 1\n
+//! {"fingerprint": ..., "arm_index": ..., ..., "outcome_bits": [...], "trace_steps": n}\n
+//! n x 7 little-endian f64 (the trace, column after column; absent when trace_steps is null)
+//! ```
+//!
+//! Floats are stored as their IEEE-754 bits, so a merged or resumed table is byte-identical
+//! to the table of an uninterrupted run. A part is written to a hidden temporary name and
+//! renamed into place, so no part is ever half-written under its final name. The
+//! fingerprint (SHA-256 of the program version, the seed and every input file's SHA-256)
+//! ties a part to the exact inputs that produced it.
+
+use crate::closed_loop::Trace;
+use crate::engine::{PatientResult, Status};
+use crate::error::InputError;
+use crate::metrics::{COLUMNS, Outcome};
+use crate::scenario::{Scenario, sha256_hex};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8] = b"trial-part 1\n";
+/// Number of per-step series in a trace.
+const TRACE_SERIES: usize = 7;
+pub const EXTENSION: &str = "part";
+
+/// What ties a part to the inputs that produced it.
+pub fn fingerprint(scenario: &Scenario) -> String {
+    let mut text = format!(
+        "trial {}\nseed {}\n",
+        env!("CARGO_PKG_VERSION"),
+        scenario.seed
+    );
+    for input in &scenario.inputs {
+        text.push_str(&format!("{} {}\n", input.role, input.sha256));
+    }
+    sha256_hex(text.as_bytes())
+}
+
+#[derive(Serialize, Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    fingerprint: String,
+    scenario: String,
+    arm_index: usize,
+    arm: String,
+    patient_id: String,
+    /// "ok" or "failed".
+    status: String,
+    error: String,
+    days: u32,
+    /// One entry per outcome column (IEEE-754 bits; null = missing); null for a failed row.
+    outcome_bits: Option<Vec<Option<u64>>>,
+    /// Steps in the trace that follows the header, or null when none was kept.
+    trace_steps: Option<usize>,
+}
+
+/// The file name of a result's part: arm index, a readable form of the id, and a hash of the
+/// id so that ids differing only in unusual characters never collide.
+pub fn file_name(arm_index: usize, patient_id: &str) -> String {
+    let readable: String = patient_id
+        .chars()
+        .take(40)
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let hash = &sha256_hex(patient_id.as_bytes())[..8];
+    format!("a{arm_index:03}-{readable}-{hash}.{EXTENSION}")
+}
+
+/// The bytes of one result's part file.
+pub fn encode(result: &PatientResult, fingerprint: &str, scenario: &str) -> Vec<u8> {
+    let (status, error) = match &result.status {
+        Status::Ok => ("ok", String::new()),
+        Status::Failed(m) => ("failed", m.clone()),
+    };
+    let header = Header {
+        fingerprint: fingerprint.to_string(),
+        scenario: scenario.to_string(),
+        arm_index: result.arm_index,
+        arm: result.arm.clone(),
+        patient_id: result.patient_id.clone(),
+        status: status.to_string(),
+        error,
+        days: result.days,
+        outcome_bits: result
+            .outcome
+            .as_ref()
+            .map(|o| o.values.iter().map(|v| v.map(f64::to_bits)).collect()),
+        trace_steps: result.trace.as_ref().map(|t| t.cgm_mg_dl.len()),
+    };
+    let mut bytes = MAGIC.to_vec();
+    serde_json::to_writer(&mut bytes, &header).expect("a header always serialises");
+    bytes.push(b'\n');
+    if let Some(t) = &result.trace {
+        for series in trace_series(t) {
+            for v in series {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    bytes
+}
+
+fn trace_series(t: &Trace) -> [&Vec<f64>; TRACE_SERIES] {
+    [
+        &t.cgm_mg_dl,
+        &t.plasma_glucose_mg_dl,
+        &t.insulin_u,
+        &t.pramlintide_mcg,
+        &t.carbs_g,
+        &t.rescue_g,
+        &t.mdd_bolus_u,
+    ]
+}
+
+/// A part read back: the result and the fingerprint and scenario it was written for.
+#[derive(Debug)]
+pub struct Part {
+    pub path: PathBuf,
+    pub fingerprint: String,
+    pub scenario: String,
+    pub result: PatientResult,
+}
+
+/// Parses a part file; every defect is an [`InputError`] naming the file and the field.
+pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
+    let err = |field: &str, msg: String| InputError::new(path, field, msg);
+    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| {
+        err(
+            "(format)",
+            "not a trial part file (it must start with `trial-part 1`)".into(),
+        )
+        .at_line(1)
+    })?;
+    let end = rest
+        .iter()
+        .position(|&b| b == b'\n')
+        .ok_or_else(|| err("(header)", "the header line is not terminated".into()).at_line(2))?;
+    let header: Header = serde_json::from_slice(&rest[..end]).map_err(|e| {
+        let msg = e.to_string();
+        // serde_json names the field in its message ("missing field `days`", ...).
+        let field = msg
+            .split('`')
+            .nth(1)
+            .filter(|_| msg.contains("field"))
+            .unwrap_or("(header)")
+            .to_string();
+        err(&field, format!("bad header: {msg}")).at(2, e.column())
+    })?;
+    let trace_bytes = &rest[end + 1..];
+
+    let status = match header.status.as_str() {
+        "ok" => Status::Ok,
+        "failed" => Status::Failed(header.error.clone()),
+        other => {
+            return Err(err(
+                "status",
+                format!("must be \"ok\" or \"failed\", got {other:?}"),
+            )
+            .at_line(2));
+        }
+    };
+    let outcome = match header.outcome_bits {
+        None => None,
+        Some(bits) => {
+            if bits.len() != COLUMNS.len() {
+                return Err(err(
+                    "outcome_bits",
+                    format!(
+                        "has {} values; this version of trial has {} outcome columns",
+                        bits.len(),
+                        COLUMNS.len()
+                    ),
+                )
+                .at_line(2));
+            }
+            let mut values = [None; COLUMNS.len()];
+            for (v, b) in values.iter_mut().zip(bits) {
+                *v = b.map(f64::from_bits);
+            }
+            Some(Outcome { values })
+        }
+    };
+    if status == Status::Ok && outcome.is_none() {
+        return Err(err("outcome_bits", "an ok result must have outcomes".into()).at_line(2));
+    }
+    let trace = match header.trace_steps {
+        None if trace_bytes.is_empty() => None,
+        None => {
+            return Err(err(
+                "trace_steps",
+                format!("is null but {} bytes follow the header", trace_bytes.len()),
+            )
+            .at_line(2));
+        }
+        Some(n) => {
+            let want = n.checked_mul(TRACE_SERIES * 8);
+            if want != Some(trace_bytes.len()) {
+                return Err(err(
+                    "trace_steps",
+                    format!(
+                        "{n} steps need {} trace bytes, the file has {} (truncated?)",
+                        n.saturating_mul(TRACE_SERIES * 8),
+                        trace_bytes.len()
+                    ),
+                ));
+            }
+            let mut series = trace_bytes
+                .chunks_exact(n * 8)
+                .map(|c| {
+                    c.chunks_exact(8)
+                        .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+                        .collect::<Vec<f64>>()
+                })
+                .collect::<Vec<_>>()
+                .into_iter();
+            let mut next = || series.next().unwrap_or_default();
+            Some(Trace {
+                cgm_mg_dl: next(),
+                plasma_glucose_mg_dl: next(),
+                insulin_u: next(),
+                pramlintide_mcg: next(),
+                carbs_g: next(),
+                rescue_g: next(),
+                mdd_bolus_u: next(),
+            })
+        }
+    };
+    Ok(Part {
+        path: path.to_path_buf(),
+        fingerprint: header.fingerprint,
+        scenario: header.scenario,
+        result: PatientResult {
+            arm_index: header.arm_index,
+            arm: header.arm,
+            patient_id: header.patient_id,
+            status,
+            days: header.days,
+            outcome,
+            trace,
+        },
+    })
+}
+
+/// Reads and parses one part file.
+pub fn read(path: &Path) -> Result<Part, InputError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| InputError::new(path, "(file)", format!("cannot read: {e}")))?;
+    decode(path, &bytes)
+}
+
+/// Writes a part under its final name by way of a hidden temporary file and a rename. No
+/// fsync: a rename after a complete write survives the process being killed (the case this
+/// journal is for); after a power loss a damaged part is detected on reading and recomputed.
+pub fn write(
+    dir: &Path,
+    result: &PatientResult,
+    fingerprint: &str,
+    scenario: &str,
+) -> std::io::Result<()> {
+    let name = file_name(result.arm_index, &result.patient_id);
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(&encode(result, fingerprint, scenario))?;
+        std::fs::rename(&tmp, dir.join(&name))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+/// The part files in a directory (hidden temporaries excluded), sorted by name.
+pub fn list(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut paths = Vec::new();
+    if !dir.is_dir() {
+        return Ok(paths);
+    }
+    for entry in std::fs::read_dir(dir)? {
+        let path = entry?.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+        if let Some(name) = name
+            && !name.starts_with('.')
+            && path.extension().is_some_and(|e| e == EXTENSION)
+        {
+            paths.push(path);
+        }
+    }
+    paths.sort();
+    Ok(paths)
+}
+
+/// Removes the temporaries a killed writer left behind.
+pub fn remove_temporaries(dir: &Path) -> std::io::Result<()> {
+    if !dir.is_dir() {
+        return Ok(());
+    }
+    for entry in std::fs::read_dir(dir)? {
+        let path = entry?.path();
+        if path.file_name().is_some_and(|n| {
+            n.to_string_lossy().starts_with('.') && n.to_string_lossy().contains(".tmp-")
+        }) {
+            std::fs::remove_file(&path)?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(with_trace: bool) -> PatientResult {
+        let mut values = [None; COLUMNS.len()];
+        values[0] = Some(64.0 + 1.0 / 3.0);
+        values[1] = Some(f64::NAN);
+        values[3] = Some(-0.0);
+        PatientResult {
+            arm_index: 2,
+            arm: "fixed ratio 6:1".into(),
+            patient_id: "vp/010 é".into(),
+            status: Status::Ok,
+            days: 1,
+            outcome: Some(Outcome { values }),
+            trace: with_trace.then(|| Trace {
+                cgm_mg_dl: vec![100.0, 101.5],
+                plasma_glucose_mg_dl: vec![99.0, 1e-300],
+                insulin_u: vec![0.1, 0.2],
+                pramlintide_mcg: vec![0.0, 0.6],
+                carbs_g: vec![0.0, 45.0],
+                rescue_g: vec![0.0, 0.0],
+                mdd_bolus_u: vec![0.0, 3.1],
+            }),
+        }
+    }
+
+    #[test]
+    fn a_part_round_trips_bit_for_bit() {
+        for with_trace in [false, true] {
+            let r = result(with_trace);
+            let bytes = encode(&r, "abc", "s");
+            let back = decode(Path::new("x.part"), &bytes).unwrap();
+            assert_eq!(back.fingerprint, "abc");
+            let (a, b) = (r.outcome.unwrap(), back.result.outcome.unwrap());
+            for (x, y) in a.values.iter().zip(&b.values) {
+                assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits));
+            }
+            assert_eq!(back.result.trace, r.trace);
+            assert_eq!(back.result.patient_id, r.patient_id);
+        }
+    }
+
+    #[test]
+    fn every_truncation_is_an_error_not_a_panic() {
+        let bytes = encode(&result(true), "abc", "s");
+        for cut in 0..bytes.len() {
+            assert!(
+                decode(Path::new("x.part"), &bytes[..cut]).is_err(),
+                "cut {cut}"
+            );
+        }
+    }
+
+    #[test]
+    fn file_names_are_safe_and_distinct() {
+        let a = file_name(1, "a/b");
+        let b = file_name(1, "a_b");
+        assert_ne!(a, b);
+        assert!(a.starts_with("a001-a_b-") && a.ends_with(".part"), "{a}");
+    }
+}

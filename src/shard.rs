@@ -1,0 +1,339 @@
+//! Shards: `--shard I/N` runs a deterministic subset of the cohort and leaves its results as
+//! part files beside a `shard.json` manifest; [`merge`] checks that a set of shard
+//! directories is one complete, consistent run and returns its results in the order an
+//! unsharded run has, so the merged tables are byte-identical to it.
+//!
+//! Assignment rule: sort the cohort's patient ids (byte order); the patient at 0-based
+//! position k belongs to shard (k mod N) + 1. Shards are balanced to within one patient and
+//! the subset depends only on the ids, never on the order of the cohort file.
+
+use crate::engine::PatientResult;
+use crate::error::InputError;
+use crate::parts;
+use crate::scenario::InputFile;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const MANIFEST: &str = "shard.json";
+pub const PARTS_DIR: &str = "parts";
+const FORMAT: &str = "trial-shard 1";
+
+/// Shard I of N (1 <= I <= N).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ShardSpec {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl std::str::FromStr for ShardSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (i, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("expected I/N (e.g. 2/4), got `{s}`"))?;
+        let parse = |v: &str, what: &str| {
+            v.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("{what} `{v}` is not a whole number"))
+        };
+        let (index, count) = (parse(i, "shard index")?, parse(n, "shard count")?);
+        if count == 0 || index == 0 || index > count {
+            return Err(format!(
+                "need 1 <= I <= N, got {index}/{count} (shards count from 1)"
+            ));
+        }
+        Ok(ShardSpec { index, count })
+    }
+}
+
+impl ShardSpec {
+    /// The ids (sorted) of the patients of this shard.
+    pub fn select(&self, ids: &[String]) -> Vec<String> {
+        let mut sorted = ids.to_vec();
+        sorted.sort();
+        sorted
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| k % self.count == self.index - 1)
+            .map(|(_, id)| id)
+            .collect()
+    }
+}
+
+/// `shard.json`: what a shard ran, so that merge can check it has the whole run.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub format: String,
+    pub scenario: String,
+    pub fingerprint: String,
+    pub shard: usize,
+    pub shards: usize,
+    pub arms: Vec<String>,
+    /// Every patient of the run (all shards), sorted.
+    pub cohort: Vec<String>,
+    /// This shard's patients, sorted.
+    pub patients: Vec<String>,
+    pub traces: bool,
+    pub inputs: Vec<ManifestInput>,
+}
+
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ManifestInput {
+    pub role: String,
+    pub path: PathBuf,
+    pub sha256: String,
+}
+
+impl Manifest {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        scenario: &str,
+        fingerprint: &str,
+        spec: ShardSpec,
+        arms: Vec<String>,
+        cohort: &[String],
+        traces: bool,
+        inputs: &[InputFile],
+    ) -> Self {
+        let mut all = cohort.to_vec();
+        all.sort();
+        Manifest {
+            format: FORMAT.into(),
+            scenario: scenario.into(),
+            fingerprint: fingerprint.into(),
+            shard: spec.index,
+            shards: spec.count,
+            arms,
+            patients: spec.select(cohort),
+            cohort: all,
+            traces,
+            inputs: inputs
+                .iter()
+                .map(|i| ManifestInput {
+                    role: i.role.to_string(),
+                    path: i.path.clone(),
+                    sha256: i.sha256.clone(),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Reads a shard directory's manifest.
+pub fn read_manifest(dir: &Path) -> Result<Manifest, InputError> {
+    let path = dir.join(MANIFEST);
+    if !dir.is_dir() {
+        return Err(InputError::new(
+            dir,
+            "(directory)",
+            "is not a directory (give the --out directories of `trial run --shard`)",
+        ));
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        InputError::new(
+            &path,
+            "(file)",
+            format!("cannot read: {e} (is this the output of `trial run --shard`?)"),
+        )
+    })?;
+    let m: Manifest = serde_json::from_str(&text).map_err(|e| {
+        let msg = e.to_string();
+        let field = msg
+            .split('`')
+            .nth(1)
+            .filter(|_| msg.contains("field"))
+            .unwrap_or("(syntax)")
+            .to_string();
+        InputError::new(&path, field, msg).at(e.line(), e.column())
+    })?;
+    if m.format != FORMAT {
+        return Err(InputError::new(
+            &path,
+            "format",
+            format!("expected \"{FORMAT}\", got {:?}", m.format),
+        ));
+    }
+    if m.shards == 0 || m.shard == 0 || m.shard > m.shards {
+        return Err(InputError::new(
+            &path,
+            "shard",
+            format!("shard {} of {} is not a valid shard", m.shard, m.shards),
+        ));
+    }
+    Ok(m)
+}
+
+/// A complete run assembled from shard directories.
+pub struct Merged {
+    pub manifest: Manifest,
+    pub results: Vec<PatientResult>,
+}
+
+/// Checks that `dirs` are the N shards of one run and returns its results, sorted as an
+/// unsharded run sorts them.
+pub fn merge(dirs: &[PathBuf]) -> Result<Merged, InputError> {
+    let first_dir = dirs
+        .first()
+        .ok_or_else(|| InputError::arg("PARTS", "give at least one shard directory"))?;
+    let first = read_manifest(first_dir)?;
+    let mut seen: Vec<Option<&Path>> = vec![None; first.shards];
+    let mut manifests = Vec::new();
+    for dir in dirs {
+        let m = read_manifest(dir)?;
+        let path = dir.join(MANIFEST);
+        let differs = |field: &str, what: &str| {
+            InputError::new(
+                &path,
+                field,
+                format!(
+                    "{what} differs from {}: these shards are not parts of one run",
+                    first_dir.join(MANIFEST).display()
+                ),
+            )
+        };
+        if m.fingerprint != first.fingerprint {
+            return Err(differs("fingerprint", "the inputs, seed or trial version"));
+        }
+        if m.shards != first.shards {
+            return Err(differs("shards", "the shard count"));
+        }
+        if m.arms != first.arms {
+            return Err(differs("arms", "the list of arms"));
+        }
+        if m.cohort != first.cohort {
+            return Err(differs("cohort", "the cohort"));
+        }
+        if m.traces != first.traces {
+            return Err(differs("traces", "whether traces were kept"));
+        }
+        let expected = ShardSpec {
+            index: m.shard,
+            count: m.shards,
+        }
+        .select(&m.cohort);
+        if m.patients != expected {
+            return Err(InputError::new(
+                &path,
+                "patients",
+                format!(
+                    "do not follow the shard rule for shard {}/{}",
+                    m.shard, m.shards
+                ),
+            ));
+        }
+        if let Some(other) = seen[m.shard - 1] {
+            return Err(InputError::new(
+                &path,
+                "shard",
+                format!(
+                    "shard {}/{} is given twice (also {})",
+                    m.shard,
+                    m.shards,
+                    other.display()
+                ),
+            ));
+        }
+        seen[m.shard - 1] = Some(dir);
+        manifests.push((dir, m));
+    }
+    let missing: Vec<String> = seen
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.is_none())
+        .map(|(i, _)| (i + 1).to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(InputError::arg(
+            "PARTS",
+            format!(
+                "shard(s) {} of {} missing",
+                missing.join(", "),
+                first.shards
+            ),
+        ));
+    }
+
+    let mut results = Vec::new();
+    for (dir, m) in &manifests {
+        for (arm_index, arm) in m.arms.iter().enumerate() {
+            for id in &m.patients {
+                let path = dir.join(PARTS_DIR).join(parts::file_name(arm_index, id));
+                if !path.is_file() {
+                    return Err(InputError::new(
+                        &path,
+                        "(file)",
+                        format!(
+                            "missing: shard {}/{} has no result for patient `{id}` in arm \
+                             `{arm}` (it did not finish; rerun it with --resume)",
+                            m.shard, m.shards
+                        ),
+                    ));
+                }
+                let part = parts::read(&path)?;
+                let wrong = |field: &str, msg: String| Err(InputError::new(&path, field, msg));
+                if part.fingerprint != m.fingerprint {
+                    return wrong(
+                        "fingerprint",
+                        "differs from the shard's manifest (written by another run)".into(),
+                    );
+                }
+                if part.result.arm_index != arm_index || &part.result.arm != arm {
+                    return wrong("arm", format!("is `{}`, expected `{arm}`", part.result.arm));
+                }
+                if &part.result.patient_id != id {
+                    return wrong(
+                        "patient_id",
+                        format!("is `{}`, expected `{id}`", part.result.patient_id),
+                    );
+                }
+                if m.traces && part.result.trace.is_none() {
+                    return wrong(
+                        "trace_steps",
+                        "the shard kept traces but this part has none".into(),
+                    );
+                }
+                results.push(part.result);
+            }
+        }
+    }
+    crate::engine::sort(&mut results);
+    Ok(Merged {
+        manifest: first,
+        results,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_partition_the_cohort_whatever_its_order() {
+        let ids: Vec<String> = (0..11).map(|i| format!("p{i:02}")).collect();
+        let mut reversed = ids.clone();
+        reversed.reverse();
+        let mut all = Vec::new();
+        for index in 1..=4 {
+            let spec = ShardSpec { index, count: 4 };
+            let part = spec.select(&ids);
+            assert_eq!(part, spec.select(&reversed));
+            assert!((2..=3).contains(&part.len()));
+            all.extend(part);
+        }
+        all.sort();
+        assert_eq!(all, ids);
+    }
+
+    #[test]
+    fn shard_specs_are_checked() {
+        assert_eq!(
+            "2/4".parse::<ShardSpec>(),
+            Ok(ShardSpec { index: 2, count: 4 })
+        );
+        for bad in ["0/4", "5/4", "1/0", "x/2", "3", "-1/2"] {
+            assert!(bad.parse::<ShardSpec>().is_err(), "{bad}");
+        }
+    }
+}

@@ -1,0 +1,180 @@
+//! T1DEXI import end to end on fixtures this test writes itself in the SDTM layout (FAMLPI
+//! and ML as SAS transport v5 files): the filters, the sums, the kinds, the subject mapping,
+//! and a scenario run on the imported meals.
+
+mod common;
+
+use common::{root, stderr, trial};
+use std::path::Path;
+use trial::meals::xpt::{self, Dataset, Value, VarType, Variable};
+
+fn var(name: &str, kind: VarType, length: usize) -> Variable {
+    Variable {
+        name: name.into(),
+        label: String::new(),
+        kind,
+        length,
+    }
+}
+
+fn t(s: &str) -> Value {
+    Value::Text(s.into())
+}
+
+/// FAMLPI: (subject, test code, category, grams, time).
+fn famlpi(rows: &[(&str, &str, &str, Option<f64>, &str)]) -> Dataset {
+    Dataset {
+        name: "FAMLPI".into(),
+        variables: vec![
+            var("STUDYID", VarType::Character, 8),
+            var("USUBJID", VarType::Character, 12),
+            var("FATESTCD", VarType::Character, 8),
+            var("FACAT", VarType::Character, 12),
+            var("FASTRESN", VarType::Numeric, 8),
+            var("FASTRESU", VarType::Character, 4),
+            var("FADTC", VarType::Character, 19),
+        ],
+        rows: rows
+            .iter()
+            .map(|&(s, code, cat, g, dtc)| {
+                vec![
+                    t("T1DEXI"),
+                    t(s),
+                    t(code),
+                    t(cat),
+                    Value::Number(g),
+                    t("g"),
+                    t(dtc),
+                ]
+            })
+            .collect(),
+    }
+}
+
+fn ml(rows: &[(&str, &str, &str)]) -> Dataset {
+    Dataset {
+        name: "ML".into(),
+        variables: vec![
+            var("USUBJID", VarType::Character, 12),
+            var("MLCAT", VarType::Character, 12),
+            var("MLDTC", VarType::Character, 19),
+        ],
+        rows: rows
+            .iter()
+            .map(|&(s, c, d)| vec![t(s), t(c), t(d)])
+            .collect(),
+    }
+}
+
+fn write(dir: &Path, name: &str, ds: &Dataset) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, xpt::write(ds)).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn t1dexi_meals_are_filtered_summed_typed_and_assigned_by_sorted_id() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut fa_rows = vec![
+        // Subject B: a breakfast of two food items, logged twice (CONSUMED and a planned
+        // copy that the FACAT filter must drop), a snack and a rescue.
+        ("B", "DCARBT", "CONSUMED", Some(30.0), "2021-05-03T07:30"),
+        ("B", "DCARBT", "CONSUMED", Some(12.5), "2021-05-03T07:30:00"),
+        ("B", "DCARBT", "PLANNED", Some(42.5), "2021-05-03T07:30"),
+        ("B", "DPROT", "CONSUMED", Some(20.0), "2021-05-03T07:30"),
+        ("B", "DCARBT", "CONSUMED", Some(15.0), "2021-05-04T15:10"),
+        ("B", "DCARBT", "CONSUMED", Some(16.0), "2021-05-04T03:00"),
+        ("B", "DCARBT", "CONSUMED", Some(50.0), "2021-05-04"),
+        // Subject A (sorts first): one dinner, day 2 of their log.
+        ("A", "DCARBT", "CONSUMED", Some(80.0), "2021-01-09T19:05"),
+    ];
+    // Subjects C..F: one lunch each, so that a 6-patient cohort has meals for everyone.
+    let extra: Vec<String> = ["C", "D", "E", "F", "G"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for s in &extra {
+        fa_rows.push((s, "DCARBT", "CONSUMED", Some(60.0), "2022-02-02T12:00"));
+    }
+    let fa = write(tmp.path(), "FAMLPI.xpt", &famlpi(&fa_rows));
+    let ml = write(
+        tmp.path(),
+        "ML.xpt",
+        &ml(&[
+            ("B", "MEAL", "2021-05-03T07:30"),
+            ("B", "SNACK", "2021-05-04T15:10"),
+            ("B", "RESCUE CARBS", "2021-05-04T03:00"),
+            ("A", "MEAL", "2021-01-09T19:05"),
+        ]),
+    );
+    let cohort = root().join("cohorts/smoke.csv");
+    let out = tmp.path().join("meals.csv");
+    let o = trial(&[
+        "meals",
+        "t1dexi",
+        "--fa",
+        &fa,
+        "--ml",
+        &ml,
+        "--cohort",
+        cohort.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(report.contains("1 without a time of day"), "{report}");
+    assert!(report.contains("1 rescue"), "{report}");
+    assert!(report.contains("1 subjects unused"), "{report}");
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "patient_id,minutes,carbs_g,kind");
+    // A -> vp001 (first sorted id), B -> vp002; minutes from midnight of the first day.
+    assert_eq!(lines[1], format!("vp001,{},80,meal", 19 * 60 + 5));
+    assert_eq!(lines[2], format!("vp002,{},42.5,meal", 7 * 60 + 30));
+    assert_eq!(lines[3], format!("vp002,{},15,snack", 1440 + 15 * 60 + 10));
+    assert_eq!(lines[4], "vp003,720,60,meal");
+    assert_eq!(lines.len(), 1 + 1 + 2 + 4, "{csv}");
+
+    // The imported meals drive a run.
+    let scenario = tmp.path().join("s.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "cohort = {:?}\n[meals]\nsource = \"csv\"\npath = {:?}\n[[arms]]\nname = \"a\"\n\
+             controller = \"standard_therapy\"\n",
+            cohort.to_str().unwrap(),
+            out.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let run_dir = tmp.path().join("run");
+    let o = trial(&[
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        run_dir.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // Too few subjects for the cohort is an error naming the file and USUBJID.
+    let few = write(tmp.path(), "FEW.xpt", &famlpi(&fa_rows[..2]));
+    let o = trial(&[
+        "meals",
+        "t1dexi",
+        "--fa",
+        &few,
+        "--cohort",
+        cohort.to_str().unwrap(),
+        "--out",
+        tmp.path().join("x.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("FEW.xpt") && stderr(&o).contains("field `USUBJID`"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!tmp.path().join("x.csv").exists());
+}
