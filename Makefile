@@ -2,7 +2,7 @@
 export CARGO_TARGET_DIR ?= $(HOME)/.cache/trial-target
 TRIAL := $(CARGO_TARGET_DIR)/release/trial
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures slurm-smoke fuzz-quick fuzz
 
 build:
 	cargo build --release
@@ -51,3 +51,17 @@ figures: build
 	$(TRIAL) run scenarios/table3.toml --traces --quiet
 	$(TRIAL) plot runs/table3 --figure profile --arms insulin_only,fixed_ratio_6_aware --out docs/profile_table3.svg
 	$(TRIAL) plot runs/table3 --figure meal --patient vp010 --meal-min 3615 --out docs/meal_vp010.svg
+
+# Slurm on localhost: a 4-task array of shards and the merge, checked against a local run
+# (installs slurm-wlm and munge if missing; needs root).
+slurm-smoke: build
+	TRIAL=$(TRIAL) contrib/slurm/smoke-test.sh
+
+# The mutation fuzzers of every reader, 20 000 cases each (CI runs 300).
+fuzz-quick:
+	FUZZ_CASES=20000 cargo test --release --test fuzz_inputs -- --nocapture
+
+# Coverage-guided fuzzing with cargo-fuzz, 60 s per target (see fuzz/README.md).
+FUZZ_SECONDS ?= 60
+fuzz:
+	cd fuzz && ./run.sh $(FUZZ_SECONDS)

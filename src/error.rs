@@ -77,6 +77,51 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// Where and why JSON did not parse: the dotted path of the field at fault, serde_json's
+/// message without its position, and the 1-based line and column.
+pub struct JsonError {
+    pub field: String,
+    pub message: String,
+    pub line: usize,
+    pub column: usize,
+}
+
+/// Parses JSON into `T`. The field is the deserialiser's path, or the field a "missing
+/// field" message names, or `fallback` when neither names one.
+pub fn parse_json<T: serde::de::DeserializeOwned>(
+    bytes: &[u8],
+    fallback: &str,
+) -> Result<T, JsonError> {
+    let describe = |path: String, e: serde_json::Error| {
+        let full = e.to_string();
+        let position = format!(" at line {} column {}", e.line(), e.column());
+        let message = full.strip_suffix(&position).unwrap_or(&full).to_string();
+        let named = message
+            .split('`')
+            .nth(1)
+            .filter(|_| message.contains("missing field") || message.contains("unknown field"));
+        let field = match (path.as_str(), named) {
+            ("." | "?", Some(n)) => n.to_string(),
+            ("." | "?", None) => fallback.to_string(),
+            (p, Some(n)) if message.contains("missing field") => format!("{p}.{n}"),
+            (p, _) => p.to_string(),
+        };
+        JsonError {
+            field,
+            message,
+            line: e.line(),
+            column: e.column(),
+        }
+    };
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        describe(path, e.into_inner())
+    })?;
+    de.end().map_err(|e| describe(".".into(), e))?;
+    Ok(value)
+}
+
 /// Reads a whole file, mapping failures to an [`InputError`] on `field`.
 pub fn read_to_string(path: &Path, field: &str) -> Result<String, InputError> {
     std::fs::read_to_string(path)

@@ -17,7 +17,7 @@
 
 use crate::closed_loop::Trace;
 use crate::engine::{PatientResult, Status};
-use crate::error::InputError;
+use crate::error::{InputError, parse_json};
 use crate::metrics::{COLUMNS, Outcome};
 use crate::scenario::{Scenario, sha256_hex};
 use serde::{Deserialize, Serialize};
@@ -147,17 +147,8 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
         .iter()
         .position(|&b| b == b'\n')
         .ok_or_else(|| err("(header)", "the header line is not terminated".into()).at_line(2))?;
-    let header: Header = serde_json::from_slice(&rest[..end]).map_err(|e| {
-        let msg = e.to_string();
-        // serde_json names the field in its message ("missing field `days`", ...).
-        let field = msg
-            .split('`')
-            .nth(1)
-            .filter(|_| msg.contains("field"))
-            .unwrap_or("(header)")
-            .to_string();
-        err(&field, format!("bad header: {msg}")).at(2, e.column())
-    })?;
+    let header: Header = parse_json(&rest[..end], "(header)")
+        .map_err(|e| err(&e.field, format!("bad header: {}", e.message)).at(2, e.column))?;
     let trace_bytes = &rest[end + 1..];
 
     let status = match header.status.as_str() {

@@ -8,7 +8,7 @@
 //! the subset depends only on the ids, never on the order of the cohort file.
 
 use crate::engine::PatientResult;
-use crate::error::InputError;
+use crate::error::{InputError, parse_json};
 use crate::parts;
 use crate::scenario::InputFile;
 use serde::{Deserialize, Serialize};
@@ -138,16 +138,8 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest, InputError> {
             format!("cannot read: {e} (is this the output of `trial run --shard`?)"),
         )
     })?;
-    let m: Manifest = serde_json::from_str(&text).map_err(|e| {
-        let msg = e.to_string();
-        let field = msg
-            .split('`')
-            .nth(1)
-            .filter(|_| msg.contains("field"))
-            .unwrap_or("(syntax)")
-            .to_string();
-        InputError::new(&path, field, msg).at(e.line(), e.column())
-    })?;
+    let m: Manifest = parse_json(text.as_bytes(), "(syntax)")
+        .map_err(|e| InputError::new(&path, e.field, e.message).at(e.line, e.column))?;
     if m.format != FORMAT {
         return Err(InputError::new(
             &path,

@@ -49,6 +49,8 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
         let file = corpus.join(name);
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("out");
+        // The name the message must carry: the corpus file's, or where the test put it.
+        let mut named = name.to_string();
         let o = if name.starts_with("scenario_") {
             run_scenario(&file, &out, &[])
         } else if name.starts_with("cohort_") {
@@ -63,14 +65,81 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
             run_scenario(&s, &out, &[])
         } else if name.starts_with("cgm_") {
             trial(&["metrics", file.to_str().unwrap()])
+        } else if name.starts_with("mat_") {
+            trial(&[
+                "cohort",
+                "import",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+        } else if name.starts_with("xpt_") || name.starts_with("xptml_") {
+            let good = root().join("tests/corpus/good");
+            let (fa, ml) = if name.starts_with("xptml_") {
+                (good.join("FAMLPI.xpt"), file.clone())
+            } else {
+                (file.clone(), good.join("ML.xpt"))
+            };
+            let cohort = root().join("cohorts/smoke.csv");
+            trial(&[
+                "meals",
+                "t1dexi",
+                "--fa",
+                fa.to_str().unwrap(),
+                "--ml",
+                ml.to_str().unwrap(),
+                "--cohort",
+                cohort.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+        } else if name.starts_with("weights_") {
+            let s = tmp.path().join("s.toml");
+            std::fs::write(
+                &s,
+                format!(
+                    "cohort = {:?}\n[meals]\nsource = \"generate\"\n[[arms]]\nname = \"a\"\n\
+                     controller = \"mpc\"\n[arms.mdd]\nmodel = {:?}\n",
+                    root().join("cohorts/smoke.csv").to_str().unwrap(),
+                    file.to_str().unwrap()
+                ),
+            )
+            .unwrap();
+            run_scenario(&s, &out, &[])
+        } else if name.starts_with("part_") || name.starts_with("shard_") {
+            // A real one-shard run with one of its files replaced by the corpus file.
+            let shard = tmp.path().join("shard");
+            let smoke = root().join("scenarios/smoke.toml");
+            assert!(
+                run_scenario(&smoke, &shard, &["--shard", "1/1"])
+                    .status
+                    .success()
+            );
+            let target = if name.starts_with("part_") {
+                std::fs::read_dir(shard.join("parts"))
+                    .unwrap()
+                    .map(|e| e.unwrap().path())
+                    .min()
+                    .unwrap()
+            } else {
+                shard.join("shard.json")
+            };
+            std::fs::copy(&file, &target).unwrap();
+            named = target.file_name().unwrap().to_str().unwrap().to_string();
+            trial(&[
+                "merge",
+                shard.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
         } else {
             panic!("unknown corpus file kind: {name}");
         };
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{name}: exit code; stderr: {err}");
         assert!(
-            err.contains(name),
-            "{name}: message does not name the file: {err}"
+            err.contains(&named),
+            "{name}: message does not name the file {named}: {err}"
         );
         assert!(
             err.contains(&format!("field `{field}`")),
@@ -78,7 +147,7 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
         );
         if at_line != "-" {
             assert!(
-                err.contains(&format!("{name}:{at_line}")),
+                err.contains(&format!("{named}:{at_line}")),
                 "{name}: message does not name line {at_line}: {err}"
             );
         }
@@ -86,33 +155,17 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
         assert!(!out.exists(), "{name}: output was written");
         checked += 1;
     }
-    assert!(checked >= 15, "the corpus has only {checked} files");
+    // Every corpus file is listed, so none is silently skipped.
+    let files = std::fs::read_dir(&corpus).unwrap().count() - 1;
+    assert_eq!(
+        checked, files,
+        "EXPECTED.tsv lists {checked} of {files} corpus files"
+    );
 }
 
 #[test]
-fn bad_mat_files_and_arguments_exit_2() {
+fn bad_arguments_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("cohort.csv");
-    let truncated = tmp.path().join("truncated.mat");
-    let mut bytes = b"MATLAB 5.0 MAT-file, made by a test".to_vec();
-    bytes.resize(128, b' ');
-    bytes[126..128].copy_from_slice(b"IM");
-    bytes.extend_from_slice(&[14, 0, 0, 0, 200, 0, 0, 0, 1, 2, 3]);
-    std::fs::write(&truncated, bytes).unwrap();
-    let not_mat = tmp.path().join("text.mat");
-    std::fs::write(&not_mat, "hello").unwrap();
-    for f in [&truncated, &not_mat] {
-        let o = trial(&[
-            "cohort",
-            "import",
-            f.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-        assert!(stderr(&o).contains(f.file_name().unwrap().to_str().unwrap()));
-        assert!(!out.exists());
-    }
     let smoke = root().join("scenarios/smoke.toml");
     let o = run_scenario(
         &smoke,
@@ -121,9 +174,30 @@ fn bad_mat_files_and_arguments_exit_2() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--patients") && stderr(&o).contains("nobody"));
-    let o = run_scenario(&smoke, &tmp.path().join("r"), &["--threads", "0"]);
+    for bad in [
+        &["--threads", "0"][..],
+        &["--shard", "5/4"],
+        &["--shard", "0/4"],
+        &["--shard", "two"],
+        &["--resume", "--restart"],
+    ] {
+        let o = run_scenario(&smoke, &tmp.path().join("r"), bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(bad[0]), "{bad:?}: {}", stderr(&o));
+        assert!(!tmp.path().join("r").exists());
+    }
+    // merge: no shard directories, or a directory that is not a shard.
+    let o = trial(&["merge", "--out", tmp.path().join("m").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(!tmp.path().join("r").exists());
+    let o = trial(&[
+        "merge",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        tmp.path().join("m").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("shard.json"), "{}", stderr(&o));
+    assert!(!tmp.path().join("m").exists());
 }
 
 const TABLES: [&str; 4] = [

@@ -208,7 +208,7 @@ fn import_csv(path: &Path, prefix: &str) -> Result<Vec<VirtualPatient>, InputErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cohort::mat::tests::mat_file;
+    use crate::cohort::mat::write as mat_file;
 
     fn params_for(sf: [f64; 3]) -> Vec<f64> {
         let mut v = fixed_constants().to_vec();

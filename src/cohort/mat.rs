@@ -3,11 +3,14 @@
 //! header, then tagged data elements, each possibly zlib-compressed (miCOMPRESSED).
 //!
 //! Only real, non-sparse numeric arrays are returned; other variables (cells, structs, text)
-//! are skipped. Any structural problem is an error naming the variable being read.
+//! are skipped. Any structural problem is an error naming the variable being read. [`write`]
+//! makes the double-matrix files the tests use as fixtures.
 
+use flate2::Compression;
 use flate2::read::ZlibDecoder;
+use flate2::write::ZlibEncoder;
 use std::collections::BTreeMap;
-use std::io::Read;
+use std::io::{Read, Write};
 
 /// A real numeric matrix, stored column-major as MATLAB does.
 #[derive(Clone, Debug, PartialEq)]
@@ -271,58 +274,55 @@ fn numbers(ty: u32, b: &[u8], swap: bool) -> Option<Vec<f64>> {
     })
 }
 
-#[cfg(test)]
-pub(crate) mod tests {
-    use super::*;
-    use flate2::Compression;
-    use flate2::write::ZlibEncoder;
-    use std::io::Write;
+fn push_element(out: &mut Vec<u8>, ty: u32, data: &[u8]) {
+    out.extend_from_slice(&ty.to_le_bytes());
+    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(data);
+    out.resize(out.len() + (8 - data.len() % 8) % 8, 0);
+}
 
-    fn push_element(out: &mut Vec<u8>, ty: u32, data: &[u8]) {
-        out.extend_from_slice(&ty.to_le_bytes());
-        out.extend_from_slice(&(data.len() as u32).to_le_bytes());
-        out.extend_from_slice(data);
-        out.resize(out.len() + (8 - data.len() % 8) % 8, 0);
-    }
-
-    /// A MAT v5 file holding double matrices, optionally compressed: a fixture we make
-    /// ourselves, so the reader is tested without the authors' file.
-    pub(crate) fn mat_file(vars: &[(&str, usize, usize, &[f64])], compress: bool) -> Vec<u8> {
-        let mut out = vec![b' '; 128];
-        out[..19].copy_from_slice(b"MATLAB 5.0 MAT-file");
-        out[124..126].copy_from_slice(&0x0100u16.to_le_bytes());
-        out[126..128].copy_from_slice(b"IM");
-        for &(name, rows, cols, values) in vars {
-            let mut m = Vec::new();
-            push_element(&mut m, MI_UINT32, &[6, 0, 0, 0, 0, 0, 0, 0]);
-            let dims: Vec<u8> = [rows as i32, cols as i32]
-                .iter()
-                .flat_map(|d| d.to_le_bytes())
-                .collect();
-            push_element(&mut m, MI_INT32, &dims);
-            push_element(&mut m, MI_INT8, name.as_bytes());
-            let data: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-            push_element(&mut m, MI_DOUBLE, &data);
-            let mut element = Vec::new();
-            push_element(&mut element, MI_MATRIX, &m);
-            if compress {
-                let mut z = ZlibEncoder::new(Vec::new(), Compression::default());
-                z.write_all(&element).unwrap();
-                let packed = z.finish().unwrap();
-                out.extend_from_slice(&MI_COMPRESSED.to_le_bytes());
-                out.extend_from_slice(&(packed.len() as u32).to_le_bytes());
-                out.extend_from_slice(&packed);
-            } else {
-                out.extend_from_slice(&element);
-            }
+/// A MAT v5 file holding double matrices, optionally compressed: the fixtures the tests make
+/// themselves, so the reader is tested without the authors' file.
+pub fn write(vars: &[(&str, usize, usize, &[f64])], compress: bool) -> Vec<u8> {
+    let mut out = vec![b' '; 128];
+    out[..19].copy_from_slice(b"MATLAB 5.0 MAT-file");
+    out[124..126].copy_from_slice(&0x0100u16.to_le_bytes());
+    out[126..128].copy_from_slice(b"IM");
+    for &(name, rows, cols, values) in vars {
+        let mut m = Vec::new();
+        push_element(&mut m, MI_UINT32, &[6, 0, 0, 0, 0, 0, 0, 0]);
+        let dims: Vec<u8> = [rows as i32, cols as i32]
+            .iter()
+            .flat_map(|d| d.to_le_bytes())
+            .collect();
+        push_element(&mut m, MI_INT32, &dims);
+        push_element(&mut m, MI_INT8, name.as_bytes());
+        let data: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        push_element(&mut m, MI_DOUBLE, &data);
+        let mut element = Vec::new();
+        push_element(&mut element, MI_MATRIX, &m);
+        if compress {
+            let mut z = ZlibEncoder::new(Vec::new(), Compression::default());
+            z.write_all(&element).unwrap();
+            let packed = z.finish().unwrap();
+            out.extend_from_slice(&MI_COMPRESSED.to_le_bytes());
+            out.extend_from_slice(&(packed.len() as u32).to_le_bytes());
+            out.extend_from_slice(&packed);
+        } else {
+            out.extend_from_slice(&element);
         }
-        out
     }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
 
     #[test]
     fn reads_plain_and_compressed_matrices() {
         for compress in [false, true] {
-            let bytes = mat_file(
+            let bytes = write(
                 &[
                     ("A", 2, 3, &[1., 2., 3., 4., 5., 6.]),
                     ("w", 1, 2, &[70.5, 80.25]),
@@ -340,7 +340,7 @@ pub(crate) mod tests {
 
     #[test]
     fn truncated_and_foreign_files_are_errors() {
-        let bytes = mat_file(&[("A", 2, 2, &[1., 2., 3., 4.])], false);
+        let bytes = write(&[("A", 2, 2, &[1., 2., 3., 4.])], false);
         assert!(read(&bytes[..bytes.len() - 9]).is_err());
         assert!(read(b"not a mat file").is_err());
         let mut hdf = bytes.clone();

@@ -129,7 +129,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Dataset, InputError> {
             err(
                 what,
                 format!(
-                    "the file ends at byte {} before record {} ({what})",
+                    "the file ends at byte {} before record {}",
                     bytes.len(),
                     n + 1
                 ),

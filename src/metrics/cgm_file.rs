@@ -24,6 +24,8 @@ const CLARITY_MG_DL: &str = "Glucose Value (mg/dL)";
 const CLARITY_MMOL_L: &str = "Glucose Value (mmol/L)";
 const CLARITY_LOW_MG_DL: f64 = 40.0;
 const CLARITY_HIGH_MG_DL: f64 = 400.0;
+/// The longest record read (the 5-min grid of 3 years is 315 648 samples).
+const MAX_SPAN_DAYS: f64 = 1096.0;
 /// Readings outside this range are rejected as errors, not clipped.
 const PLAUSIBLE_MG_DL: (f64, f64) = (10.0, 1000.0);
 
@@ -39,11 +41,32 @@ pub struct CgmRecord {
 /// Reads a plain or Clarity CGM file and resamples it.
 pub fn read(path: &Path) -> Result<CgmRecord, InputError> {
     let csv = CsvFile::read(path)?;
-    let readings = if csv.column(CLARITY_TIME).is_some() {
+    let time_column = if csv.column(CLARITY_TIME).is_some() {
+        CLARITY_TIME
+    } else {
+        "minutes"
+    };
+    let readings = if time_column == CLARITY_TIME {
         clarity_readings(&csv)?
     } else {
         plain_readings(&csv)?
     };
+    let (first, last) = readings
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+            (lo.min(r.0), hi.max(r.0))
+        });
+    if last - first > MAX_SPAN_DAYS * 1440.0 {
+        return Err(InputError::new(
+            path,
+            time_column,
+            format!(
+                "the readings span {:.0} days; at most {MAX_SPAN_DAYS} days are read at once \
+                 (split the file)",
+                (last - first) / 1440.0
+            ),
+        ));
+    }
     if readings.iter().all(|(_, g)| g.is_none()) {
         return Err(InputError::new(
             path,

@@ -115,9 +115,9 @@ impl Network {
     /// Loads and checks a weights file; every problem names the file and the field.
     pub fn load(path: &Path) -> Result<Self, InputError> {
         let text = crate::error::read_to_string(path, "(file)")?;
-        let net: Network = serde_json::from_str(&text).map_err(|e| {
-            InputError::new(path, "(json)", format!("not a weights file: {e}"))
-                .at(e.line(), e.column())
+        let net: Network = crate::error::parse_json(text.as_bytes(), "(json)").map_err(|e| {
+            InputError::new(path, e.field, format!("not a weights file: {}", e.message))
+                .at(e.line, e.column)
         })?;
         if net.format != FORMAT {
             return Err(InputError::new(
