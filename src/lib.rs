@@ -3,8 +3,11 @@
 //!
 //! scenario (TOML) -> cohort (virtual patients) -> for each arm x patient, in parallel
 //! ([`engine`]): plant -> CGM -> controller -> pumps -> plant every 5 min ([`closed_loop`])
-//! -> outcomes ([`metrics`]) -> tables ([`table`]: CSV, Parquet, Markdown).
+//! -> outcomes ([`metrics`]) -> tables ([`table`]: CSV, Parquet, Markdown). Each finished
+//! (arm, patient) result is also journalled as a part file ([`parts`]), which makes runs
+//! resumable and lets [`shard`]s of one run be merged.
 
+pub mod calendar;
 pub mod cli;
 pub mod closed_loop;
 pub mod cohort;

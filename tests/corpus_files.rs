@@ -5,22 +5,9 @@
 
 mod common;
 
-use common::root;
+use common::{ml_dataset, root, xpt_text as t, xpt_var as var};
 use trial::cohort::mat;
-use trial::meals::xpt::{self, Dataset, Value, VarType, Variable};
-
-fn var(name: &str, kind: VarType, length: usize) -> Variable {
-    Variable {
-        name: name.into(),
-        label: String::new(),
-        kind,
-        length,
-    }
-}
-
-fn t(s: &str) -> Value {
-    Value::Text(s.into())
-}
+use trial::meals::xpt::{self, Dataset, Value, VarType};
 
 /// A valid FAMLPI-like dataset with one carbohydrate row per subject.
 fn famlpi() -> Dataset {
@@ -79,15 +66,7 @@ fn binary_corpus() -> Vec<(&'static str, Vec<u8>)> {
     for r in &mut resn_text.rows {
         r[i] = t("45");
     }
-    let ml = Dataset {
-        name: "ML".into(),
-        variables: vec![
-            var("USUBJID", VarType::Character, 8),
-            var("MLCAT", VarType::Character, 12),
-            var("MLDTC", VarType::Character, 19),
-        ],
-        rows: vec![vec![t("S1"), t("BRUNCH"), t("2021-04-01T08:00")]],
-    };
+    let ml = ml_dataset(&[("S1", "BRUNCH", "2021-04-01T08:00")]);
     let ym: Vec<f64> = (0..15).map(|k| 0.01 * f64::from(k + 1)).collect();
     vec![
         ("xpt_version8.xpt", v8),
@@ -141,17 +120,11 @@ fn binary_corpus() -> Vec<(&'static str, Vec<u8>)> {
 
 /// Valid transport files that the bad ones are paired with (an ML for a bad FA, and so on).
 fn good_files() -> Vec<(&'static str, Vec<u8>)> {
-    let ml = Dataset {
-        name: "ML".into(),
-        variables: vec![
-            var("USUBJID", VarType::Character, 8),
-            var("MLCAT", VarType::Character, 12),
-            var("MLDTC", VarType::Character, 19),
-        ],
-        rows: (1..=6)
-            .map(|i| vec![t(&format!("S{i}")), t("MEAL"), t("2021-04-01T08:00")])
-            .collect(),
-    };
+    let rows: Vec<(String, &str, &str)> = (1..=6)
+        .map(|i| (format!("S{i}"), "MEAL", "2021-04-01T08:00"))
+        .collect();
+    let rows: Vec<(&str, &str, &str)> = rows.iter().map(|(s, c, d)| (s.as_str(), *c, *d)).collect();
+    let ml = ml_dataset(&rows);
     vec![
         ("FAMLPI.xpt", xpt::write(&famlpi())),
         ("ML.xpt", xpt::write(&ml)),

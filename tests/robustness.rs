@@ -4,9 +4,9 @@
 
 mod common;
 
-use common::{root, stderr, trial};
+use common::{root, run_scenario as run, stderr, trial};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 const TABLES: [&str; 6] = [
@@ -17,18 +17,6 @@ const TABLES: [&str; 6] = [
     "summary.md",
     "traces.parquet",
 ];
-
-fn run(scenario: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "run",
-        scenario.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    trial(&args)
-}
 
 fn assert_same_tables(a: &Path, b: &Path) {
     for t in TABLES {
@@ -80,6 +68,22 @@ fn merged_shards_are_byte_identical_to_one_run() {
     let o = trial(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_same_tables(&full, &merged);
+
+    // A shard run again with --resume (a requeued array task) keeps every result it has;
+    // without --resume it refuses to overwrite them.
+    let o = run(&s, &shards[1], &["--traces", "--shard", "2/4"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = run(&s, &shards[1], &["--traces", "--shard", "2/4", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let manifest = std::fs::read_to_string(shards[1].join("run.json")).unwrap();
+    assert!(manifest.contains("\"resumed_results\": 18"), "{manifest}");
+    let o = run(&s, &shards[1], &["--traces", "--shard", "3/4", "--resume"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "another shard's directory: {}",
+        stderr(&o)
+    );
 
     // A missing shard, a shard given twice and a shard of another seed are refused.
     let nothing = tmp.path().join("nothing");

@@ -4,22 +4,9 @@
 
 mod common;
 
-use common::{root, stderr, trial};
+use common::{ml_dataset as ml, root, stderr, trial, xpt_text as t, xpt_var as var};
 use std::path::Path;
-use trial::meals::xpt::{self, Dataset, Value, VarType, Variable};
-
-fn var(name: &str, kind: VarType, length: usize) -> Variable {
-    Variable {
-        name: name.into(),
-        label: String::new(),
-        kind,
-        length,
-    }
-}
-
-fn t(s: &str) -> Value {
-    Value::Text(s.into())
-}
+use trial::meals::xpt::{self, Dataset, Value, VarType};
 
 /// FAMLPI: (subject, test code, category, grams, time).
 fn famlpi(rows: &[(&str, &str, &str, Option<f64>, &str)]) -> Dataset {
@@ -47,21 +34,6 @@ fn famlpi(rows: &[(&str, &str, &str, Option<f64>, &str)]) -> Dataset {
                     t(dtc),
                 ]
             })
-            .collect(),
-    }
-}
-
-fn ml(rows: &[(&str, &str, &str)]) -> Dataset {
-    Dataset {
-        name: "ML".into(),
-        variables: vec![
-            var("USUBJID", VarType::Character, 12),
-            var("MLCAT", VarType::Character, 12),
-            var("MLDTC", VarType::Character, 19),
-        ],
-        rows: rows
-            .iter()
-            .map(|&(s, c, d)| vec![t(s), t(c), t(d)])
             .collect(),
     }
 }

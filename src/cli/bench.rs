@@ -18,6 +18,7 @@ use crate::closed_loop::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant
 use crate::closed_loop::run_patient;
 use crate::engine::{self, RunOptions};
 use crate::error::InputError;
+use crate::parts;
 use crate::rng::patient_seed;
 use crate::scenario::ControllerConfig;
 use crate::scenario::{self, Scenario};
@@ -236,6 +237,49 @@ fn plant_only_seconds(s: &Scenario, integrator: IntegratorKind) -> (f64, u64, f6
     (t.elapsed().as_secs_f64(), days, checksum)
 }
 
+/// The cost of journaling results as part files (what makes runs resumable), per result and
+/// against the closed loop's own wall time; with and without a trace.
+fn journal_costs(
+    s: &Scenario,
+    results: &[engine::PatientResult],
+    closed_loop_wall_s: f64,
+    report: &mut serde_json::Map<String, serde_json::Value>,
+    json: bool,
+) -> anyhow::Result<()> {
+    let dir = std::env::temp_dir().join(format!("trial-bench-parts-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).context("creating a temporary directory")?;
+    let traced = engine::run(
+        s,
+        &RunOptions {
+            keep_traces: true,
+            progress: false,
+        },
+    );
+    let per_result_us = |rs: &[engine::PatientResult]| -> anyhow::Result<(f64, f64)> {
+        let t = Instant::now();
+        for r in rs {
+            parts::write(&dir, r, "bench", &s.name).context("writing a part")?;
+        }
+        let secs = t.elapsed().as_secs_f64();
+        Ok((secs * 1e6 / rs.len() as f64, secs))
+    };
+    let (plain_us, plain_s) = per_result_us(results)?;
+    let (traced_us, _) = per_result_us(&traced)?;
+    std::fs::remove_dir_all(&dir).context("removing the temporary directory")?;
+    let ratio = plain_s / closed_loop_wall_s;
+    report.insert("journal_us_per_result".into(), plain_us.into());
+    report.insert("journal_us_per_result_with_trace".into(), traced_us.into());
+    report.insert("journal_over_closed_loop".into(), ratio.into());
+    if !json {
+        println!(
+            "journal (part files, 1 thread): {plain_us:.0} us per result, {traced_us:.0} us with \
+             a trace; {:.1}% of the closed loop's wall time above",
+            100.0 * ratio
+        );
+    }
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
     if args.threads == 0 || args.repeat == 0 {
         return Err(InputError::arg("--threads/--repeat", "must be at least 1").into());
@@ -276,12 +320,13 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
         .context("starting the worker threads")?;
     let mut times = Vec::new();
     let mut patient_days = 0u64;
+    let mut last = Vec::new();
     for _ in 0..args.repeat {
         let t = Instant::now();
         let results = pool.install(|| engine::run(&s, &RunOptions::default()));
         times.push(t.elapsed().as_secs_f64());
         patient_days = results.iter().map(|r| u64::from(r.days)).sum();
-        std::hint::black_box(results);
+        last = std::hint::black_box(results);
     }
     let wall = median(times);
     let per_day_ms = wall * 1e3 / patient_days as f64;
@@ -298,6 +343,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
         );
     }
 
+    journal_costs(&s, &last, wall, &mut report, args.json)?;
     detector_costs(&args.model, &mut report, args.json)?;
     let m = scenario::load(&args.mpc_scenario)?;
     mpc_steps(&m, &mut report, args.json);

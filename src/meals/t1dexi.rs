@@ -105,14 +105,7 @@ pub fn iso_minutes(s: &str) -> Result<Option<i64>, String> {
     if h > 23 || min > 59 {
         return Err(bad());
     }
-    // Days from the civil date (proleptic Gregorian), counting from 1970-01-01.
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146_097 + doe - 719_468;
+    let days = crate::calendar::days_from_civil(y, m, d);
     Ok(Some(days * 1440 + h * 60 + min))
 }
 

@@ -163,7 +163,7 @@ pub fn parse_timestamp_min(s: &str) -> Option<f64> {
     {
         return None;
     }
-    Some(days_from_civil(y, m, day) as f64 * 1440.0 + hh * 60.0 + mm + ss / 60.0)
+    Some(crate::calendar::days_from_civil(y, m, day) as f64 * 1440.0 + hh * 60.0 + mm + ss / 60.0)
 }
 
 fn days_in_month(y: i64, m: i64) -> i64 {
@@ -174,17 +174,6 @@ fn days_in_month(y: i64, m: i64) -> i64 {
         4 | 6 | 9 | 11 => 30,
         _ => 31,
     }
-}
-
-/// Days since 1970-01-01 of a proleptic Gregorian date (the standard era-based formula).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
 }
 
 /// The resampling rule of the module documentation.
@@ -217,8 +206,6 @@ mod tests {
 
     #[test]
     fn civil_dates() {
-        assert_eq!(days_from_civil(1970, 1, 1), 0);
-        assert_eq!(days_from_civil(2000, 3, 1), 11_017);
         let a = parse_timestamp_min("2024-02-28T23:55:00").unwrap();
         let b = parse_timestamp_min("2024-02-29 00:05").unwrap();
         assert_eq!(b - a, 10.0);

@@ -1,8 +1,9 @@
 //! Helpers shared by the integration tests: the crate root and running the built binary.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use trial::meals::xpt::{Dataset, Value, VarType, Variable};
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -58,4 +59,47 @@ pub fn count_parts(dir: &std::path::Path) -> usize {
             })
             .count()
     })
+}
+
+/// `trial run SCENARIO --out OUT -q EXTRA...`.
+pub fn run_scenario(scenario: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    trial(&args)
+}
+
+/// A transport-file variable without a label.
+pub fn xpt_var(name: &str, kind: VarType, length: usize) -> Variable {
+    Variable {
+        name: name.into(),
+        label: String::new(),
+        kind,
+        length,
+    }
+}
+
+pub fn xpt_text(s: &str) -> Value {
+    Value::Text(s.into())
+}
+
+/// An ML (meals) dataset of (USUBJID, MLCAT, MLDTC) rows.
+pub fn ml_dataset(rows: &[(&str, &str, &str)]) -> Dataset {
+    Dataset {
+        name: "ML".into(),
+        variables: vec![
+            xpt_var("USUBJID", VarType::Character, 12),
+            xpt_var("MLCAT", VarType::Character, 12),
+            xpt_var("MLDTC", VarType::Character, 19),
+        ],
+        rows: rows
+            .iter()
+            .map(|&(s, c, d)| vec![xpt_text(s), xpt_text(c), xpt_text(d)])
+            .collect(),
+    }
 }
