@@ -8,6 +8,7 @@ use crate::scenario::{self, Scenario};
 use crate::shard::{self, ShardSpec};
 use crate::table::{atomic, run_dir};
 use anyhow::Context;
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
@@ -108,7 +109,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         )
     });
     if let Some(m) = &manifest {
-        scenario.patients.retain(|p| m.patients.contains(&p.id));
+        let mine: HashSet<&String> = m.patients.iter().collect();
+        scenario.patients.retain(|p| mine.contains(&p.id));
     }
     let kept = previous_results(
         &args,
@@ -138,14 +140,15 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         let json = serde_json::to_vec_pretty(m).context("encoding shard.json")?;
         atomic::write(&out.join(shard::MANIFEST), &json).context("writing shard.json")?;
     }
+    let done: HashSet<(usize, &str)> = kept
+        .iter()
+        .map(|r| (r.arm_index, r.patient_id.as_str()))
+        .collect();
     let jobs: Vec<(usize, usize)> = engine::all_jobs(&scenario)
         .into_iter()
-        .filter(|&(a, p)| {
-            !kept
-                .iter()
-                .any(|r| r.arm_index == a && r.patient_id == scenario.patients[p].id)
-        })
+        .filter(|&(a, p)| !done.contains(&(a, scenario.patients[p].id.as_str())))
         .collect();
+    drop(done);
     let journal_error: Mutex<Option<String>> = Mutex::new(None);
     let journal = |r: &engine::PatientResult| {
         if let Err(e) = parts::write(&parts_dir, r, &fingerprint, &scenario.name) {
@@ -294,6 +297,7 @@ fn previous_results(
         .into());
     }
     parts::remove_temporaries(parts_dir).context("removing temporary part files")?;
+    let patients: HashSet<&String> = scenario.patients.iter().map(|p| &p.id).collect();
     let mut kept = Vec::new();
     for path in found {
         let part = match parts::read(&path) {
@@ -319,7 +323,7 @@ fn previous_results(
             .arms
             .get(r.arm_index)
             .is_some_and(|a| a.name == r.arm)
-            && scenario.patients.iter().any(|p| p.id == r.patient_id)
+            && patients.contains(&r.patient_id)
             && (!args.traces || r.trace.is_some());
         if wanted {
             if !args.traces {
