@@ -81,6 +81,21 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
                 "--out",
                 out.to_str().unwrap(),
             ])
+        } else if name.starts_with("map_") {
+            let good = root().join("tests/corpus/good/FAMLPI.xpt");
+            let cohort = root().join("cohorts/smoke.csv");
+            trial(&[
+                "meals",
+                "t1dexi",
+                "--fa",
+                good.to_str().unwrap(),
+                "--cohort",
+                cohort.to_str().unwrap(),
+                "--map",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
         } else if name.starts_with("weights_") {
             let s = tmp.path().join("s.toml");
             std::fs::write(

@@ -154,9 +154,13 @@ fn the_valid_fixture_imports() {
     // The defects above are the only thing wrong with each file: the base file is good.
     let good = root().join("tests/corpus/good");
     let ids: Vec<String> = (1..=6).map(|i| format!("vp{i:03}")).collect();
-    let imported =
-        trial::meals::t1dexi::import(&good.join("FAMLPI.xpt"), Some(&good.join("ML.xpt")), &ids)
-            .unwrap();
+    let imported = trial::meals::t1dexi::import(
+        &good.join("FAMLPI.xpt"),
+        Some(&good.join("ML.xpt")),
+        &ids,
+        None,
+    )
+    .unwrap();
     assert_eq!(imported.counts.events, 6);
     assert_eq!(imported.counts.without_ml, 0);
 }

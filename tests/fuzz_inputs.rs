@@ -192,8 +192,12 @@ fn fuzz_binary_readers() {
         "t1dexi",
         vec![read("tests/corpus/good/FAMLPI.xpt")],
         "FAMLPI.xpt",
-        |p| trial::meals::t1dexi::import(p, None, &ids).map(|_| ()),
+        |p| trial::meals::t1dexi::import(p, None, &ids, None).map(|_| ()),
     );
+    let map = b"usubjid,patient_id\nS1,vp001\nS2,vp002\nS3,vp003\nS4,vp004\nS5,vp005\nS6,vp006\n";
+    fuzz("t1dexi map", vec![map.to_vec()], "map.csv", |p| {
+        trial::meals::t1dexi::read_map(p, &ids).map(|_| ())
+    });
     let ym: Vec<f64> = (0..30).map(|k| 0.01 * f64::from(k + 1)).collect();
     let mats = vec![
         trial::cohort::mat::write(

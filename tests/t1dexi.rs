@@ -108,6 +108,40 @@ fn t1dexi_meals_are_filtered_summed_typed_and_assigned_by_sorted_id() {
     assert_eq!(lines[4], "vp003,720,60,meal");
     assert_eq!(lines.len(), 1 + 1 + 2 + 4, "{csv}");
 
+    // An explicit map gives subject B to vp006 and A to vp002.
+    let map = tmp.path().join("map.csv");
+    std::fs::write(
+        &map,
+        "usubjid,patient_id\nC,vp001\nA,vp002\nD,vp003\nE,vp004\nF,vp005\nB,vp006\n",
+    )
+    .unwrap();
+    let mapped = tmp.path().join("mapped.csv");
+    let o = trial(&[
+        "meals",
+        "t1dexi",
+        "--fa",
+        &fa,
+        "--ml",
+        &ml,
+        "--cohort",
+        cohort.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "--out",
+        mapped.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mapped = std::fs::read_to_string(&mapped).unwrap();
+    assert!(
+        mapped.contains(&format!("vp002,{},80,meal", 19 * 60 + 5)),
+        "{mapped}"
+    );
+    assert!(
+        mapped.contains(&format!("vp006,{},15,snack", 1440 + 15 * 60 + 10)),
+        "{mapped}"
+    );
+    assert!(mapped.contains("vp001,720,60,meal"), "{mapped}");
+
     // The imported meals drive a run.
     let scenario = tmp.path().join("s.toml");
     std::fs::write(

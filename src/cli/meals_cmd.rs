@@ -23,6 +23,10 @@ pub enum MealsCommand {
         /// The cohort whose patients receive the subjects' meals (sorted ids, in order).
         #[arg(long)]
         cohort: PathBuf,
+        /// Which subject feeds which patient instead: a CSV `usubjid,patient_id` naming
+        /// every patient of the cohort once.
+        #[arg(long)]
+        map: Option<PathBuf>,
         /// Output meal CSV (patient_id,minutes,carbs_g,kind).
         #[arg(long)]
         out: PathBuf,
@@ -35,12 +39,18 @@ pub fn run(cmd: MealsCommand) -> Result<ExitCode, Failure> {
             fa,
             ml,
             cohort,
+            map,
             out,
         } => {
             check_output_file("--out", &out)?;
             let patients = cohort::load(&cohort)?;
             let ids: Vec<String> = patients.iter().map(|p| p.id.clone()).collect();
-            let imported = t1dexi::import(&fa, ml.as_deref(), &ids)?;
+            let map = match &map {
+                Some(path) => Some((path.as_path(), t1dexi::read_map(path, &ids)?)),
+                None => None,
+            };
+            let imported =
+                t1dexi::import(&fa, ml.as_deref(), &ids, map.as_ref().map(|(p, m)| (*p, m)))?;
             atomic::write(&out, t1dexi::to_csv(&imported).as_bytes())
                 .with_context(|| format!("writing {}", out.display()))?;
             let c = &imported.counts;

@@ -15,11 +15,12 @@
 //! - Time: minutes from midnight of the subject's first event's day.
 //! - Subjects to patients: subjects sorted by USUBJID are given, in order, to the cohort's
 //!   patients sorted by id; extra subjects are left out. Fewer subjects than patients is an
-//!   error.
+//!   error. Or explicitly, by a map CSV `usubjid,patient_id` naming every patient once.
 
 use super::xpt::{self, Dataset, Value};
+use crate::csv_input::CsvFile;
 use crate::error::InputError;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 const MAX_CARBS_G: f64 = 500.0;
@@ -109,11 +110,46 @@ pub fn iso_minutes(s: &str) -> Result<Option<i64>, String> {
     Ok(Some(days * 1440 + h * 60 + min))
 }
 
-/// Reads the FA dataset (and ML, when given) and assigns subjects to `patient_ids`.
+/// Reads a subject map (`usubjid,patient_id`): patient id -> USUBJID, each patient of the
+/// cohort exactly once, each subject at most once.
+pub fn read_map(
+    path: &Path,
+    patient_ids: &[String],
+) -> Result<BTreeMap<String, String>, InputError> {
+    let csv = CsvFile::read(path)?;
+    csv.deny_unknown_columns(&["usubjid", "patient_id"])?;
+    let (subject, patient) = (csv.require("usubjid")?, csv.require("patient_id")?);
+    let mut map = BTreeMap::new();
+    let mut subjects = BTreeSet::new();
+    for row in &csv.rows {
+        let (s, p) = (&row.fields[subject], &row.fields[patient]);
+        if !patient_ids.contains(p) {
+            return Err(csv.error(row, patient, format!("patient `{p}` is not in the cohort")));
+        }
+        if map.insert(p.clone(), s.clone()).is_some() {
+            return Err(csv.error(row, patient, format!("patient `{p}` is mapped twice")));
+        }
+        if !subjects.insert(s.clone()) {
+            return Err(csv.error(row, subject, format!("subject `{s}` is mapped twice")));
+        }
+    }
+    if let Some(missing) = patient_ids.iter().find(|p| !map.contains_key(*p)) {
+        return Err(InputError::new(
+            path,
+            "patient_id",
+            format!("patient `{missing}` of the cohort has no subject"),
+        ));
+    }
+    Ok(map)
+}
+
+/// Reads the FA dataset (and ML, when given) and gives the subjects' meals to
+/// `patient_ids`: by `map` (patient id -> USUBJID, from [`read_map`]) or by sorted order.
 pub fn import(
     fa_path: &Path,
     ml_path: Option<&Path>,
     patient_ids: &[String],
+    map: Option<(&Path, &BTreeMap<String, String>)>,
 ) -> Result<Imported, InputError> {
     let fa = xpt::read(fa_path)?;
     let usubjid = text_column(fa_path, &fa, "USUBJID")?;
@@ -219,24 +255,31 @@ pub fn import(
             .or_default()
             .push((minute, g, snack));
     }
-    if by_subject.len() < patient_ids.len() {
-        return Err(InputError::new(
-            fa_path,
-            "USUBJID",
-            format!(
-                "{} subjects have meals but the cohort has {} patients; use a smaller cohort \
-                 or --patients",
-                by_subject.len(),
-                patient_ids.len()
-            ),
-        ));
-    }
-    let mut sorted_ids = patient_ids.to_vec();
-    sorted_ids.sort();
-    counts.subjects_unused = by_subject.len() - sorted_ids.len();
+    let pairs: Vec<(String, String)> = match map {
+        Some((map_path, map)) => {
+            let mut pairs = Vec::new();
+            for (patient, subject) in map {
+                if !by_subject.contains_key(subject) {
+                    return Err(InputError::new(
+                        map_path,
+                        "usubjid",
+                        format!(
+                            "subject `{subject}` (for patient `{patient}`) has no meals in {}",
+                            fa_path.display()
+                        ),
+                    ));
+                }
+                pairs.push((patient.clone(), subject.clone()));
+            }
+            pairs
+        }
+        None => sorted_pairs(fa_path, patient_ids, &by_subject)?,
+    };
+    counts.subjects_unused = by_subject.len() - pairs.len();
     let mut events = BTreeMap::new();
     let mut subjects = BTreeMap::new();
-    for (patient, (subject, list)) in sorted_ids.into_iter().zip(by_subject) {
+    for (patient, subject) in pairs {
+        let list = &by_subject[&subject];
         let day0 = list[0].0.div_euclid(1440) * 1440;
         let evs: Vec<Event> = list
             .iter()
@@ -255,6 +298,32 @@ pub fn import(
         subjects,
         counts,
     })
+}
+
+/// The default rule: subjects sorted by USUBJID to patients sorted by id.
+fn sorted_pairs(
+    fa_path: &Path,
+    patient_ids: &[String],
+    by_subject: &BTreeMap<String, Vec<(i64, f64, bool)>>,
+) -> Result<Vec<(String, String)>, InputError> {
+    if by_subject.len() < patient_ids.len() {
+        return Err(InputError::new(
+            fa_path,
+            "USUBJID",
+            format!(
+                "{} subjects have meals but the cohort has {} patients; use a smaller cohort \
+                 or --map",
+                by_subject.len(),
+                patient_ids.len()
+            ),
+        ));
+    }
+    let mut sorted_ids = patient_ids.to_vec();
+    sorted_ids.sort();
+    Ok(sorted_ids
+        .into_iter()
+        .zip(by_subject.keys().cloned())
+        .collect())
 }
 
 /// The meal CSV of an import (rows by patient id, then time).
