@@ -166,14 +166,19 @@ pub struct Merged {
 /// Checks that `dirs` are the N shards of one run and returns its results, sorted as an
 /// unsharded run sorts them.
 pub fn merge(dirs: &[PathBuf]) -> Result<Merged, InputError> {
-    let first_dir = dirs
-        .first()
-        .ok_or_else(|| InputError::arg("PARTS", "give at least one shard directory"))?;
-    let first = read_manifest(first_dir)?;
+    if dirs.is_empty() {
+        return Err(InputError::arg(
+            "PARTS",
+            "give at least one shard directory",
+        ));
+    }
+    let manifests = dirs
+        .iter()
+        .map(|d| Ok((d, read_manifest(d)?)))
+        .collect::<Result<Vec<_>, InputError>>()?;
+    let (first_dir, first) = &manifests[0];
     let mut seen: Vec<Option<&Path>> = vec![None; first.shards];
-    let mut manifests = Vec::new();
-    for dir in dirs {
-        let m = read_manifest(dir)?;
+    for (dir, m) in &manifests {
         let path = dir.join(MANIFEST);
         let differs = |field: &str, what: &str| {
             InputError::new(
@@ -228,7 +233,6 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, InputError> {
             ));
         }
         seen[m.shard - 1] = Some(dir);
-        manifests.push((dir, m));
     }
     let missing: Vec<String> = seen
         .iter()
@@ -292,7 +296,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, InputError> {
     }
     crate::engine::sort(&mut results);
     Ok(Merged {
-        manifest: first,
+        manifest: first.clone(),
         results,
     })
 }

@@ -4,23 +4,13 @@
 
 mod common;
 
-use common::{root, run_scenario, stderr, trial};
+use common::{root, run_scenario, scenario_with, stderr, t1dexi_import, trial};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-fn scenario_with(dir: &Path, cohort: &Path, meals: &str) -> PathBuf {
-    let text = format!(
-        "cohort = {:?}\n{meals}\n[[arms]]\nname = \"a\"\ncontroller = \"standard_therapy\"\n",
-        cohort.to_str().unwrap()
-    );
-    let p = dir.join("scenario.toml");
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 #[test]
@@ -68,34 +58,10 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
             } else {
                 (file.clone(), good.join("ML.xpt"))
             };
-            let cohort = root().join("cohorts/smoke.csv");
-            trial(&[
-                "meals",
-                "t1dexi",
-                "--fa",
-                fa.to_str().unwrap(),
-                "--ml",
-                ml.to_str().unwrap(),
-                "--cohort",
-                cohort.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ])
+            t1dexi_import(&fa, Some(&ml), None, &out)
         } else if name.starts_with("map_") {
             let good = root().join("tests/corpus/good/FAMLPI.xpt");
-            let cohort = root().join("cohorts/smoke.csv");
-            trial(&[
-                "meals",
-                "t1dexi",
-                "--fa",
-                good.to_str().unwrap(),
-                "--cohort",
-                cohort.to_str().unwrap(),
-                "--map",
-                file.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ])
+            t1dexi_import(&good, None, Some(&file), &out)
         } else if name.starts_with("weights_") {
             let s = tmp.path().join("s.toml");
             std::fs::write(

@@ -7,6 +7,7 @@ mod common;
 use common::{root, run_scenario as run, stderr, trial};
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 const TABLES: [&str; 6] = [
@@ -45,12 +46,27 @@ fn smoke_mpc(dir: &Path, extra: &str) -> PathBuf {
     p
 }
 
+/// One uninterrupted run of the MPC smoke scenario with traces, made once and shared by the
+/// tests that compare against it.
+fn reference() -> &'static Path {
+    static FULL: OnceLock<PathBuf> = OnceLock::new();
+    FULL.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("robustness-reference-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let full = dir.join("full");
+        let o = run(&smoke_mpc(&dir, ""), &full, &["--traces"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        full
+    })
+}
+
 #[test]
 fn merged_shards_are_byte_identical_to_one_run() {
     let tmp = tempfile::tempdir().unwrap();
     let s = smoke_mpc(tmp.path(), "");
-    let full = tmp.path().join("full");
-    assert!(run(&s, &full, &["--traces"]).status.success());
+    let full = reference();
     let shards: Vec<PathBuf> = (1..=4).map(|i| tmp.path().join(format!("s{i}"))).collect();
     for (i, dir) in shards.iter().enumerate() {
         let spec = format!("{}/4", i + 1);
@@ -67,7 +83,7 @@ fn merged_shards_are_byte_identical_to_one_run() {
     args.extend(shards.iter().rev().map(|p| p.to_str().unwrap()));
     let o = trial(&args);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_same_tables(&full, &merged);
+    assert_same_tables(full, &merged);
 
     // A shard run again with --resume (a requeued array task) keeps every result it has;
     // without --resume it refuses to overwrite them.
@@ -129,8 +145,7 @@ fn merged_shards_are_byte_identical_to_one_run() {
 fn a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
     let s = smoke_mpc(tmp.path(), "");
-    let full = tmp.path().join("full");
-    assert!(run(&s, &full, &["--traces"]).status.success());
+    let full = reference();
 
     let out = tmp.path().join("killed");
     let mut child = Command::new(env!("CARGO_BIN_EXE_trial"))
@@ -156,6 +171,12 @@ fn a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one() {
     );
     // Nothing under a final name is half-written: no table yet, every part reads back.
     assert!(!out.join("patients.csv").exists());
+    for entry in std::fs::read_dir(out.join("parts")).unwrap() {
+        let path = entry.unwrap().path();
+        if !path.file_name().unwrap().to_string_lossy().starts_with('.') {
+            trial::parts::read(&path).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
 
     // Without --resume the leftovers are not silently discarded.
     let o = run(&s, &out, &["--traces"]);
@@ -164,7 +185,7 @@ fn a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one() {
 
     let o = run(&s, &out, &["--traces", "--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_same_tables(&full, &out);
+    assert_same_tables(full, &out);
     let manifest = std::fs::read_to_string(out.join("run.json")).unwrap();
     assert!(
         manifest.contains(&format!("\"resumed_results\": {kept}")),
@@ -180,8 +201,7 @@ fn a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one() {
 fn resume_refuses_parts_of_other_inputs_and_recomputes_damaged_ones() {
     let tmp = tempfile::tempdir().unwrap();
     let s = smoke_mpc(tmp.path(), "");
-    let full = tmp.path().join("full");
-    assert!(run(&s, &full, &["--traces"]).status.success());
+    let full = reference();
     let out = tmp.path().join("kept");
     assert!(
         run(&s, &out, &["--traces", "--keep-parts"])
@@ -203,7 +223,7 @@ fn resume_refuses_parts_of_other_inputs_and_recomputes_damaged_ones() {
     let o = run(&s, &out, &["--traces", "--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("recomputing"), "{}", stderr(&o));
-    assert_same_tables(&full, &out);
+    assert_same_tables(full, &out);
 
     // Parts of another seed are refused, and nothing is written.
     assert!(
@@ -259,10 +279,7 @@ fn injected_faults_fail_only_their_rows() {
         }
     }
     // The healthy patients' rows are exactly those of a run without the faults.
-    let clean = tmp.path().join("clean");
-    let plain = smoke_mpc(tmp.path(), "");
-    assert!(run(&plain, &clean, &[]).status.success());
-    let clean_rows = std::fs::read_to_string(clean.join("patients.csv")).unwrap();
+    let clean_rows = std::fs::read_to_string(reference().join("patients.csv")).unwrap();
     for line in clean_rows.lines().skip(1) {
         let untouched = ["vp001", "vp004", "vp005", "vp006"]
             .iter()

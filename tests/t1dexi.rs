@@ -4,8 +4,11 @@
 
 mod common;
 
-use common::{ml_dataset as ml, root, stderr, trial, xpt_text as t, xpt_var as var};
-use std::path::Path;
+use common::{
+    ml_dataset as ml, root, run_scenario, scenario_with, stderr, t1dexi_import, xpt_text as t,
+    xpt_var as var,
+};
+use std::path::{Path, PathBuf};
 use trial::meals::xpt::{self, Dataset, Value, VarType};
 
 /// FAMLPI: (subject, test code, category, grams, time).
@@ -38,10 +41,10 @@ fn famlpi(rows: &[(&str, &str, &str, Option<f64>, &str)]) -> Dataset {
     }
 }
 
-fn write(dir: &Path, name: &str, ds: &Dataset) -> String {
+fn write(dir: &Path, name: &str, ds: &Dataset) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, xpt::write(ds)).unwrap();
-    p.to_str().unwrap().to_string()
+    p
 }
 
 #[test]
@@ -81,18 +84,7 @@ fn t1dexi_meals_are_filtered_summed_typed_and_assigned_by_sorted_id() {
     );
     let cohort = root().join("cohorts/smoke.csv");
     let out = tmp.path().join("meals.csv");
-    let o = trial(&[
-        "meals",
-        "t1dexi",
-        "--fa",
-        &fa,
-        "--ml",
-        &ml,
-        "--cohort",
-        cohort.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = t1dexi_import(&fa, Some(&ml), None, &out);
     assert!(o.status.success(), "{}", stderr(&o));
     let report = String::from_utf8_lossy(&o.stdout);
     assert!(report.contains("1 without a time of day"), "{report}");
@@ -116,20 +108,7 @@ fn t1dexi_meals_are_filtered_summed_typed_and_assigned_by_sorted_id() {
     )
     .unwrap();
     let mapped = tmp.path().join("mapped.csv");
-    let o = trial(&[
-        "meals",
-        "t1dexi",
-        "--fa",
-        &fa,
-        "--ml",
-        &ml,
-        "--cohort",
-        cohort.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-        "--out",
-        mapped.to_str().unwrap(),
-    ]);
+    let o = t1dexi_import(&fa, Some(&ml), Some(&map), &mapped);
     assert!(o.status.success(), "{}", stderr(&o));
     let mapped = std::fs::read_to_string(&mapped).unwrap();
     assert!(
@@ -143,39 +122,17 @@ fn t1dexi_meals_are_filtered_summed_typed_and_assigned_by_sorted_id() {
     assert!(mapped.contains("vp001,720,60,meal"), "{mapped}");
 
     // The imported meals drive a run.
-    let scenario = tmp.path().join("s.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "cohort = {:?}\n[meals]\nsource = \"csv\"\npath = {:?}\n[[arms]]\nname = \"a\"\n\
-             controller = \"standard_therapy\"\n",
-            cohort.to_str().unwrap(),
-            out.to_str().unwrap()
-        ),
-    )
-    .unwrap();
-    let run_dir = tmp.path().join("run");
-    let o = trial(&[
-        "run",
-        scenario.to_str().unwrap(),
-        "--out",
-        run_dir.to_str().unwrap(),
-        "-q",
-    ]);
+    let meals = format!(
+        "[meals]\nsource = \"csv\"\npath = {:?}",
+        out.to_str().unwrap()
+    );
+    let scenario = scenario_with(tmp.path(), &cohort, &meals);
+    let o = run_scenario(&scenario, &tmp.path().join("run"), &[]);
     assert!(o.status.success(), "{}", stderr(&o));
 
     // Too few subjects for the cohort is an error naming the file and USUBJID.
     let few = write(tmp.path(), "FEW.xpt", &famlpi(&fa_rows[..2]));
-    let o = trial(&[
-        "meals",
-        "t1dexi",
-        "--fa",
-        &few,
-        "--cohort",
-        cohort.to_str().unwrap(),
-        "--out",
-        tmp.path().join("x.csv").to_str().unwrap(),
-    ]);
+    let o = t1dexi_import(&few, None, None, &tmp.path().join("x.csv"));
     assert_eq!(o.status.code(), Some(2));
     assert!(
         stderr(&o).contains("FEW.xpt") && stderr(&o).contains("field `USUBJID`"),

@@ -17,7 +17,7 @@
 //!   patients sorted by id; extra subjects are left out. Fewer subjects than patients is an
 //!   error. Or explicitly, by a map CSV `usubjid,patient_id` naming every patient once.
 
-use super::xpt::{self, Dataset, Value};
+use super::xpt::{self, Dataset, Value, VarType};
 use crate::csv_input::CsvFile;
 use crate::error::InputError;
 use std::collections::{BTreeMap, BTreeSet};
@@ -53,7 +53,8 @@ pub struct Imported {
     pub counts: Counts,
 }
 
-fn text_column(path: &Path, ds: &Dataset, name: &str) -> Result<usize, InputError> {
+/// The index of a required variable of the given type.
+fn column(path: &Path, ds: &Dataset, name: &str, kind: VarType) -> Result<usize, InputError> {
     let i = ds.variable(name).ok_or_else(|| {
         InputError::new(
             path,
@@ -61,8 +62,16 @@ fn text_column(path: &Path, ds: &Dataset, name: &str) -> Result<usize, InputErro
             format!("dataset {} has no variable {name}", ds.name),
         )
     })?;
-    if ds.variables[i].kind != xpt::VarType::Character {
-        return Err(InputError::new(path, name, "must be a character variable"));
+    if ds.variables[i].kind != kind {
+        let want = match kind {
+            VarType::Character => "character",
+            VarType::Numeric => "numeric",
+        };
+        return Err(InputError::new(
+            path,
+            name,
+            format!("must be a {want} variable"),
+        ));
     }
     Ok(i)
 }
@@ -152,21 +161,12 @@ pub fn import(
     map: Option<(&Path, &BTreeMap<String, String>)>,
 ) -> Result<Imported, InputError> {
     let fa = xpt::read(fa_path)?;
-    let usubjid = text_column(fa_path, &fa, "USUBJID")?;
-    let testcd = text_column(fa_path, &fa, "FATESTCD")?;
-    let cat = text_column(fa_path, &fa, "FACAT")?;
-    let dtc = text_column(fa_path, &fa, "FADTC")?;
+    let usubjid = column(fa_path, &fa, "USUBJID", VarType::Character)?;
+    let testcd = column(fa_path, &fa, "FATESTCD", VarType::Character)?;
+    let cat = column(fa_path, &fa, "FACAT", VarType::Character)?;
+    let dtc = column(fa_path, &fa, "FADTC", VarType::Character)?;
     let unit = fa.variable("FASTRESU");
-    let resn = fa.variable("FASTRESN").ok_or_else(|| {
-        InputError::new(fa_path, "FASTRESN", "the dataset has no variable FASTRESN")
-    })?;
-    if fa.variables[resn].kind != xpt::VarType::Numeric {
-        return Err(InputError::new(
-            fa_path,
-            "FASTRESN",
-            "must be a numeric variable",
-        ));
-    }
+    let resn = column(fa_path, &fa, "FASTRESN", VarType::Numeric)?;
     let mut counts = Counts::default();
     // (subject, minute) -> grams.
     let mut grams: BTreeMap<(String, i64), f64> = BTreeMap::new();
@@ -204,9 +204,9 @@ pub fn import(
     let mut categories: BTreeMap<(String, i64), String> = BTreeMap::new();
     if let Some(ml_path) = ml_path {
         let ml = xpt::read(ml_path)?;
-        let id = text_column(ml_path, &ml, "USUBJID")?;
-        let cat = text_column(ml_path, &ml, "MLCAT")?;
-        let dtc = text_column(ml_path, &ml, "MLDTC")?;
+        let id = column(ml_path, &ml, "USUBJID", VarType::Character)?;
+        let cat = column(ml_path, &ml, "MLCAT", VarType::Character)?;
+        let dtc = column(ml_path, &ml, "MLDTC", VarType::Character)?;
         for (r, row) in ml.rows.iter().enumerate() {
             let minute = iso_minutes(text_at(row, dtc)).map_err(|m| {
                 InputError::new(ml_path, "MLDTC", format!("observation {}: {m}", r + 1))

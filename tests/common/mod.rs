@@ -103,3 +103,34 @@ pub fn ml_dataset(rows: &[(&str, &str, &str)]) -> Dataset {
             .collect(),
     }
 }
+
+/// A scenario file in `dir` with the given cohort, `[meals]` text and one standard-therapy
+/// arm named `a`.
+pub fn scenario_with(dir: &Path, cohort: &Path, meals: &str) -> PathBuf {
+    let text = format!(
+        "cohort = {:?}\n{meals}\n[[arms]]\nname = \"a\"\ncontroller = \"standard_therapy\"\n",
+        cohort.to_str().unwrap()
+    );
+    let p = dir.join("scenario.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// `trial meals t1dexi` for the smoke cohort, with an optional ML dataset and subject map.
+pub fn t1dexi_import(fa: &Path, ml: Option<&Path>, map: Option<&Path>, out: &Path) -> Output {
+    let cohort = root().join("cohorts/smoke.csv");
+    let mut args = vec!["meals", "t1dexi", "--fa", fa.to_str().unwrap()];
+    if let Some(ml) = ml {
+        args.extend(["--ml", ml.to_str().unwrap()]);
+    }
+    if let Some(map) = map {
+        args.extend(["--map", map.to_str().unwrap()]);
+    }
+    args.extend([
+        "--cohort",
+        cohort.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    trial(&args)
+}
