@@ -413,7 +413,7 @@ fn default_iob_limit_is_the_calibrated_grid_value() {
         common::nearest_grid_value("scenarios/calibration/insulin_only_iob.toml", "iob_", 64.1);
     eprintln!("nearest to 64.1%: iob fraction {best} with TIR {tir:.2}%");
     let default = trial::closed_loop::controller::MpcSettings::default().max_iob_fraction_tdi;
-    assert_eq!(best, default);
+    assert_eq!(Some(best), default);
 }
 
 #[test]
@@ -551,7 +551,8 @@ fn a_sweep_expands_into_the_arms_it_stands_for() {
     let o = run_scenario(&scenario, &tmp.path().join("bad"), &[]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("field `sweeps.setting`") && stderr(&o).contains("not fixed_ratio"),
+        stderr(&o).contains("field `sweeps.setting`")
+            && stderr(&o).contains("only used with delivery = \"fixed_ratio\""),
         "{}",
         stderr(&o)
     );

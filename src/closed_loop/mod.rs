@@ -40,6 +40,16 @@ pub struct AnnounceSettings {
     pub delay_min: u32,
 }
 
+impl Default for AnnounceSettings {
+    /// Every meal announced, on time.
+    fn default() -> Self {
+        AnnounceSettings {
+            fraction: 1.0,
+            delay_min: 0,
+        }
+    }
+}
+
 /// What happened at every control period (index k is minute 5k).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Trace {

@@ -3,15 +3,16 @@
 //! simulated, so a typo cannot kill a sweep at patient 9000. Errors name the file, line,
 //! column and field.
 
+pub mod arms;
+pub mod settings;
 pub mod spec;
+
+pub use arms::default_arms;
 
 use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::controller::{
     Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
 };
-use crate::closed_loop::meal_detector::MddSettings;
-use crate::closed_loop::meal_detector::dosing::DosingSettings;
-use crate::closed_loop::meal_detector::network::Network;
 use crate::closed_loop::plant::PlantSettings;
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
@@ -24,10 +25,9 @@ use crate::rng::{Rng, Stream};
 use crate::units::MIN_PER_DAY;
 use sha2::{Digest, Sha256};
 pub use spec::FaultKind;
-use spec::{ControllerKind, FaultSpec, MealSource, PramDeliverySpec, PramModelSpec, ScenarioSpec};
+use spec::{FaultSpec, MealSource, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use toml::Spanned;
 
 /// A file the run read, with its hash (recorded in run.json).
@@ -72,6 +72,8 @@ impl Meals {
 
 /// A controller and its settings, ready to build one instance per patient.
 #[derive(Clone, Debug, PartialEq)]
+// One value per arm, cloned once per patient: its size does not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum ControllerConfig {
     StandardTherapy(StandardTherapySettings),
     Mpc(MpcSettings),
@@ -175,7 +177,7 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-fn hashed(role: &'static str, path: &Path) -> Result<InputFile, InputError> {
+pub(crate) fn hashed(role: &'static str, path: &Path) -> Result<InputFile, InputError> {
     let bytes = std::fs::read(path)
         .map_err(|e| InputError::new(path, "(file)", format!("cannot read: {e}")))?;
     Ok(InputFile {
@@ -222,7 +224,7 @@ fn key_at(text: &str, offset: usize) -> String {
 }
 
 /// Locates a spanned value for an error (`field` given explicitly).
-fn at<T>(
+pub(crate) fn at<T>(
     path: &Path,
     text: &str,
     spanned: &Spanned<T>,
@@ -239,169 +241,7 @@ fn at<T>(
     e.at(l, c)
 }
 
-/// Settings a sweep can vary, with their valid ranges.
-pub const SWEEP_SETTINGS: [(&str, f64, f64); 8] = [
-    ("pramlintide.mcg_per_u", 0.0, 30.0),
-    ("pramlintide.mcg_per_h_per_u_h", 0.0, 100.0),
-    ("announce.fraction", 0.0, 1.0),
-    ("mpc.insulin_weight", 0.0, 100_000.0),
-    ("mpc.max_iob_fraction_tdi", 0.0, 1.0),
-    ("mdd.threshold", 0.0, 1.0),
-    ("mdd.lockout_min", 0.0, 1440.0),
-    ("mdd.dose_target_high_mg_dl", 100.0, 300.0),
-];
-
-fn mpc(arm: &mut Arm) -> Result<&mut MpcSettings, String> {
-    match &mut arm.controller {
-        ControllerConfig::Mpc(m) => Ok(m),
-        _ => Err("the arm's controller is not the MPC".into()),
-    }
-}
-
-/// Sets one sweepable setting of an arm; `Err` says why it does not apply.
-fn set_arm_setting(arm: &mut Arm, setting: &str, v: f64) -> Result<(), String> {
-    match setting {
-        "pramlintide.mcg_per_u" => match &mut arm.pramlintide {
-            PramlintideArm::FixedRatio { mcg_per_u } => *mcg_per_u = v,
-            _ => return Err("the arm's pramlintide delivery is not fixed_ratio".into()),
-        },
-        "pramlintide.mcg_per_h_per_u_h" => match &mut arm.pramlintide {
-            PramlintideArm::Basal { mcg_per_h_per_u_h } => *mcg_per_h_per_u_h = v,
-            _ => return Err("the arm's pramlintide delivery is not basal".into()),
-        },
-        "announce.fraction" => arm.announce.fraction = v,
-        "mpc.insulin_weight" => mpc(arm)?.insulin_weight = v,
-        "mpc.max_iob_fraction_tdi" => mpc(arm)?.max_iob_fraction_tdi = v,
-        "mdd.threshold" | "mdd.lockout_min" | "mdd.dose_target_high_mg_dl" => {
-            let mdd = mpc(arm)?.mdd.as_mut().ok_or("the arm has no [arms.mdd]")?;
-            match setting {
-                "mdd.threshold" => mdd.threshold = v,
-                "mdd.lockout_min" if v.fract() == 0.0 => mdd.lockout_min = v as u32,
-                "mdd.lockout_min" => return Err("lock-out must be whole minutes".into()),
-                _ => mdd.dosing.target_high_mg_dl = v,
-            }
-        }
-        _ => unreachable!("checked against SWEEP_SETTINGS"),
-    }
-    Ok(())
-}
-
-/// Replaces the sweep's arm by one arm per value.
-fn expand_sweep(
-    path: &Path,
-    text: &str,
-    arms: &mut Vec<Arm>,
-    sweep: &spec::SweepSpec,
-) -> Result<(), InputError> {
-    let (name, setting) = (sweep.arm.get_ref(), sweep.setting.get_ref().as_str());
-    let Some(index) = arms.iter().position(|a| &a.name == name) else {
-        return Err(at(
-            path,
-            text,
-            &sweep.arm,
-            "sweeps.arm",
-            format!("no arm named `{name}`"),
-        ));
-    };
-    let Some(&(_, lo, hi)) = SWEEP_SETTINGS.iter().find(|s| s.0 == setting) else {
-        let known: Vec<&str> = SWEEP_SETTINGS.iter().map(|s| s.0).collect();
-        return Err(at(
-            path,
-            text,
-            &sweep.setting,
-            "sweeps.setting",
-            format!("`{setting}` cannot be swept; one of {}", known.join(", ")),
-        ));
-    };
-    if sweep.values.get_ref().is_empty() {
-        return Err(at(
-            path,
-            text,
-            &sweep.values,
-            "sweeps.values",
-            "no values".into(),
-        ));
-    }
-    let mut expanded = Vec::new();
-    for &v in sweep.values.get_ref() {
-        if !(v.is_finite() && lo <= v && v <= hi) {
-            return Err(at(
-                path,
-                text,
-                &sweep.values,
-                "sweeps.values",
-                format!("{v} is outside [{lo}, {hi}] for {setting}"),
-            ));
-        }
-        let mut arm = arms[index].clone();
-        set_arm_setting(&mut arm, setting, v)
-            .map_err(|m| at(path, text, &sweep.setting, "sweeps.setting", m))?;
-        arm.name = format!("{name}_{v}");
-        if arms
-            .iter()
-            .chain(&expanded)
-            .any(|a: &Arm| a.name == arm.name)
-        {
-            return Err(at(
-                path,
-                text,
-                &sweep.values,
-                "sweeps.values",
-                format!("arm `{}` would exist twice", arm.name),
-            ));
-        }
-        expanded.push(arm);
-    }
-    arms.splice(index..=index, expanded);
-    Ok(())
-}
-
-/// MPC settings: the documented defaults with the scenario's overrides.
-fn mpc_settings(spec: Option<&spec::MpcSpec>) -> MpcSettings {
-    let mut s = MpcSettings::default();
-    let Some(m) = spec else {
-        return s;
-    };
-    if let Some(v) = m.model {
-        s.pram_aware = v == PramModelSpec::Aware;
-    }
-    if let Some(v) = m.linearization {
-        s.linearization = v;
-    }
-    let set = |dst: &mut f64, v: Option<f64>| {
-        if let Some(v) = v {
-            *dst = v;
-        }
-    };
-    set(&mut s.target_mg_dl, m.target_mg_dl.map(|v| v.0));
-    set(&mut s.reference_tau_min, m.reference_tau_min.map(|v| v.0));
-    set(&mut s.insulin_weight, m.insulin_weight.map(|v| v.0));
-    set(&mut s.pramlintide_weight, m.pramlintide_weight.map(|v| v.0));
-    set(&mut s.max_basal_multiple, m.max_basal_multiple.map(|v| v.0));
-    set(
-        &mut s.max_pramlintide_mcg_per_step,
-        m.max_pramlintide_mcg_per_step.map(|v| v.0),
-    );
-    set(
-        &mut s.max_iob_fraction_tdi,
-        m.max_iob_fraction_tdi.map(|v| v.0),
-    );
-    set(
-        &mut s.disturbance_tau_min,
-        m.disturbance_tau_min.map(|v| v.0),
-    );
-    set(
-        &mut s.estimator.cgm_variance,
-        m.cgm_variance_mg_dl2.map(|v| v.0),
-    );
-    set(
-        &mut s.estimator.disturbance_sd,
-        m.disturbance_sd_mg_per_kg_min.map(|v| v.0),
-    );
-    s
-}
-
-fn resolve(base: &Path, p: &Path) -> PathBuf {
+pub(crate) fn resolve(base: &Path, p: &Path) -> PathBuf {
     if p.is_absolute() {
         p.to_path_buf()
     } else {
@@ -609,129 +449,23 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
             "a scenario needs at least one [[arms]]".into(),
         ));
     }
+    let src = arms::Source { path, text: &text };
     let mut arms: Vec<Arm> = Vec::new();
     for a in spec.arms.get_ref() {
-        let name = a.name.get_ref();
-        let valid = !name.is_empty()
-            && name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
-        if !valid {
+        let arm = arms::build(&src, a, &mut inputs)?;
+        if arms.iter().any(|x| x.name == arm.name) {
             return Err(at(
                 path,
                 &text,
                 &a.name,
                 "arms.name",
-                format!("`{name}`: use letters, digits, `_`, `-` or `.`"),
+                format!("arm `{}` is defined twice", arm.name),
             ));
         }
-        if arms.iter().any(|x| &x.name == name) {
-            return Err(at(
-                path,
-                &text,
-                &a.name,
-                "arms.name",
-                format!("arm `{name}` is defined twice"),
-            ));
-        }
-        if let (ControllerKind::StandardTherapy, Some(m)) = (a.controller, &a.mpc) {
-            return Err(at(
-                path,
-                &text,
-                m,
-                "arms.mpc",
-                "only used with controller = \"mpc\"".into(),
-            ));
-        }
-        let controller = match a.controller {
-            ControllerKind::StandardTherapy => {
-                ControllerConfig::StandardTherapy(StandardTherapySettings {
-                    correction: a.standard_therapy.correction,
-                    correction_target_mg_dl: a.standard_therapy.correction_target_mg_dl.0,
-                })
-            }
-            ControllerKind::Mpc => {
-                ControllerConfig::Mpc(mpc_settings(a.mpc.as_ref().map(|m| m.get_ref())))
-            }
-        };
-        let mut controller = controller;
-        if let Some(m) = &a.mdd {
-            let ControllerConfig::Mpc(settings) = &mut controller else {
-                return Err(at(
-                    path,
-                    &text,
-                    m,
-                    "arms.mdd",
-                    "meal detection needs controller = \"mpc\"".into(),
-                ));
-            };
-            let spec = m.get_ref();
-            let model_path = resolve(base, spec.model.get_ref());
-            if !model_path.is_file() {
-                return Err(at(
-                    path,
-                    &text,
-                    &spec.model,
-                    "arms.mdd.model",
-                    format!("weights file {} does not exist", model_path.display()),
-                ));
-            }
-            let network = Arc::new(Network::load(&model_path)?);
-            if !inputs.iter().any(|i| i.path == model_path) {
-                inputs.push(hashed("mdd_model", &model_path)?);
-            }
-            settings.mdd = Some(MddSettings {
-                network,
-                threshold: spec.threshold.map_or(0.65, |v| v.0),
-                lockout_min: spec.lockout_min.map_or(120, |v| v.0),
-                carbs_range_g: (5.0, 150.0),
-                dosing: DosingSettings {
-                    target_high_mg_dl: spec
-                        .dose_target_high_mg_dl
-                        .map_or(DosingSettings::default().target_high_mg_dl, |v| v.0),
-                    ..DosingSettings::default()
-                },
-            });
-        }
-        let pramlintide = match &a.pramlintide {
-            None => PramlintideArm::None,
-            Some(p) => {
-                let spec = p.get_ref();
-                let aware = matches!(&controller, ControllerConfig::Mpc(m) if m.pram_aware);
-                let fail = |msg: &str| at(path, &text, p, "arms.pramlintide", msg.to_string());
-                match spec.delivery {
-                    PramDeliverySpec::None => PramlintideArm::None,
-                    PramDeliverySpec::FixedRatio => PramlintideArm::FixedRatio {
-                        mcg_per_u: spec.mcg_per_u.map_or(6.0, |v| v.0),
-                    },
-                    PramDeliverySpec::Basal => PramlintideArm::Basal {
-                        mcg_per_h_per_u_h: spec
-                            .mcg_per_h_per_u_h
-                            .ok_or_else(|| fail("delivery = \"basal\" needs mcg_per_h_per_u_h"))?
-                            .0,
-                    },
-                    PramDeliverySpec::Independent if !aware => {
-                        return Err(fail(
-                            "delivery = \"independent\" needs controller = \"mpc\" with model = \"aware\"",
-                        ));
-                    }
-                    PramDeliverySpec::Independent => PramlintideArm::Independent,
-                }
-            }
-        };
-        arms.push(Arm {
-            name: name.clone(),
-            controller,
-            announce: AnnounceSettings {
-                fraction: a.announce.fraction.0,
-                delay_min: a.announce.delay_min.0,
-            },
-            pramlintide,
-        });
+        arms.push(arm);
     }
-
     for sweep in &spec.sweeps {
-        expand_sweep(path, &text, &mut arms, sweep)?;
+        arms::expand_sweep(&src, &mut arms, sweep)?;
     }
     let faults = faults(path, &text, &spec.faults, &arms, &patients)?;
 

@@ -6,6 +6,7 @@ use crate::closed_loop::cgm::SensorKind;
 use crate::closed_loop::plant::IntegratorKind;
 use crate::closed_loop::plant::pramlintide::GutSlowing;
 use serde::{Deserialize, Deserializer};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use toml::Spanned;
 
@@ -62,14 +63,19 @@ pub enum FaultKind {
 }
 
 /// `[[sweeps]]`: the arm named `arm` is replaced by one arm per value of `setting`, named
-/// `<arm>_<value>`, in place.
+/// `<arm>_<value>`, in place. `setting` is an arm key (`mpc.insulin_weight`, ...; see
+/// `settings::SETTINGS`); values are numbers or words (`"none"`, `"aware"`, ...).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepSpec {
     pub arm: Spanned<String>,
     pub setting: Spanned<String>,
-    pub values: Spanned<Vec<f64>>,
+    pub values: Spanned<Vec<toml::Value>>,
 }
+
+/// An arm's `[arms.<table>]`: keys and values, checked against `settings::SETTINGS` when the
+/// arm is built (so one declaration serves the parser, sweeps and calibration).
+pub type SettingsTable = Spanned<BTreeMap<String, Spanned<toml::Value>>>;
 
 fn default_seed() -> u64 {
     1
@@ -289,132 +295,18 @@ pub enum ControllerKind {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ArmSpec {
-    /// Unique; letters, digits, `_`, `-`, `.`.
+    /// Unique; letters, digits, `_`, `-`, `.`, starting with a letter or digit.
     pub name: Spanned<String>,
     pub controller: ControllerKind,
-    #[serde(default)]
-    pub announce: AnnounceSpec,
+    pub announce: Option<SettingsTable>,
     /// Options of `controller = "standard_therapy"`.
-    #[serde(default)]
-    pub standard_therapy: StandardTherapySpec,
+    pub standard_therapy: Option<SettingsTable>,
     /// Options of `controller = "mpc"`.
-    pub mpc: Option<Spanned<MpcSpec>>,
+    pub mpc: Option<SettingsTable>,
     /// How pramlintide is delivered (default: none).
-    pub pramlintide: Option<Spanned<PramlintideSpec>>,
+    pub pramlintide: Option<SettingsTable>,
     /// Meal detection and dosing for `controller = "mpc"` (default: off).
-    pub mdd: Option<Spanned<MddSpec>>,
-}
-
-/// `[arms.mdd]`
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MddSpec {
-    /// Weights file (`models/*.json`), relative to the scenario file.
-    pub model: Spanned<PathBuf>,
-    /// Meal probability at which the detector fires (default 0.65, calibrated).
-    pub threshold: Option<Bounded<0, 1>>,
-    /// Minutes after a detection during which it cannot fire again (default 120, calibrated).
-    pub lockout_min: Option<Minutes>,
-    /// Dosing objective: predicted glucose above this costs, mg/dL (default 290, calibrated).
-    pub dose_target_high_mg_dl: Option<Bounded<100, 300>>,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PramModelSpec {
-    /// The process model ignores pramlintide.
-    Unaware,
-    /// The process model has the pramlintide PK/PD, driven by the delivered pramlintide.
-    Aware,
-}
-
-/// `[arms.mpc]`: every key optional; defaults in `MpcSettings::default()`, documented in the README.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MpcSpec {
-    pub model: Option<PramModelSpec>,
-    pub linearization: Option<crate::closed_loop::controller::mpc::linearize::Linearization>,
-    pub target_mg_dl: Option<Bounded<80, 180>>,
-    pub reference_tau_min: Option<Positive<600>>,
-    pub insulin_weight: Option<Positive<100000>>,
-    pub pramlintide_weight: Option<Positive<100000>>,
-    pub max_basal_multiple: Option<Bounded<1, 100>>,
-    pub max_pramlintide_mcg_per_step: Option<Positive<150>>,
-    pub max_iob_fraction_tdi: Option<Bounded<0, 1>>,
-    pub disturbance_tau_min: Option<Positive<10000>>,
-    pub cgm_variance_mg_dl2: Option<Positive<10000>>,
-    pub disturbance_sd_mg_per_kg_min: Option<Positive<100>>,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PramDeliverySpec {
-    None,
-    /// Every delivered unit of insulin carries `mcg_per_u` (default 6).
-    FixedRatio,
-    /// A constant infusion of `mcg_per_h_per_u_h` x the patient's basal insulin rate.
-    Basal,
-    /// The MPC doses pramlintide as its own decision variable (needs `model = "aware"`).
-    Independent,
-}
-
-/// `[arms.pramlintide]`
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PramlintideSpec {
-    pub delivery: PramDeliverySpec,
-    pub mcg_per_u: Option<Positive<30>>,
-    pub mcg_per_h_per_u_h: Option<Positive<100>>,
-}
-
-/// `[arms.announce]`: which meals the user tells the device about.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AnnounceSpec {
-    /// Probability that a meal is announced: 1 all (default), 0 none.
-    #[serde(default = "default_fraction")]
-    pub fraction: Bounded<0, 1>,
-    /// Minutes between the meal and its announcement (default 0).
-    #[serde(default)]
-    pub delay_min: Minutes,
-}
-
-impl Default for AnnounceSpec {
-    fn default() -> Self {
-        AnnounceSpec {
-            fraction: default_fraction(),
-            delay_min: Minutes(0),
-        }
-    }
-}
-
-fn default_fraction() -> Bounded<0, 1> {
-    Bounded(1.0)
-}
-
-/// `[arms.standard_therapy]`
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StandardTherapySpec {
-    /// Add (CGM - target) / CF to meal boluses when positive (default false).
-    #[serde(default)]
-    pub correction: bool,
-    /// mg/dL (default 120).
-    #[serde(default = "default_correction_target")]
-    pub correction_target_mg_dl: Bounded<70, 250>,
-}
-
-impl Default for StandardTherapySpec {
-    fn default() -> Self {
-        StandardTherapySpec {
-            correction: false,
-            correction_target_mg_dl: default_correction_target(),
-        }
-    }
-}
-
-fn default_correction_target() -> Bounded<70, 250> {
-    Bounded(120.0)
+    pub mdd: Option<SettingsTable>,
 }
 
 /// A number checked against [LO, HI] while parsing, so errors carry its location.

@@ -24,6 +24,28 @@ pub struct Detection {
     pub bolus_u: f64,
 }
 
+/// Which model the dosing twin replays candidate boluses on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TwinModel {
+    /// The MPC's process model without pramlintide: the meal detection and dosing
+    /// component as a separate algorithm that knows nothing of pramlintide, as the seed's
+    /// evidence suggests (its MDD doses nearly the same units per day in the pram-aware and
+    /// pram-unaware arms, 4.75 and 4.92).
+    InsulinOnly,
+    /// The controller's own process model (pram-aware in aware arms): the twin then sees
+    /// the slowed gut and doses for a slower meal.
+    Controller,
+}
+
+/// Does a detection come with a bolus?
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DetectionDose {
+    /// The twin chooses a meal bolus (the seed's MDD).
+    Twin,
+    /// No bolus: the detected carbohydrate only informs the MPC's model.
+    None,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct MddSettings {
     pub network: Arc<Network>,
@@ -32,6 +54,23 @@ pub struct MddSettings {
     /// Detected carbohydrate is clamped to this range, g.
     pub carbs_range_g: (f64, f64),
     pub dosing: DosingSettings,
+    pub twin_model: TwinModel,
+    pub dose: DetectionDose,
+}
+
+impl MddSettings {
+    /// The detector with these weights and every default (README "Calibration").
+    pub fn new(network: Arc<Network>) -> Self {
+        MddSettings {
+            network,
+            threshold: 0.65,
+            lockout_min: 120,
+            carbs_range_g: (5.0, 150.0),
+            dosing: DosingSettings::default(),
+            twin_model: TwinModel::InsulinOnly,
+            dose: DetectionDose::Twin,
+        }
+    }
 }
 
 /// The stateful detector of one patient.

@@ -20,6 +20,11 @@ pub struct EstimatorSettings {
     pub disturbance_sd: f64,
     /// SD of Q1 and Q2 per period, mg/kg.
     pub glucose_sd: f64,
+    /// SD of a detected meal's size, as a fraction of the detector's estimate. With it the
+    /// filter can correct the meal in the gut (a size error, a false detection) instead of
+    /// driving the integrating disturbance D away from zero, where it would stay for hours
+    /// after the meal (docs/model.md, "Detected meals in the estimator"). 0: certain.
+    pub detected_meal_sd_fraction: f64,
 }
 
 impl Default for EstimatorSettings {
@@ -28,6 +33,7 @@ impl Default for EstimatorSettings {
             cgm_variance: 9.0,
             disturbance_sd: 0.25,
             glucose_sd: 0.5,
+            detected_meal_sd_fraction: 0.0,
         }
     }
 }
@@ -38,6 +44,8 @@ pub struct Estimator {
     p: SMatrix<f64, N, N>,
     q: SMatrix<f64, N, N>,
     r: f64,
+    /// Variance added to M1 per gram of a detected meal, squared: (sd fraction)^2.
+    meal_variance_per_g2: f64,
 }
 
 impl Estimator {
@@ -63,6 +71,7 @@ impl Estimator {
             p,
             q,
             r: settings.cgm_variance,
+            meal_variance_per_g2: settings.detected_meal_sd_fraction.powi(2),
         }
     }
 
@@ -91,9 +100,16 @@ impl Estimator {
         self.p = ad * self.p * ad.transpose() + self.q;
     }
 
-    /// Announced or detected carbohydrate, grams, into the first gut compartment.
+    /// Announced carbohydrate, grams, into the first gut compartment.
     pub fn add_meal(&mut self, carbs_g: f64) {
         self.x[ix::M1] += carbs_g;
+    }
+
+    /// A detected meal of about `carbs_g` grams, into the first gut compartment, with its
+    /// size uncertain (variance added to M1).
+    pub fn add_detected_meal(&mut self, carbs_g: f64) {
+        self.x[ix::M1] += carbs_g;
+        self.p[(ix::M1, ix::M1)] += self.meal_variance_per_g2 * carbs_g * carbs_g;
     }
 
     /// Kalman update with a CGM reading (mg/dL), Joseph form.

@@ -9,13 +9,17 @@
 //! - control horizon: moves held over blocks of 1, 1, 2, 4 and 52 periods (5 variables per
 //!   input), the first move applied;
 //! - cost: sum over the horizon of (glucose - reference)^2 (mg/dL)^2, plus `insulin_weight`
-//!   x sum of block length x ((u - basal) / basal)^2; the independent arm adds
-//!   `pramlintide_weight` x sum of block length x (p / 1 mcg)^2;
+//!   x sum of block length x ((u - basal) / basal)^2; the independent arm adds a cost of
+//!   pramlintide, by default the cost of the insulin a 6 mcg/U co-formulation would carry
+//!   with it (`insulin_weight` x (p / (6 basal))^2), or `pramlintide_weight` x (p / 1 mcg)^2;
 //! - bounds: 0 <= insulin <= `max_basal_multiple` x basal per period; 0 <= pramlintide <=
-//!   `max_pramlintide_mcg_per_step`;
-//! - safety: no insulin at all while CGM < 70 mg/dL; insulin above basal only while insulin on
-//!   board (delivered minus basal over the last 4 h, weighted linearly down to 0 at 4 h) stays
-//!   below `max_iob_fraction_tdi` x TDI;
+//!   `max_pramlintide_mcg_per_step` (60 mcg, the largest single dose of the drug's label for
+//!   type 1 diabetes) and, with a daily budget, <= what is left of `pramlintide_budget_mcg_per_u_tdi`
+//!   x TDI over the last 24 h (the pramlintide a 6:1 co-formulation brings with the
+//!   patient's usual daily insulin); docs/model.md, "The independent arm";
+//! - safety: no insulin at all while CGM < 70 mg/dL; with `max_iob_fraction_tdi` set,
+//!   insulin above basal only while insulin on board (delivered minus basal over the last
+//!   4 h, weighted linearly down to 0 at 4 h) stays below that fraction of TDI;
 //! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted.
 //!
 //! With meal detection on (`mdd`), a detection adds the estimated meal to the model's gut and
@@ -29,12 +33,28 @@ pub mod qp;
 
 use super::{Command, Controller, Observation};
 use crate::closed_loop::meal_detector::dosing::Twin;
-use crate::closed_loop::meal_detector::{Detection, MddSettings, MealDetector, features};
+use crate::closed_loop::meal_detector::{
+    Detection, DetectionDose, MddSettings, MealDetector, TwinModel, features,
+};
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
 use estimator::{Estimator, EstimatorSettings};
 use linearize::{Discrete, Linearization, continuous, discretize};
 use model::{N, ProcessModel, u_per_h_to_model};
 use nalgebra::{DMatrix, DVector, SMatrix};
+
+/// What a mcg of pramlintide costs the independent dual-hormone MPC.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PramlintideWeight {
+    /// The cost of the insulin that a co-formulation of `CO_FORMULATION_MCG_PER_U` would
+    /// deliver with it: `insulin_weight` x (p / (ratio x basal))^2 per period. Ties the open
+    /// weight to the calibrated insulin weight instead of to an outcome.
+    CoFormulation,
+    /// `w` x (p / 1 mcg)^2 per period.
+    PerMcgSquared(f64),
+}
+
+/// The seed's co-formulation ratio, mcg of pramlintide per U of insulin.
+pub const CO_FORMULATION_MCG_PER_U: f64 = 6.0;
 
 /// How pramlintide reaches the patient in this arm, as the controller must know it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,10 +79,14 @@ pub struct MpcSettings {
     pub blocks: Vec<usize>,
     pub reference_tau_min: f64,
     pub insulin_weight: f64,
-    pub pramlintide_weight: f64,
+    pub pramlintide_weight: PramlintideWeight,
     pub max_basal_multiple: f64,
     pub max_pramlintide_mcg_per_step: f64,
-    pub max_iob_fraction_tdi: f64,
+    /// Independent arm: pramlintide over any 24 h at most this x TDI (mcg per U/day);
+    /// `None`: no daily budget.
+    pub pramlintide_budget_mcg_per_u_tdi: Option<f64>,
+    /// Insulin-on-board limit on the MPC's insulin above basal, fraction of TDI; `None`: none.
+    pub max_iob_fraction_tdi: Option<f64>,
     pub disturbance_tau_min: f64,
     pub estimator: EstimatorSettings,
     pub pramlintide: PramlintidePlan,
@@ -83,10 +107,11 @@ impl Default for MpcSettings {
             blocks: vec![1, 1, 2, 4, 52],
             reference_tau_min: 30.0,
             insulin_weight: 3000.0,
-            pramlintide_weight: 1.0,
+            pramlintide_weight: PramlintideWeight::CoFormulation,
             max_basal_multiple: 10.0,
-            max_pramlintide_mcg_per_step: 30.0,
-            max_iob_fraction_tdi: 0.025,
+            max_pramlintide_mcg_per_step: 60.0,
+            pramlintide_budget_mcg_per_u_tdi: Some(CO_FORMULATION_MCG_PER_U),
+            max_iob_fraction_tdi: Some(0.025),
             disturbance_tau_min: 10000.0,
             estimator: EstimatorSettings::default(),
             pramlintide: PramlintidePlan::None,
@@ -108,6 +133,8 @@ pub struct StepStats {
 pub struct Mpc {
     settings: MpcSettings,
     model: ProcessModel,
+    /// The dosing twin's model: the process model without pramlintide, or `model` itself.
+    twin_model: Option<ProcessModel>,
     estimator: Option<Estimator>,
     last: Option<Discrete>,
     /// Model units per U of insulin and per mcg of pramlintide delivered over one period.
@@ -121,6 +148,8 @@ pub struct Mpc {
 const PERIOD: f64 = CONTROL_PERIOD_MIN as f64;
 /// Insulin-on-board window, periods (4 h).
 const IOB_PERIODS: usize = 48;
+/// Periods in 24 h: the window of the independent arm's daily pramlintide budget.
+const PERIODS_PER_DAY: usize = 288;
 
 impl Mpc {
     pub fn new(settings: MpcSettings, weight_kg: f64, basal_u_per_h: f64) -> Self {
@@ -130,7 +159,15 @@ impl Mpc {
             settings.pram_aware,
             settings.disturbance_tau_min,
         );
+        let twin_model = match settings.mdd.as_ref().map(|m| m.twin_model) {
+            Some(TwinModel::InsulinOnly) if settings.pram_aware => Some(ProcessModel {
+                pram_aware: false,
+                ..model.clone()
+            }),
+            _ => None,
+        };
         Mpc {
+            twin_model,
             per_u: u_per_h_to_model(60.0 / PERIOD, weight_kg),
             per_mcg: PG_PER_MCG / weight_kg / PERIOD,
             detector: settings.mdd.clone().map(MealDetector::new),
@@ -150,6 +187,11 @@ impl Mpc {
     /// The estimated glucose, mg/dL, after the last step.
     pub fn estimated_glucose_mg_dl(&self) -> Option<f64> {
         self.estimator.as_ref().map(Estimator::glucose_mg_dl)
+    }
+
+    /// The estimated process-model state after the last step (model.rs lists the states).
+    pub fn state_estimate(&self) -> Option<&[f64; N]> {
+        self.estimator.as_ref().map(|e| &e.x)
     }
 
     /// Reference trajectory for k = 1..=horizon.
@@ -175,6 +217,24 @@ impl Mpc {
             .enumerate()
             .map(|(age, u)| (u - basal_step_u) * (1.0 - age as f64 / IOB_PERIODS as f64))
             .sum()
+    }
+
+    /// The most pramlintide the MPC may choose this period (independent arm): the per-period
+    /// bound, and what is left of the daily budget over the last 24 h.
+    fn pramlintide_room(&self, obs: &Observation<'_>) -> f64 {
+        let s = &self.settings;
+        let Some(per_u) = s.pramlintide_budget_mcg_per_u_tdi else {
+            return s.max_pramlintide_mcg_per_step;
+        };
+        let day: f64 = obs
+            .history
+            .pramlintide_mcg
+            .iter()
+            .rev()
+            .take(PERIODS_PER_DAY)
+            .sum();
+        let left = (per_u * obs.therapy.tdir_u_per_day - day).max(0.0);
+        s.max_pramlintide_mcg_per_step.min(left)
     }
 
     /// Brings the estimate up to now with what the device knows.
@@ -224,9 +284,17 @@ impl Mpc {
             return 0.0;
         };
         let est = self.estimator.as_mut().expect("estimated before detection");
-        est.add_meal(carbs_g);
+        est.add_detected_meal(carbs_g);
+        if detector.settings().dose == DetectionDose::None {
+            detector.log.push(Detection {
+                time_min: obs.time_min,
+                carbs_g,
+                bolus_u: 0.0,
+            });
+            return 0.0;
+        }
         let twin = Twin {
-            model: &self.model,
+            model: self.twin_model.as_ref().unwrap_or(&self.model),
             per_u: self.per_u,
             per_mcg: self.per_mcg,
             basal_step_u,
@@ -250,6 +318,7 @@ impl Mpc {
         d: &Discrete,
         x0: &[f64; N],
         bolus_u: f64,
+        max_pram_mcg: f64,
     ) -> Option<(f64, f64)> {
         let s = &self.settings;
         let np = s.horizon_steps;
@@ -316,7 +385,13 @@ impl Mpc {
             h[(j, j)] += 2.0 * wi * len as f64;
             g[j] -= 2.0 * wi * len as f64 * basal_step_u;
             if independent {
-                h[(nb + j, nb + j)] += 2.0 * s.pramlintide_weight * len as f64;
+                let wp = match s.pramlintide_weight {
+                    PramlintideWeight::CoFormulation => {
+                        s.insulin_weight / (CO_FORMULATION_MCG_PER_U * basal_step_u).powi(2)
+                    }
+                    PramlintideWeight::PerMcgSquared(w) => w,
+                };
+                h[(nb + j, nb + j)] += 2.0 * wp * len as f64;
             }
         }
         let hi_u = s.max_basal_multiple * basal_step_u;
@@ -325,7 +400,7 @@ impl Mpc {
         if independent {
             for v in nb..nv {
                 lo[v] = 0.0;
-                hi[v] = s.max_pramlintide_mcg_per_step;
+                hi[v] = max_pram_mcg;
             }
         }
         if s.fault_unsolvable_qp {
@@ -364,7 +439,8 @@ impl Controller for Mpc {
         let x0 = self.estimator.as_ref().expect("estimated").x;
         let (a, c) = continuous(&self.model, &x0, self.settings.linearization);
         let d = discretize(&self.model, &a, &c, PERIOD);
-        let decision = self.optimise(basal_step_u, &d, &x0, bolus);
+        let max_pram = self.pramlintide_room(obs);
+        let decision = self.optimise(basal_step_u, &d, &x0, bolus, max_pram);
         self.last = Some(d);
 
         let (mut insulin, pram) = match decision {
@@ -376,10 +452,11 @@ impl Controller for Mpc {
         };
         // Safety layer: the MPC's share obeys the insulin-on-board limit; a meal bolus has
         // passed its own (the twin's 70 mg/dL floor); nothing at all below 70 mg/dL.
-        if insulin > basal_step_u {
+        if let Some(fraction) = self.settings.max_iob_fraction_tdi
+            && insulin > basal_step_u
+        {
             let iob = Self::insulin_on_board(&obs.history.insulin_u, basal_step_u);
-            let room =
-                (self.settings.max_iob_fraction_tdi * obs.therapy.tdir_u_per_day - iob).max(0.0);
+            let room = (fraction * obs.therapy.tdir_u_per_day - iob).max(0.0);
             insulin = insulin.min(basal_step_u + room);
         }
         insulin += bolus;
@@ -388,7 +465,7 @@ impl Controller for Mpc {
         }
         Command {
             insulin_u: insulin.max(0.0),
-            pramlintide_mcg: pram.max(0.0),
+            pramlintide_mcg: pram.clamp(0.0, max_pram),
         }
     }
 

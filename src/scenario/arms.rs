@@ -1,0 +1,287 @@
+//! From `[[arms]]` tables to validated [`Arm`]s, and `[[sweeps]]` grids expanded into arms.
+//! Every key of `[arms.announce]`, `[arms.standard_therapy]`, `[arms.pramlintide]`,
+//! `[arms.mpc]` and `[arms.mdd]` goes through the one registry of settings
+//! ([`super::settings`]); this module adds what concerns the arm as a whole (which tables go
+//! with which controller, a basal rate for basal pramlintide, the detector's weights file).
+
+use super::settings::{self, Value};
+use super::spec::{ArmSpec, ControllerKind, SweepSpec};
+use super::{Arm, ControllerConfig, PramlintideArm, at, hashed, resolve};
+use crate::closed_loop::AnnounceSettings;
+use crate::closed_loop::controller::{MpcSettings, StandardTherapySettings};
+use crate::closed_loop::meal_detector::MddSettings;
+use crate::closed_loop::meal_detector::network::Network;
+use crate::error::InputError;
+use crate::scenario::InputFile;
+use std::path::Path;
+use std::sync::Arc;
+use toml::Spanned;
+
+/// The scenario text and file, for locating errors.
+pub(super) struct Source<'a> {
+    pub path: &'a Path,
+    pub text: &'a str,
+}
+
+impl Source<'_> {
+    fn error<T>(&self, spanned: &Spanned<T>, field: &str, message: String) -> InputError {
+        at(self.path, self.text, spanned, field, message)
+    }
+}
+
+/// A TOML value as a setting value.
+pub fn from_toml(v: &toml::Value) -> Result<Value, String> {
+    match v {
+        toml::Value::Integer(i) => Ok(Value::Number(*i as f64)),
+        toml::Value::Float(f) => Ok(Value::Number(*f)),
+        toml::Value::String(s) => Ok(Value::Word(s.clone())),
+        toml::Value::Boolean(b) => Ok(Value::Flag(*b)),
+        other => Err(format!(
+            "`{other}`: expected a number, a word or true/false"
+        )),
+    }
+}
+
+/// A new arm of this controller with every default.
+fn base(name: &str, controller: ControllerKind) -> Arm {
+    Arm {
+        name: name.to_string(),
+        controller: match controller {
+            ControllerKind::StandardTherapy => {
+                ControllerConfig::StandardTherapy(StandardTherapySettings::default())
+            }
+            ControllerKind::Mpc => ControllerConfig::Mpc(MpcSettings::default()),
+        },
+        announce: AnnounceSettings::default(),
+        pramlintide: PramlintideArm::None,
+    }
+}
+
+/// Is `name` a valid arm name? Letters, digits, `_`, `-`, `.`, starting with a letter or a
+/// digit (so a name is never a path such as `..`).
+pub fn valid_name(name: &str) -> bool {
+    name.chars()
+        .next()
+        .is_some_and(|c| c.is_ascii_alphanumeric())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+}
+
+/// Builds one arm from its `[[arms]]` table; `inputs` gains the detector's weights file.
+pub(super) fn build(
+    src: &Source<'_>,
+    spec: &ArmSpec,
+    inputs: &mut Vec<InputFile>,
+) -> Result<Arm, InputError> {
+    let name = spec.name.get_ref();
+    if !valid_name(name) {
+        return Err(src.error(
+            &spec.name,
+            "arms.name",
+            format!(
+                "`{name}`: use letters, digits, `_`, `-` or `.`, starting with a letter or digit"
+            ),
+        ));
+    }
+    let mut arm = base(name, spec.controller);
+    let is_mpc = spec.controller == ControllerKind::Mpc;
+    for (table, field, wanted, needs) in [
+        (&spec.mpc, "arms.mpc", is_mpc, "controller = \"mpc\""),
+        (&spec.mdd, "arms.mdd", is_mpc, "controller = \"mpc\""),
+        (
+            &spec.standard_therapy,
+            "arms.standard_therapy",
+            !is_mpc,
+            "controller = \"standard_therapy\"",
+        ),
+    ] {
+        if let Some(t) = table
+            && !wanted
+        {
+            return Err(src.error(t, field, format!("only used with {needs}")));
+        }
+    }
+    let base_dir = src.path.parent().unwrap_or(Path::new("."));
+    if let Some(t) = &spec.mdd {
+        let Some(model) = t.get_ref().get("model") else {
+            return Err(src.error(
+                t,
+                "arms.mdd.model",
+                "meal detection needs the weights file: model = \"...\"".into(),
+            ));
+        };
+        let Some(file) = model.get_ref().as_str() else {
+            return Err(src.error(model, "arms.mdd.model", "expected a file path".into()));
+        };
+        let model_path = resolve(base_dir, Path::new(file));
+        if !model_path.is_file() {
+            return Err(src.error(
+                model,
+                "arms.mdd.model",
+                format!("weights file {} does not exist", model_path.display()),
+            ));
+        }
+        let network = Arc::new(Network::load(&model_path)?);
+        if !inputs.iter().any(|i| i.path == model_path) {
+            inputs.push(hashed("mdd_model", &model_path)?);
+        }
+        if let ControllerConfig::Mpc(m) = &mut arm.controller {
+            m.mdd = Some(MddSettings::new(network));
+        }
+    }
+    // Delivery first: the other pramlintide keys depend on it.
+    if let Some(t) = &spec.pramlintide {
+        match t.get_ref().get("delivery") {
+            Some(v) => apply(src, &mut arm, "pramlintide", "delivery", v)?,
+            None => {
+                return Err(src.error(
+                    t,
+                    "arms.pramlintide.delivery",
+                    "say how pramlintide is delivered: delivery = \"fixed_ratio\", \"basal\", \
+                     \"independent\" or \"none\""
+                        .into(),
+                ));
+            }
+        }
+    }
+    for (table_name, table) in [
+        ("announce", &spec.announce),
+        ("standard_therapy", &spec.standard_therapy),
+        ("pramlintide", &spec.pramlintide),
+        ("mpc", &spec.mpc),
+        ("mdd", &spec.mdd),
+    ] {
+        let Some(t) = table else { continue };
+        for (key, value) in t.get_ref() {
+            let skip = matches!(
+                (table_name, key.as_str()),
+                ("pramlintide", "delivery") | ("mdd", "model")
+            );
+            if !skip {
+                apply(src, &mut arm, table_name, key, value)?;
+            }
+        }
+    }
+    check_whole(src, spec, &arm)?;
+    Ok(arm)
+}
+
+/// One `key = value` of `[arms.<table>]`.
+fn apply(
+    src: &Source<'_>,
+    arm: &mut Arm,
+    table: &str,
+    key: &str,
+    value: &Spanned<toml::Value>,
+) -> Result<(), InputError> {
+    let full = format!("{table}.{key}");
+    let field = format!("arms.{full}");
+    let Some(setting) = settings::find(&full) else {
+        let known: Vec<&str> = settings::SETTINGS
+            .iter()
+            .filter(|s| s.table() == table)
+            .map(|s| s.name())
+            .collect();
+        return Err(src.error(
+            value,
+            &field,
+            format!(
+                "unknown key `{key}` in [arms.{table}]; known: {}",
+                known.join(", ")
+            ),
+        ));
+    };
+    let v = from_toml(value.get_ref()).map_err(|m| src.error(value, &field, m))?;
+    let v = setting
+        .domain
+        .check(&v)
+        .map_err(|m| src.error(value, &field, m))?;
+    (setting.set)(arm, &v).map_err(|m| src.error(value, &field, m))
+}
+
+/// Checks that concern the arm as a whole.
+fn check_whole(src: &Source<'_>, spec: &ArmSpec, arm: &Arm) -> Result<(), InputError> {
+    let Some(t) = &spec.pramlintide else {
+        return Ok(());
+    };
+    let aware = matches!(&arm.controller, ControllerConfig::Mpc(m) if m.pram_aware);
+    match arm.pramlintide {
+        PramlintideArm::Basal { mcg_per_h_per_u_h } if mcg_per_h_per_u_h.is_nan() => Err(src
+            .error(
+                t,
+                "arms.pramlintide",
+                "delivery = \"basal\" needs mcg_per_h_per_u_h".into(),
+            )),
+        PramlintideArm::Independent if !aware => Err(src.error(
+            t,
+            "arms.pramlintide",
+            "delivery = \"independent\" needs controller = \"mpc\" with model = \"aware\"".into(),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Replaces the sweep's arm by one arm per value, named `<arm>_<value>`, in place.
+pub(super) fn expand_sweep(
+    src: &Source<'_>,
+    arms: &mut Vec<Arm>,
+    sweep: &SweepSpec,
+) -> Result<(), InputError> {
+    let (name, key) = (sweep.arm.get_ref(), sweep.setting.get_ref().as_str());
+    let Some(index) = arms.iter().position(|a| &a.name == name) else {
+        return Err(src.error(&sweep.arm, "sweeps.arm", format!("no arm named `{name}`")));
+    };
+    let setting = settings::find(key).filter(|s| s.domain.sweepable());
+    let Some(setting) = setting else {
+        return Err(src.error(
+            &sweep.setting,
+            "sweeps.setting",
+            format!(
+                "`{key}` cannot be swept; one of {}",
+                settings::sweepable_keys().join(", ")
+            ),
+        ));
+    };
+    if sweep.values.get_ref().is_empty() {
+        return Err(src.error(&sweep.values, "sweeps.values", "no values".into()));
+    }
+    let mut expanded: Vec<Arm> = Vec::new();
+    for raw in sweep.values.get_ref() {
+        let v = from_toml(raw)
+            .and_then(|v| setting.domain.check(&v))
+            .map_err(|m| src.error(&sweep.values, "sweeps.values", format!("{m} for {key}")))?;
+        let mut arm = arms[index].clone();
+        (setting.set)(&mut arm, &v).map_err(|m| src.error(&sweep.setting, "sweeps.setting", m))?;
+        arm.name = format!("{name}_{v}");
+        if arms.iter().chain(&expanded).any(|a| a.name == arm.name) {
+            return Err(src.error(
+                &sweep.values,
+                "sweeps.values",
+                format!("arm `{}` would exist twice", arm.name),
+            ));
+        }
+        expanded.push(arm);
+    }
+    arms.splice(index..=index, expanded);
+    Ok(())
+}
+
+/// Arms with every default, one of each kind, so that every setting's default can be read
+/// (`trial settings`, the README). The detector has placeholder weights.
+pub fn default_arms() -> Vec<Arm> {
+    let standard = base("standard_therapy", ControllerKind::StandardTherapy);
+    let mut mpc = base("mpc", ControllerKind::Mpc);
+    if let ControllerConfig::Mpc(m) = &mut mpc.controller {
+        let placeholder = Network::new(
+            &[crate::closed_loop::meal_detector::features::N_FEATURES, 2],
+            1.0,
+            |_, _| 0.0,
+        );
+        m.mdd = Some(MddSettings::new(Arc::new(placeholder)));
+    }
+    mpc.pramlintide = PramlintideArm::FixedRatio {
+        mcg_per_u: crate::closed_loop::controller::mpc::CO_FORMULATION_MCG_PER_U,
+    };
+    vec![standard, mpc]
+}

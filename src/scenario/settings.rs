@@ -1,0 +1,798 @@
+//! Every setting of an arm, declared once: its key (`table.name`, as written in the scenario
+//! under `[arms.<table>]`), what values it takes, its unit, what it means, whether a sweep or
+//! a calibration may vary it, and how it reads and writes an [`Arm`]. The arm parser, the
+//! `[[sweeps]]` expansion, `trial calibrate`'s free parameters and `trial settings` (the
+//! README's key table) all go through [`SETTINGS`], so a name, range or default cannot
+//! disagree between them.
+//!
+//! Defaults are not written here: they are what a freshly built arm holds (`MpcSettings`,
+//! `MddSettings::new`, ...), read back through `get`.
+
+use super::{Arm, ControllerConfig, PramlintideArm};
+use crate::closed_loop::controller::mpc::PramlintideWeight;
+use crate::closed_loop::controller::mpc::linearize::Linearization;
+use crate::closed_loop::meal_detector::{DetectionDose, TwinModel};
+
+/// A value of a setting.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Number(f64),
+    Word(String),
+    Flag(bool),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Number(v) => write!(f, "{v}"),
+            Value::Word(w) => write!(f, "{w}"),
+            Value::Flag(b) => write!(f, "{b}"),
+        }
+    }
+}
+
+impl Value {
+    /// The value as TOML source text (for scenario fragments).
+    pub fn toml(&self) -> String {
+        match self {
+            Value::Number(v) if v.fract() == 0.0 && v.abs() < 1e15 => format!("{v:.1}"),
+            Value::Number(v) => format!("{v}"),
+            Value::Word(w) => format!("{w:?}"),
+            Value::Flag(b) => b.to_string(),
+        }
+    }
+}
+
+/// The values a setting takes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Domain {
+    /// A real number in [lo, hi], or (lo, hi] when `lo_open`.
+    Real { lo: f64, hi: f64, lo_open: bool },
+    /// A whole number in [lo, hi].
+    Whole { lo: i64, hi: i64 },
+    /// A real number as `Real`, or the word `word` (e.g. "none": no limit).
+    RealOr {
+        lo: f64,
+        hi: f64,
+        lo_open: bool,
+        word: &'static str,
+    },
+    /// One of these words.
+    Word(&'static [&'static str]),
+    /// true or false.
+    Flag,
+    /// A file, relative to the scenario file (not sweepable).
+    Path,
+}
+
+impl Domain {
+    /// Checks a value and brings it to the setting's form.
+    pub fn check(&self, v: &Value) -> Result<Value, String> {
+        let in_range = |x: f64, lo: f64, hi: f64, lo_open: bool| {
+            x.is_finite() && (if lo_open { x > lo } else { x >= lo }) && x <= hi
+        };
+        let range_text = |lo: f64, hi: f64, lo_open: bool| {
+            format!("{}{lo}, {hi}]", if lo_open { "(" } else { "[" })
+        };
+        match (self, v) {
+            (Domain::Real { lo, hi, lo_open }, Value::Number(x)) => {
+                if in_range(*x, *lo, *hi, *lo_open) {
+                    Ok(v.clone())
+                } else {
+                    Err(format!("{x} is outside {}", range_text(*lo, *hi, *lo_open)))
+                }
+            }
+            (Domain::Whole { lo, hi }, Value::Number(x)) => {
+                if x.fract() != 0.0 || !x.is_finite() {
+                    Err(format!("{x} is not a whole number"))
+                } else if (*lo as f64..=*hi as f64).contains(x) {
+                    Ok(v.clone())
+                } else {
+                    Err(format!("{x} is outside [{lo}, {hi}]"))
+                }
+            }
+            (
+                Domain::RealOr {
+                    lo,
+                    hi,
+                    lo_open,
+                    word,
+                },
+                _,
+            ) => match v {
+                Value::Number(x) if in_range(*x, *lo, *hi, *lo_open) => Ok(v.clone()),
+                Value::Number(x) => Err(format!(
+                    "{x} is outside {} (or use \"{word}\")",
+                    range_text(*lo, *hi, *lo_open)
+                )),
+                Value::Word(w) if w == word => Ok(v.clone()),
+                other => Err(format!(
+                    "`{other}`: expected a number in {} or \"{word}\"",
+                    range_text(*lo, *hi, *lo_open)
+                )),
+            },
+            (Domain::Word(words), Value::Word(w)) if words.contains(&w.as_str()) => Ok(v.clone()),
+            (Domain::Word(words), other) => Err(format!(
+                "`{other}`: expected one of {}",
+                words
+                    .iter()
+                    .map(|w| format!("\"{w}\""))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+            (Domain::Flag, Value::Flag(_)) => Ok(v.clone()),
+            (Domain::Path, Value::Word(_)) => Ok(v.clone()),
+            (Domain::Real { .. } | Domain::Whole { .. }, other) => {
+                Err(format!("`{other}`: expected a number"))
+            }
+            (Domain::Flag, other) => Err(format!("`{other}`: expected true or false")),
+            (Domain::Path, other) => Err(format!("`{other}`: expected a file path")),
+        }
+    }
+
+    /// The domain as the README shows it.
+    pub fn describe(&self) -> String {
+        let range = |lo: f64, hi: f64, lo_open: bool| {
+            format!("{}{lo}, {hi}]", if lo_open { "(" } else { "[" })
+        };
+        match self {
+            Domain::Real { lo, hi, lo_open } => range(*lo, *hi, *lo_open),
+            Domain::Whole { lo, hi } => format!("whole, [{lo}, {hi}]"),
+            Domain::RealOr {
+                lo,
+                hi,
+                lo_open,
+                word,
+            } => format!("{} or `\"{word}\"`", range(*lo, *hi, *lo_open)),
+            Domain::Word(words) => words
+                .iter()
+                .map(|w| format!("`{w}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            Domain::Flag => "true, false".into(),
+            Domain::Path => "file".into(),
+        }
+    }
+
+    /// Can `[[sweeps]]` and `trial calibrate` vary it?
+    pub fn sweepable(&self) -> bool {
+        !matches!(self, Domain::Path)
+    }
+
+    /// Bounds of a numeric domain (for calibration ranges).
+    pub fn numeric_bounds(&self) -> Option<(f64, f64)> {
+        match *self {
+            Domain::Real { lo, hi, .. } | Domain::RealOr { lo, hi, .. } => Some((lo, hi)),
+            Domain::Whole { lo, hi } => Some((lo as f64, hi as f64)),
+            _ => None,
+        }
+    }
+}
+
+/// One arm setting.
+pub struct Setting {
+    /// `table.name`: `[arms.<table>] <name> = ...` in a scenario.
+    pub key: &'static str,
+    pub domain: Domain,
+    pub unit: &'static str,
+    pub doc: &'static str,
+    /// The setting's value in `arm`, or `None` when the arm has no such setting (an MPC
+    /// setting of a standard-therapy arm, a detector setting without a detector, ...).
+    pub get: fn(&Arm) -> Option<Value>,
+    /// Writes a checked value; `Err` says why it does not apply to this arm.
+    pub set: fn(&mut Arm, &Value) -> Result<(), String>,
+}
+
+impl Setting {
+    pub fn table(&self) -> &'static str {
+        self.key.split('.').next().expect("keys are table.name")
+    }
+    pub fn name(&self) -> &'static str {
+        self.key.split_once('.').expect("keys are table.name").1
+    }
+}
+
+/// The setting with this key.
+pub fn find(key: &str) -> Option<&'static Setting> {
+    SETTINGS.iter().find(|s| s.key == key)
+}
+
+/// Every sweepable key, for error messages.
+pub fn sweepable_keys() -> Vec<&'static str> {
+    SETTINGS
+        .iter()
+        .filter(|s| s.domain.sweepable())
+        .map(|s| s.key)
+        .collect()
+}
+
+/// Reads `key` in `arm` and writes `value` (checked against the domain first).
+pub fn apply(arm: &mut Arm, key: &str, value: &Value) -> Result<(), String> {
+    let s = find(key).ok_or_else(|| format!("`{key}` is not a setting"))?;
+    let v = s.domain.check(value)?;
+    (s.set)(arm, &v)
+}
+
+fn number(v: &Value) -> f64 {
+    match v {
+        Value::Number(x) => *x,
+        _ => unreachable!("checked against a numeric domain"),
+    }
+}
+
+fn word(v: &Value) -> &str {
+    match v {
+        Value::Word(w) => w,
+        _ => unreachable!("checked against a word domain"),
+    }
+}
+
+fn number_or_none(v: &Value) -> Option<f64> {
+    match v {
+        Value::Number(x) => Some(*x),
+        _ => None,
+    }
+}
+
+fn some_number_or(v: Option<f64>, word: &str) -> Value {
+    v.map_or_else(|| Value::Word(word.into()), Value::Number)
+}
+
+fn mpc(arm: &Arm) -> Option<&crate::closed_loop::controller::MpcSettings> {
+    match &arm.controller {
+        ControllerConfig::Mpc(m) => Some(m),
+        _ => None,
+    }
+}
+
+fn mpc_mut(arm: &mut Arm) -> Result<&mut crate::closed_loop::controller::MpcSettings, String> {
+    match &mut arm.controller {
+        ControllerConfig::Mpc(m) => Ok(m),
+        _ => Err("only used with controller = \"mpc\"".into()),
+    }
+}
+
+fn mdd(arm: &Arm) -> Option<&crate::closed_loop::meal_detector::MddSettings> {
+    mpc(arm).and_then(|m| m.mdd.as_ref())
+}
+
+fn mdd_mut(arm: &mut Arm) -> Result<&mut crate::closed_loop::meal_detector::MddSettings, String> {
+    mpc_mut(arm)?
+        .mdd
+        .as_mut()
+        .ok_or_else(|| "the arm has no meal detector ([arms.mdd] model = ...)".into())
+}
+
+fn standard(arm: &Arm) -> Option<&crate::closed_loop::controller::StandardTherapySettings> {
+    match &arm.controller {
+        ControllerConfig::StandardTherapy(s) => Some(s),
+        _ => None,
+    }
+}
+
+fn standard_mut(
+    arm: &mut Arm,
+) -> Result<&mut crate::closed_loop::controller::StandardTherapySettings, String> {
+    match &mut arm.controller {
+        ControllerConfig::StandardTherapy(s) => Ok(s),
+        _ => Err("only used with controller = \"standard_therapy\"".into()),
+    }
+}
+
+const fn real(lo: f64, hi: f64) -> Domain {
+    Domain::Real {
+        lo,
+        hi,
+        lo_open: false,
+    }
+}
+
+const fn positive(hi: f64) -> Domain {
+    Domain::Real {
+        lo: 0.0,
+        hi,
+        lo_open: true,
+    }
+}
+
+/// Every arm setting. Order: the README's.
+pub static SETTINGS: &[Setting] = &[
+    Setting {
+        key: "announce.fraction",
+        domain: real(0.0, 1.0),
+        unit: "",
+        doc: "probability that a meal is announced (1 all, 0 none)",
+        get: |a| Some(Value::Number(a.announce.fraction)),
+        set: |a, v| {
+            a.announce.fraction = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "announce.delay_min",
+        domain: Domain::Whole { lo: 0, hi: 1440 },
+        unit: "min",
+        doc: "minutes between the meal and its announcement",
+        get: |a| Some(Value::Number(f64::from(a.announce.delay_min))),
+        set: |a, v| {
+            a.announce.delay_min = number(v) as u32;
+            Ok(())
+        },
+    },
+    Setting {
+        key: "standard_therapy.correction",
+        domain: Domain::Flag,
+        unit: "",
+        doc: "add max(0, (CGM - target) / CF) to meal boluses",
+        get: |a| standard(a).map(|s| Value::Flag(s.correction)),
+        set: |a, v| {
+            standard_mut(a)?.correction = matches!(v, Value::Flag(true));
+            Ok(())
+        },
+    },
+    Setting {
+        key: "standard_therapy.correction_target_mg_dl",
+        domain: real(70.0, 250.0),
+        unit: "mg/dL",
+        doc: "target of that correction",
+        get: |a| standard(a).map(|s| Value::Number(s.correction_target_mg_dl)),
+        set: |a, v| {
+            standard_mut(a)?.correction_target_mg_dl = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "pramlintide.delivery",
+        domain: Domain::Word(&["none", "fixed_ratio", "basal", "independent"]),
+        unit: "",
+        doc: "`fixed_ratio`: `mcg_per_u` per delivered U; `basal`: `mcg_per_h_per_u_h` x the \
+              patient's basal U/h; `independent`: the MPC decides (needs `mpc.model = \"aware\"`)",
+        get: |a| {
+            Some(Value::Word(
+                match a.pramlintide {
+                    PramlintideArm::None => "none",
+                    PramlintideArm::FixedRatio { .. } => "fixed_ratio",
+                    PramlintideArm::Basal { .. } => "basal",
+                    PramlintideArm::Independent => "independent",
+                }
+                .into(),
+            ))
+        },
+        set: |a, v| {
+            a.pramlintide = match word(v) {
+                "none" => PramlintideArm::None,
+                "fixed_ratio" => PramlintideArm::FixedRatio {
+                    mcg_per_u: CO_FORMULATION,
+                },
+                // The rate must follow (checked when the arm is complete).
+                "basal" => PramlintideArm::Basal {
+                    mcg_per_h_per_u_h: f64::NAN,
+                },
+                _ => PramlintideArm::Independent,
+            };
+            Ok(())
+        },
+    },
+    Setting {
+        key: "pramlintide.mcg_per_u",
+        domain: positive(30.0),
+        unit: "mcg/U",
+        doc: "fixed ratio: pramlintide per delivered unit of insulin",
+        get: |a| match a.pramlintide {
+            PramlintideArm::FixedRatio { mcg_per_u } => Some(Value::Number(mcg_per_u)),
+            _ => None,
+        },
+        set: |a, v| match &mut a.pramlintide {
+            PramlintideArm::FixedRatio { mcg_per_u } => {
+                *mcg_per_u = number(v);
+                Ok(())
+            }
+            _ => Err("only used with delivery = \"fixed_ratio\"".into()),
+        },
+    },
+    Setting {
+        key: "pramlintide.mcg_per_h_per_u_h",
+        domain: positive(100.0),
+        unit: "mcg/h per U/h",
+        doc: "basal: pramlintide rate per unit of the patient's basal insulin rate (the seed's \
+              \"x IIR\"); required with delivery = \"basal\"",
+        get: |a| match a.pramlintide {
+            PramlintideArm::Basal { mcg_per_h_per_u_h } => Some(Value::Number(mcg_per_h_per_u_h)),
+            _ => None,
+        },
+        set: |a, v| match &mut a.pramlintide {
+            PramlintideArm::Basal { mcg_per_h_per_u_h } => {
+                *mcg_per_h_per_u_h = number(v);
+                Ok(())
+            }
+            _ => Err("only used with delivery = \"basal\"".into()),
+        },
+    },
+    Setting {
+        key: "mpc.model",
+        domain: Domain::Word(&["unaware", "aware"]),
+        unit: "",
+        doc: "`aware`: the process model has the pramlintide PK/PD, driven by the pramlintide \
+              delivered",
+        get: |a| mpc(a).map(|m| Value::Word(if m.pram_aware { "aware" } else { "unaware" }.into())),
+        set: |a, v| {
+            mpc_mut(a)?.pram_aware = word(v) == "aware";
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.linearization",
+        domain: Domain::Word(&["foh", "zoh"]),
+        unit: "",
+        doc: "`foh`: Jacobian (seed Eqs 17-18); `zoh`: frozen coefficients",
+        get: |a| {
+            mpc(a).map(|m| {
+                Value::Word(
+                    match m.linearization {
+                        Linearization::Foh => "foh",
+                        Linearization::Zoh => "zoh",
+                    }
+                    .into(),
+                )
+            })
+        },
+        set: |a, v| {
+            mpc_mut(a)?.linearization = if word(v) == "zoh" {
+                Linearization::Zoh
+            } else {
+                Linearization::Foh
+            };
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.target_mg_dl",
+        domain: real(80.0, 180.0),
+        unit: "mg/dL",
+        doc: "glucose target of the reference trajectory",
+        get: |a| mpc(a).map(|m| Value::Number(m.target_mg_dl)),
+        set: |a, v| {
+            mpc_mut(a)?.target_mg_dl = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.reference_tau_min",
+        domain: positive(600.0),
+        unit: "min",
+        doc: "time constant of the reference's exponential approach to target from below",
+        get: |a| mpc(a).map(|m| Value::Number(m.reference_tau_min)),
+        set: |a, v| {
+            mpc_mut(a)?.reference_tau_min = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.insulin_weight",
+        domain: positive(100_000.0),
+        unit: "(mg/dL)^2",
+        doc: "cost of ((u - basal) / basal)^2 per period, against (mg/dL)^2 of tracking error",
+        get: |a| mpc(a).map(|m| Value::Number(m.insulin_weight)),
+        set: |a, v| {
+            mpc_mut(a)?.insulin_weight = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.max_basal_multiple",
+        domain: real(1.0, 100.0),
+        unit: "",
+        doc: "insulin per period at most this x basal",
+        get: |a| mpc(a).map(|m| Value::Number(m.max_basal_multiple)),
+        set: |a, v| {
+            mpc_mut(a)?.max_basal_multiple = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.max_iob_fraction_tdi",
+        domain: Domain::RealOr {
+            lo: 0.0,
+            hi: 1.0,
+            lo_open: false,
+            word: "none",
+        },
+        unit: "x TDI",
+        doc: "insulin above basal only while insulin on board < this x TDI; `\"none\"`: no limit",
+        get: |a| mpc(a).map(|m| some_number_or(m.max_iob_fraction_tdi, "none")),
+        set: |a, v| {
+            mpc_mut(a)?.max_iob_fraction_tdi = number_or_none(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.pramlintide_weight",
+        domain: Domain::RealOr {
+            lo: 0.0,
+            hi: 100_000.0,
+            lo_open: true,
+            word: "co_formulation",
+        },
+        unit: "(mg/dL)^2 per mcg^2",
+        doc: "independent arm: cost of (p / 1 mcg)^2 per period; `\"co_formulation\"`: the cost of \
+              the insulin a 6 mcg/U co-formulation would bring, insulin_weight x (p / (6 basal))^2",
+        get: |a| {
+            mpc(a).map(|m| match m.pramlintide_weight {
+                PramlintideWeight::CoFormulation => Value::Word("co_formulation".into()),
+                PramlintideWeight::PerMcgSquared(w) => Value::Number(w),
+            })
+        },
+        set: |a, v| {
+            mpc_mut(a)?.pramlintide_weight = match number_or_none(v) {
+                Some(w) => PramlintideWeight::PerMcgSquared(w),
+                None => PramlintideWeight::CoFormulation,
+            };
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.max_pramlintide_mcg_per_step",
+        domain: positive(150.0),
+        unit: "mcg",
+        doc: "independent arm: most pramlintide per period (60: the label's largest single dose \
+              in type 1 diabetes)",
+        get: |a| mpc(a).map(|m| Value::Number(m.max_pramlintide_mcg_per_step)),
+        set: |a, v| {
+            mpc_mut(a)?.max_pramlintide_mcg_per_step = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.pramlintide_budget_mcg_per_u_tdi",
+        domain: Domain::RealOr {
+            lo: 0.0,
+            hi: 100.0,
+            lo_open: true,
+            word: "none",
+        },
+        unit: "mcg per U/day",
+        doc: "independent arm: pramlintide over any 24 h at most this x TDI (6: what a 6:1 \
+              co-formulation brings with the usual daily insulin); `\"none\"`: no budget",
+        get: |a| mpc(a).map(|m| some_number_or(m.pramlintide_budget_mcg_per_u_tdi, "none")),
+        set: |a, v| {
+            mpc_mut(a)?.pramlintide_budget_mcg_per_u_tdi = number_or_none(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.disturbance_tau_min",
+        domain: positive(10_000.0),
+        unit: "min",
+        doc: "estimator: time constant of the unexplained-appearance state (10000: integrating)",
+        get: |a| mpc(a).map(|m| Value::Number(m.disturbance_tau_min)),
+        set: |a, v| {
+            mpc_mut(a)?.disturbance_tau_min = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.disturbance_sd_mg_per_kg_min",
+        domain: positive(100.0),
+        unit: "mg/kg/min",
+        doc: "estimator: random-walk SD of the unexplained appearance per period",
+        get: |a| mpc(a).map(|m| Value::Number(m.estimator.disturbance_sd)),
+        set: |a, v| {
+            mpc_mut(a)?.estimator.disturbance_sd = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.glucose_sd_mg_per_kg",
+        domain: positive(100.0),
+        unit: "mg/kg",
+        doc: "estimator: process noise SD of the glucose masses Q1, Q2 per period",
+        get: |a| mpc(a).map(|m| Value::Number(m.estimator.glucose_sd)),
+        set: |a, v| {
+            mpc_mut(a)?.estimator.glucose_sd = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.cgm_variance_mg_dl2",
+        domain: positive(10_000.0),
+        unit: "(mg/dL)^2",
+        doc: "estimator: CGM noise variance",
+        get: |a| mpc(a).map(|m| Value::Number(m.estimator.cgm_variance)),
+        set: |a, v| {
+            mpc_mut(a)?.estimator.cgm_variance = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mpc.detected_meal_sd_fraction",
+        domain: real(0.0, 10.0),
+        unit: "x estimate",
+        doc: "estimator: SD of a detected meal's size, as a fraction of the detector's estimate \
+              (0: taken as certain)",
+        get: |a| mpc(a).map(|m| Value::Number(m.estimator.detected_meal_sd_fraction)),
+        set: |a, v| {
+            mpc_mut(a)?.estimator.detected_meal_sd_fraction = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.model",
+        domain: Domain::Path,
+        unit: "",
+        doc: "detector weights (`models/*.json`): turns on meal detection and dosing (MPC only)",
+        get: |a| mdd(a).map(|_| Value::Word("(weights file)".into())),
+        set: |_, _| Err("set when the arm is read".into()),
+    },
+    Setting {
+        key: "mdd.threshold",
+        domain: real(0.0, 1.0),
+        unit: "",
+        doc: "the detector fires at this meal probability",
+        get: |a| mdd(a).map(|m| Value::Number(m.threshold)),
+        set: |a, v| {
+            mdd_mut(a)?.threshold = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.lockout_min",
+        domain: Domain::Whole { lo: 0, hi: 1440 },
+        unit: "min",
+        doc: "after a detection, no other for this long",
+        get: |a| mdd(a).map(|m| Value::Number(f64::from(m.lockout_min))),
+        set: |a, v| {
+            mdd_mut(a)?.lockout_min = number(v) as u32;
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.dose",
+        domain: Domain::Word(&["twin", "none"]),
+        unit: "",
+        doc: "`twin`: a detection brings a twin-chosen bolus; `none`: the detected meal only \
+              informs the MPC's model",
+        get: |a| {
+            mdd(a).map(|m| {
+                Value::Word(
+                    match m.dose {
+                        DetectionDose::Twin => "twin",
+                        DetectionDose::None => "none",
+                    }
+                    .into(),
+                )
+            })
+        },
+        set: |a, v| {
+            mdd_mut(a)?.dose = if word(v) == "none" {
+                DetectionDose::None
+            } else {
+                DetectionDose::Twin
+            };
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.twin_model",
+        domain: Domain::Word(&["insulin_only", "controller"]),
+        unit: "",
+        doc: "model the dosing twin replays on: `insulin_only` (no pramlintide, a separate MDD \
+              component as in the seed) or `controller` (the MPC's own, pram-aware in aware arms)",
+        get: |a| {
+            mdd(a).map(|m| {
+                Value::Word(
+                    match m.twin_model {
+                        TwinModel::InsulinOnly => "insulin_only",
+                        TwinModel::Controller => "controller",
+                    }
+                    .into(),
+                )
+            })
+        },
+        set: |a, v| {
+            mdd_mut(a)?.twin_model = if word(v) == "controller" {
+                TwinModel::Controller
+            } else {
+                TwinModel::InsulinOnly
+            };
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.dose_target_high_mg_dl",
+        domain: real(100.0, 300.0),
+        unit: "mg/dL",
+        doc: "dosing objective: predicted glucose above this costs",
+        get: |a| mdd(a).map(|m| Value::Number(m.dosing.target_high_mg_dl)),
+        set: |a, v| {
+            mdd_mut(a)?.dosing.target_high_mg_dl = number(v);
+            Ok(())
+        },
+    },
+];
+
+/// The seed's co-formulation ratio, the default of `pramlintide.mcg_per_u`.
+const CO_FORMULATION: f64 = crate::closed_loop::controller::mpc::CO_FORMULATION_MCG_PER_U;
+
+/// The README's table of arm keys: key, values, unit, default, meaning.
+pub fn markdown_table() -> String {
+    let defaults = super::default_arms();
+    let mut out =
+        String::from("| key | values | unit | default | meaning |\n|---|---|---|---|---|\n");
+    for s in SETTINGS {
+        let default = defaults
+            .iter()
+            .find_map(|a| (s.get)(a))
+            .map_or("-".to_string(), |v| format!("`{}`", v.toml()));
+        out.push_str(&format!(
+            "| `[arms.{}] {}` | {} | {} | {} | {} |\n",
+            s.table(),
+            s.name(),
+            s.domain.describe(),
+            if s.unit.is_empty() { "-" } else { s.unit },
+            default,
+            s.doc
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_are_unique_and_dotted() {
+        for (i, s) in SETTINGS.iter().enumerate() {
+            assert!(s.key.contains('.'), "{}", s.key);
+            assert!(SETTINGS[..i].iter().all(|t| t.key != s.key), "{}", s.key);
+        }
+    }
+
+    #[test]
+    fn every_setting_reads_back_what_it_writes_on_an_arm_that_has_it() {
+        for s in SETTINGS.iter().filter(|s| s.domain.sweepable()) {
+            let mut arms = super::super::default_arms();
+            // Basal pramlintide has no default rate: make an arm that has the key.
+            let mut basal = arms[1].clone();
+            apply(
+                &mut basal,
+                "pramlintide.delivery",
+                &Value::Word("basal".into()),
+            )
+            .unwrap();
+            arms.push(basal);
+            let mut arm = arms
+                .into_iter()
+                .find(|a| (s.get)(a).is_some())
+                .unwrap_or_else(|| panic!("no default arm has {}", s.key));
+            let v = match s.domain {
+                Domain::Real { lo, hi, .. } | Domain::RealOr { lo, hi, .. } => {
+                    Value::Number(lo + 0.37 * (hi - lo))
+                }
+                Domain::Whole { lo, hi } => Value::Number(((lo + hi) / 2) as f64),
+                Domain::Word(w) => Value::Word(w[w.len() - 1].into()),
+                Domain::Flag => Value::Flag(true),
+                Domain::Path => unreachable!(),
+            };
+            apply(&mut arm, s.key, &v).unwrap_or_else(|e| panic!("{}: {e}", s.key));
+            if s.key == "pramlintide.delivery" {
+                continue; // re-creates the delivery, checked by the arm parser
+            }
+            assert_eq!((s.get)(&arm), Some(v), "{}", s.key);
+        }
+    }
+
+    #[test]
+    fn zero_insulin_weight_is_refused_everywhere() {
+        let d = find("mpc.insulin_weight").unwrap().domain;
+        assert!(d.check(&Value::Number(0.0)).is_err());
+        assert!(d.check(&Value::Number(1.0)).is_ok());
+    }
+
+    #[test]
+    fn a_limit_takes_none() {
+        let d = find("mpc.max_iob_fraction_tdi").unwrap().domain;
+        assert!(d.check(&Value::Word("none".into())).is_ok());
+        assert!(d.check(&Value::Word("off".into())).is_err());
+    }
+}
