@@ -5,9 +5,11 @@
 //! ([`engine`]): plant -> CGM -> controller -> pumps -> plant every 5 min ([`closed_loop`])
 //! -> outcomes ([`metrics`]) -> tables ([`table`]: CSV, Parquet, Markdown). Each finished
 //! (arm, patient) result is also journalled as a part file ([`parts`]), which makes runs
-//! resumable and lets [`shard`]s of one run be merged.
+//! resumable and lets [`shard`]s of one run be merged. [`calibrate`] fits open constants to
+//! declared published cells and predicts the rest with bands.
 
 pub mod calendar;
+pub mod calibrate;
 pub mod cli;
 pub mod closed_loop;
 pub mod cohort;

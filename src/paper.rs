@@ -9,14 +9,14 @@ use crate::table::markdown;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-#[derive(Debug, serde::Deserialize)]
+#[derive(Clone, Debug, serde::Deserialize)]
 pub struct PublishedTable {
     pub arms: Vec<String>,
     /// Column -> per arm [mean, SD].
     pub cells: BTreeMap<String, Vec<[f64; 2]>>,
 }
 
-#[derive(Debug, serde::Deserialize)]
+#[derive(Clone, Debug, serde::Deserialize)]
 pub struct Published {
     pub source: String,
     #[serde(flatten)]

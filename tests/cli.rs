@@ -404,18 +404,6 @@ fn clarity_export_reads_like_the_equivalent_plain_file() {
     assert!(clarity["low_events_per_day"].as_f64().unwrap() > 0.0);
 }
 
-/// Calibration step 2 (README "Calibration"): the default insulin-on-board limit is the grid
-/// value whose insulin-only TIR on ohsu99 is nearest the seed's 64.1%. Fails when a model
-/// change moves the calibration: then rerun the grid and update the default.
-#[test]
-fn default_iob_limit_is_the_calibrated_grid_value() {
-    let (best, tir) =
-        common::nearest_grid_value("scenarios/calibration/insulin_only_iob.toml", "iob_", 64.1);
-    eprintln!("nearest to 64.1%: iob fraction {best} with TIR {tir:.2}%");
-    let default = trial::closed_loop::controller::MpcSettings::default().max_iob_fraction_tdi;
-    assert_eq!(Some(best), default);
-}
-
 #[test]
 fn compare_reproduces_summary_means_and_refuses_mismatched_runs() {
     let tmp = tempfile::tempdir().unwrap();

@@ -101,9 +101,12 @@ fn evaluation_reports_the_detector_columns() {
     );
 }
 
-/// Parses the insulin-only row of `trial mdd eval`: (sensitivity, FP/day) means.
-fn eval_row(args: &[&str]) -> (f64, f64) {
-    let o = trial(args);
+/// The estimator's default size uncertainty of a detected meal is the detector's measured
+/// relative RMS carbohydrate error on the held-out cohort, rounded to 0.05 (a property of
+/// the detector, not a fit to any outcome).
+#[test]
+fn detected_meal_uncertainty_is_the_detectors_held_out_error() {
+    let o = trial(&["mdd", "eval", "scenarios/mdd/heldout.toml"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout).to_string();
     let row = text
@@ -111,62 +114,9 @@ fn eval_row(args: &[&str]) -> (f64, f64) {
         .find(|l| l.starts_with("| insulin_only |"))
         .expect("insulin_only row");
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
-    let mean = |c: &str| c.split_whitespace().next().unwrap().parse::<f64>().unwrap();
-    (mean(cells[3]), mean(cells[4]))
-}
-
-/// Calibration step 3 (README "Calibration"): on the held-out cohort's insulin-only arm, the
-/// default threshold and lock-out are the grid point nearest the seed's sensitivity 0.51 and
-/// 0.81 false positives a day (relative distance |s - 0.51|/0.51 + |fp - 0.81|/0.81).
-#[test]
-fn default_threshold_and_lockout_are_the_calibrated_grid_point() {
-    let mut best = (f64::INFINITY, 0.0, 0);
-    for lockout in [30, 60, 120] {
-        for threshold in [0.45, 0.55, 0.65, 0.75] {
-            let (t, l) = (threshold.to_string(), lockout.to_string());
-            let (s, fp) = eval_row(&[
-                "mdd",
-                "eval",
-                "scenarios/mdd/heldout.toml",
-                "--threshold",
-                &t,
-                "--lockout-min",
-                &l,
-            ]);
-            let d = (s - 0.51).abs() / 0.51 + (fp - 0.81).abs() / 0.81;
-            eprintln!(
-                "threshold {threshold} lock-out {lockout}: sensitivity {s}, FP/day {fp}, distance {d:.3}"
-            );
-            if d < best.0 {
-                best = (d, threshold, lockout);
-            }
-        }
-    }
-    // The scenario's arm sets neither, so eval runs the defaults.
-    let defaults = eval_row(&["mdd", "eval", "scenarios/mdd/heldout.toml"]);
-    let chosen = eval_row(&[
-        "mdd",
-        "eval",
-        "scenarios/mdd/heldout.toml",
-        "--threshold",
-        &best.1.to_string(),
-        "--lockout-min",
-        &best.2.to_string(),
-    ]);
-    assert_eq!(
-        defaults, chosen,
-        "defaults are not the calibrated point {best:?}"
-    );
-}
-
-/// Calibration step 4: with detection on, the dosing objective's upper glucose default is the
-/// grid value whose insulin-only TIR on ohsu99 is nearest the seed's 64.1%.
-#[test]
-fn default_dose_target_is_the_calibrated_grid_value() {
-    let scenario = "scenarios/calibration/insulin_only_mdd_dosing.toml";
-    let (best, tir) = common::nearest_grid_value(scenario, "dose_high_", 64.1);
-    eprintln!("nearest to 64.1%: dose target {best} with TIR {tir:.2}%");
-    let default =
-        trial::closed_loop::meal_detector::dosing::DosingSettings::default().target_high_mg_dl;
-    assert_eq!(best, default);
+    let rel: f64 = cells[8].split_whitespace().next().unwrap().parse().unwrap();
+    let rounded = (rel / 0.05).round() * 0.05;
+    let default = trial::closed_loop::controller::mpc::estimator::DETECTED_MEAL_SD_FRACTION;
+    eprintln!("held-out relative RMS carbohydrate error {rel} -> {rounded}");
+    assert!((rounded - default).abs() < 1e-9, "{rounded} vs {default}");
 }

@@ -172,42 +172,75 @@ proptest::proptest! {
     }
 }
 
-/// Calibration step 1 (README "Calibration"): the default insulin_weight, 3000, is the
-/// largest of the round weights 1000..=5000 with which every ohsu99 patient settles from
-/// 160 mg/dL into 90-140 mg/dL within 4 h on a basal day.
+/// The exact active-set QP solver against clarabel (at 1e-12 tolerances) on every MPC step of
+/// two committed smoke scenarios, every MPC arm (insulin-only to the 10-variable independent
+/// arm, with and without meal detection). Wherever clarabel classifies every bound
+/// decisively: the same variables at the same bounds, and decisions within 1e-8 (U or mcg)
+/// of clarabel's solution polished on its active set. Everywhere: the active-set solution's
+/// objective is never above clarabel's (beyond 1e-12 relative). The steps with a weakly
+/// active bound, which an interior-point method cannot classify, are counted and must stay
+/// rare.
 #[test]
-fn default_insulin_weight_is_the_largest_that_settles_within_4_h() {
-    let schedule = MealSchedule {
-        days: 1,
-        events: vec![],
-    };
-    let worst_settle_min = |w: f64| {
-        cohort()
-            .iter()
-            .map(|p| {
-                let mpc = MpcSettings {
-                    insulin_weight: w,
-                    ..MpcSettings::default()
+fn active_set_qp_matches_clarabel_on_every_step_of_the_smoke_scenarios() {
+    use trial::closed_loop::controller::mpc::QpCheck;
+    use trial::closed_loop::controller::{Command, Observation};
+    use trial::scenario::{self, ControllerConfig};
+    struct Checked {
+        inner: Mpc,
+        checks: Vec<QpCheck>,
+    }
+    impl Controller for Checked {
+        fn step(&mut self, obs: &Observation<'_>) -> Command {
+            let c = self.inner.step(obs);
+            if let Some(q) = self.inner.last_step.qp_check {
+                self.checks.push(q);
+            }
+            c
+        }
+    }
+    let (mut steps, mut worst, mut mismatched) = (0, 0.0f64, 0);
+    let (mut indecisive, mut worst_excess) = (0usize, f64::NEG_INFINITY);
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    for file in ["scenarios/smoke_mpc.toml", "scenarios/smoke_sweep.toml"] {
+        let s = scenario::load(&root.join(file)).unwrap();
+        for arm in &s.arms {
+            let ControllerConfig::Mpc(settings) = &arm.controller else {
+                continue;
+            };
+            for p in &s.patients {
+                let seed = trial::rng::patient_seed(s.seed, &p.id);
+                let schedule = s.meals.schedule(&p.id, seed);
+                let plan = arm.pramlintide.plan(p);
+                let mut c = Checked {
+                    inner: Mpc::new(
+                        MpcSettings {
+                            pramlintide: plan,
+                            check_qp: true,
+                            ..settings.clone()
+                        },
+                        p.physiology.weight_kg,
+                        p.therapy.basal_u_per_h,
+                    ),
+                    checks: Vec::new(),
                 };
-                let cgm = run(p, &schedule, mpc, PramlintidePlan::None)
-                    .trace
-                    .cgm_mg_dl;
-                let k = (0..cgm.len())
-                    .find(|&k| cgm[k..].iter().all(|g| (90.0..=140.0).contains(g)))
-                    .unwrap_or(cgm.len());
-                k * 5
-            })
-            .max()
-            .unwrap()
-    };
-    let grid = [1000.0, 2000.0, 3000.0, 4000.0, 5000.0];
-    let settles: Vec<usize> = grid.iter().map(|&w| worst_settle_min(w)).collect();
-    eprintln!("worst settling (min) for weights {grid:?}: {settles:?}");
-    let largest = grid
-        .iter()
-        .zip(&settles)
-        .filter(|(_, s)| **s <= 240)
-        .map(|(w, _)| *w)
-        .fold(0.0, f64::max);
-    assert_eq!(largest, MpcSettings::default().insulin_weight);
+                run_patient(p, &schedule, &s.settings, arm.announce, plan, &mut c, seed).unwrap();
+                for q in &c.checks {
+                    steps += 1;
+                    worst = worst.max(q.max_abs_difference);
+                    mismatched += usize::from(!q.same_active_set);
+                    indecisive += usize::from(!q.decisive);
+                    worst_excess = worst_excess.max(q.objective_excess);
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{steps} QPs: {indecisive} with a weakly active bound; elsewhere largest difference \
+         {worst:e}, {mismatched} active-set mismatches; largest objective excess {worst_excess:e}"
+    );
+    assert!(steps > 60_000, "{steps}");
+    assert_eq!(mismatched, 0);
+    assert!(worst <= 1e-8, "{worst:e}");
+    assert!(worst_excess <= 1e-12, "{worst_excess:e}");
+    assert!(indecisive * 100 < steps, "{indecisive} of {steps}");
 }

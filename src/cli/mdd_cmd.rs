@@ -198,6 +198,7 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
                 "mdd_u_per_day",
                 "mdd_delay_min",
                 "mdd_carb_error_g",
+                "mdd_carb_rel_rmse",
             ];
             println!("| arm | {} |", cols.join(" | "));
             println!("|---|{}", "---|".repeat(cols.len()));

@@ -2,6 +2,7 @@
 //! patients failed (their rows say why); 2 bad input or usage, with nothing written.
 
 mod bench;
+mod calibrate_cmd;
 mod cohort_cmd;
 mod compare_cmd;
 mod mdd_cmd;
@@ -43,6 +44,8 @@ pub enum Command {
     Metrics(metrics_cmd::MetricsArgs),
     /// Measure simulation cost per patient-day (plant alone and closed loop).
     Bench(bench::BenchArgs),
+    /// Fit open constants to declared published cells (anchors); predict the others with bands.
+    Calibrate(calibrate_cmd::CalibrateArgs),
     /// Paired per-patient comparisons between arms or runs (t-test, Wilcoxon, Bonferroni).
     Compare(compare_cmd::CompareArgs),
     /// A run beside the seed's published table (ours, paper, difference, ordering verdicts).
@@ -85,6 +88,7 @@ pub fn main() -> ExitCode {
         Command::Meals(c) => meals_cmd::run(c),
         Command::Bench(a) => bench::run(a),
         Command::Mdd(c) => mdd_cmd::run(c),
+        Command::Calibrate(a) => calibrate_cmd::run(a),
         Command::Compare(a) => compare_cmd::run(a),
         Command::Paper(a) => paper_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),

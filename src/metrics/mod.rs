@@ -18,7 +18,9 @@
 //!   that did not solve) and a safe action was delivered instead, per simulated day.
 //! - `mdd_sensitivity`, `mdd_fp_per_day`, `mdd_u_per_day`, `mdd_delay_min`,
 //!   `mdd_carb_error_g` (mean absolute error of the carbohydrate estimate over true
-//!   positives): the meal detector's score ([`mdd`]); empty when the arm has no detector.
+//!   positives), `mdd_carb_rel_rmse` (relative RMS error of the estimate over every
+//!   detection, a false one counting 100%): the meal detector's score ([`mdd`]); empty when
+//!   the arm has no detector.
 
 pub mod cgm_file;
 pub mod mdd;
@@ -27,7 +29,7 @@ use crate::closed_loop::LoopResult;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
 /// Output columns, in order.
-pub const COLUMNS: [&str; 21] = [
+pub const COLUMNS: [&str; 22] = [
     "pct_below_54",
     "pct_below_70",
     "pct_70_180",
@@ -49,6 +51,7 @@ pub const COLUMNS: [&str; 21] = [
     "mdd_u_per_day",
     "mdd_delay_min",
     "mdd_carb_error_g",
+    "mdd_carb_rel_rmse",
 ];
 
 /// Minutes below 70 (and then at or above 70) that start (end) a level-1 low event.
@@ -164,6 +167,7 @@ pub fn from_loop(result: &LoopResult, meals: &[crate::meals::MealEvent]) -> Outc
         values[18] = Some(s.u_per_day);
         values[19] = s.mean_delay_min;
         values[20] = s.carb_mae_g;
+        values[21] = s.carb_rel_rmse;
     }
     Outcome { values }
 }

@@ -189,7 +189,7 @@ pub(crate) fn hashed(role: &'static str, path: &Path) -> Result<InputFile, Input
 
 /// The dotted key at a byte offset of a TOML text: the key on that line, under the nearest
 /// table header above it.
-fn key_at(text: &str, offset: usize) -> String {
+pub(crate) fn key_at(text: &str, offset: usize) -> String {
     let (line_no, _) = line_column(text, offset);
     let lines: Vec<&str> = text.lines().collect();
     let line = lines.get(line_no - 1).copied().unwrap_or("").trim();

@@ -9,7 +9,6 @@
 //! `MddSettings::new`, ...), read back through `get`.
 
 use super::{Arm, ControllerConfig, PramlintideArm};
-use crate::closed_loop::controller::mpc::PramlintideWeight;
 use crate::closed_loop::controller::mpc::linearize::Linearization;
 use crate::closed_loop::meal_detector::{DetectionDose, TwinModel};
 
@@ -507,26 +506,13 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.pramlintide_weight",
-        domain: Domain::RealOr {
-            lo: 0.0,
-            hi: 100_000.0,
-            lo_open: true,
-            word: "co_formulation",
-        },
+        domain: positive(100_000.0),
         unit: "(mg/dL)^2 per mcg^2",
-        doc: "independent arm: cost of (p / 1 mcg)^2 per period; `\"co_formulation\"`: the cost of \
-              the insulin a 6 mcg/U co-formulation would bring, insulin_weight x (p / (6 basal))^2",
-        get: |a| {
-            mpc(a).map(|m| match m.pramlintide_weight {
-                PramlintideWeight::CoFormulation => Value::Word("co_formulation".into()),
-                PramlintideWeight::PerMcgSquared(w) => Value::Number(w),
-            })
-        },
+        doc: "independent arm: cost of (p / 1 mcg)^2 per period (a small regulariser: the daily \
+              budget sets the operating point)",
+        get: |a| mpc(a).map(|m| Value::Number(m.pramlintide_weight)),
         set: |a, v| {
-            mpc_mut(a)?.pramlintide_weight = match number_or_none(v) {
-                Some(w) => PramlintideWeight::PerMcgSquared(w),
-                None => PramlintideWeight::CoFormulation,
-            };
+            mpc_mut(a)?.pramlintide_weight = number(v);
             Ok(())
         },
     },

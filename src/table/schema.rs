@@ -162,6 +162,7 @@ pub fn label(column: &str) -> &'static str {
         "mdd_u_per_day" => "MDD units / day",
         "mdd_delay_min" => "MDD detection delay, min",
         "mdd_carb_error_g" => "MDD carbohydrate error, g",
+        "mdd_carb_rel_rmse" => "MDD carbohydrate relative RMS error",
         _ => "",
     }
 }

@@ -22,32 +22,6 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).to_string()
 }
 
-/// Runs a calibration grid scenario whose arms are named `<prefix><value>` and returns the
-/// (value, TIR mean) of the arm whose TIR is nearest `target_tir_pct`.
-pub fn nearest_grid_value(scenario: &str, prefix: &str, target_tir_pct: f64) -> (f64, f64) {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("calibration");
-    let o = trial(&["run", scenario, "--out", out.to_str().unwrap(), "-q"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    let mut rows = summary.lines();
-    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
-    let tir = header.iter().position(|h| *h == "pct_70_180_mean").unwrap();
-    rows.map(|r| {
-        let f: Vec<&str> = r.split(',').collect();
-        (
-            f[0].trim_start_matches(prefix).parse::<f64>().unwrap(),
-            f[tir].parse::<f64>().unwrap(),
-        )
-    })
-    .min_by(|a, b| {
-        (a.1 - target_tir_pct)
-            .abs()
-            .total_cmp(&(b.1 - target_tir_pct).abs())
-    })
-    .unwrap()
-}
-
 /// Part files (not temporaries) in a run's parts directory; 0 if it does not exist.
 pub fn count_parts(dir: &std::path::Path) -> usize {
     std::fs::read_dir(dir).map_or(0, |entries| {

@@ -33,10 +33,17 @@ impl Default for EstimatorSettings {
             cgm_variance: 9.0,
             disturbance_sd: 0.25,
             glucose_sd: 0.5,
-            detected_meal_sd_fraction: 0.0,
+            detected_meal_sd_fraction: DETECTED_MEAL_SD_FRACTION,
         }
     }
 }
+
+/// The default SD of a detected meal's size relative to the estimate: the insulin-only
+/// network's relative RMS carbohydrate error on the held-out cohort under the pinned
+/// data-collection controller (`trial mdd eval scenarios/mdd/heldout.toml`, column
+/// `mdd_carb_rel_rmse`: 0.69), rounded to 0.05. A property of the detector measured on
+/// patients the paper never saw, not a fit to any outcome; a test re-measures it.
+pub const DETECTED_MEAL_SD_FRACTION: f64 = 0.7;
 
 #[derive(Clone, Debug)]
 pub struct Estimator {

@@ -4,7 +4,10 @@
 //! - `zoh`: frozen coefficients (see [`ProcessModel::frozen`]), c = F(x*) - A x*.
 //!
 //! Both give dx/dt = A x + B u + c, discretised at Ts = 5 min exactly (inputs held over the
-//! period) by the matrix exponential of the augmented system [[A, B, c], [0, 0, 0]] Ts.
+//! period): Ad = exp(A Ts), Bd = G B, cd = G c with G the integral of exp(A s) over the
+//! period, by balanced scaling and squaring of a Taylor series (2-5 us per step), checked in
+//! the tests against nalgebra's Pade exponential of the augmented system [[A, B, c], [0, 0,
+//! 0]] Ts.
 
 use super::model::{N, ProcessModel};
 use nalgebra::SMatrix;
@@ -25,8 +28,6 @@ pub struct Discrete {
     pub cd: SMatrix<f64, N, 1>,
 }
 
-const AUG: usize = N + 3;
-
 /// Continuous-time (A, c) at `x`.
 pub fn continuous(
     model: &ProcessModel,
@@ -42,24 +43,196 @@ pub fn continuous(
     (a, c)
 }
 
-/// The exact discretisation over `ts_min` minutes.
-pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min: f64) -> Discrete {
-    let b = model.input_matrix();
-    let mut m = SMatrix::<f64, AUG, AUG>::zeros();
-    for i in 0..N {
-        for j in 0..N {
-            m[(i, j)] = a[i][j] * ts_min;
+/// c = a b.
+#[inline(always)]
+fn mul<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M]) -> [[f64; M]; M] {
+    let mut c = [[0.0; M]; M];
+    for i in 0..M {
+        for k in 0..M {
+            let aik = a[i][k];
+            for j in 0..M {
+                c[i][j] += aik * b[k][j];
+            }
         }
-        m[(i, N)] = b[i][0] * ts_min;
-        m[(i, N + 1)] = b[i][1] * ts_min;
-        m[(i, N + 2)] = c[i] * ts_min;
     }
-    let e = m.exp();
-    Discrete {
-        ad: e.fixed_view::<N, N>(0, 0).into_owned(),
-        bd: e.fixed_view::<N, 2>(0, N).into_owned(),
-        cd: e.fixed_view::<N, 1>(0, N + 2).into_owned(),
+    c
+}
+
+/// exp(X) and phi1(X) = (exp(X) - 1) / X for ||X||_1 <= 1/8 (Taylor, degree 7, by Horner).
+#[inline(always)]
+fn exp_phi1<const M: usize>(x: &[[f64; M]; M]) -> ([[f64; M]; M], [[f64; M]; M]) {
+    const DEGREE: usize = 7;
+    const INV_FACTORIAL: [f64; 9] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+    ];
+    let mut f = [[0.0; M]; M];
+    for (i, row) in f.iter_mut().enumerate() {
+        row[i] = INV_FACTORIAL[DEGREE + 1];
     }
+    for k in (0..DEGREE).rev() {
+        f = mul(x, &f);
+        for (i, row) in f.iter_mut().enumerate() {
+            row[i] += INV_FACTORIAL[k + 1];
+        }
+    }
+    let mut e = mul(x, &f);
+    for (i, row) in e.iter_mut().enumerate() {
+        row[i] += 1.0;
+    }
+    (e, f)
+}
+
+/// (Ad, G) on the states `idx` (compact, M of them): see [`discretize`].
+fn discretize_states<const M: usize>(
+    a: &[[f64; N]; N],
+    idx: &[usize; M],
+    ts_min: f64,
+) -> ([[f64; M]; M], [[f64; M]; M]) {
+    let mut x = [[0.0; M]; M];
+    for (r, &i) in idx.iter().enumerate() {
+        for (q, &j) in idx.iter().enumerate() {
+            x[r][q] = a[i][j] * ts_min;
+        }
+    }
+    // Balance: X~ = D^-1 X D with D a diagonal of powers of two (exact in floating point),
+    // so that the states' units (X in 1/min beside Q1 in mg/kg) do not inflate the norm.
+    let d = balance(&mut x);
+    let norm = (0..M)
+        .map(|q| (0..M).map(|r| x[r][q].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let (mut squarings, mut scale) = (0, 1.0);
+    while norm * scale > 0.125 {
+        scale *= 0.5;
+        squarings += 1;
+    }
+    for row in x.iter_mut() {
+        for v in row.iter_mut() {
+            *v *= scale;
+        }
+    }
+    let (mut e, mut g) = exp_phi1(&x);
+    let h = ts_min * scale;
+    for row in g.iter_mut() {
+        for v in row.iter_mut() {
+            *v *= h;
+        }
+    }
+    for _ in 0..squarings {
+        let eg = mul(&e, &g);
+        for r in 0..M {
+            for q in 0..M {
+                g[r][q] += eg[r][q];
+            }
+        }
+        e = mul(&e, &e);
+    }
+    // Undo the balancing: exp(X) = D exp(X~) D^-1, and the same for G.
+    for r in 0..M {
+        for q in 0..M {
+            let f = d[r] / d[q];
+            e[r][q] *= f;
+            g[r][q] *= f;
+        }
+    }
+    (e, g)
+}
+
+/// Parlett-Reinsch balancing in base 2: scales `x` in place to D^-1 x D, making each state's
+/// off-diagonal row and column norms comparable, and returns D.
+#[allow(clippy::needless_range_loop)] // row i and column i side by side read best indexed
+fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
+    let mut d = [1.0; M];
+    for _sweep in 0..10 {
+        let mut changed = false;
+        for i in 0..M {
+            let (mut col, mut row) = (0.0, 0.0);
+            for j in 0..M {
+                if j != i {
+                    col += x[j][i].abs();
+                    row += x[i][j].abs();
+                }
+            }
+            if col == 0.0 || row == 0.0 {
+                continue;
+            }
+            let mut f = 1.0;
+            let total = col + row;
+            let (mut c, mut r) = (col, row);
+            while c < r / 2.0 {
+                c *= 2.0;
+                r /= 2.0;
+                f *= 2.0;
+            }
+            while c >= r * 2.0 {
+                c /= 2.0;
+                r *= 2.0;
+                f /= 2.0;
+            }
+            if (c + r) < 0.95 * total {
+                changed = true;
+                d[i] *= f;
+                for j in 0..M {
+                    x[i][j] /= f;
+                    x[j][i] *= f;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    d
+}
+
+/// The exact discretisation over `ts_min` minutes: Ad = exp(A Ts) and G = the integral over
+/// [0, Ts] of exp(A s) ds (so Bd = G B and cd = G c), by a Taylor series of exp and of
+/// phi1(z) = (exp(z) - 1) / z on A Ts scaled by 2^-s until its 1-norm is at most 1/8, then s
+/// doublings G(2h) = G(h) + exp(A h) G(h), exp(2Ah) = exp(Ah)^2. Truncation after degree 7
+/// leaves a relative error below 1e-12. A pram-unaware model's pramlintide states never
+/// move, so they are left out of the products.
+pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min: f64) -> Discrete {
+    use super::model::ix;
+    const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
+    const NO_PRAM: [usize; 8] = [ix::Q1, ix::Q2, ix::XI, ix::I, ix::X, ix::M1, ix::M2, ix::D];
+    let b = model.input_matrix();
+    let mut d = Discrete {
+        ad: SMatrix::identity(),
+        bd: SMatrix::zeros(),
+        cd: SMatrix::zeros(),
+    };
+    fn scatter<const M: usize>(
+        d: &mut Discrete,
+        idx: &[usize; M],
+        e: &[[f64; M]; M],
+        g: &[[f64; M]; M],
+        b: &[[f64; 2]; N],
+        c: &[f64; N],
+    ) {
+        for (r, &i) in idx.iter().enumerate() {
+            for (q, &j) in idx.iter().enumerate() {
+                d.ad[(i, j)] = e[r][q];
+                d.bd[(i, 0)] += g[r][q] * b[j][0];
+                d.bd[(i, 1)] += g[r][q] * b[j][1];
+                d.cd[i] += g[r][q] * c[j];
+            }
+        }
+    }
+    if model.pram_aware {
+        let (e, g) = discretize_states(a, &ALL, ts_min);
+        scatter(&mut d, &ALL, &e, &g, &b, c);
+    } else {
+        let (e, g) = discretize_states(a, &NO_PRAM, ts_min);
+        scatter(&mut d, &NO_PRAM, &e, &g, &b, c);
+    }
+    d
 }
 
 #[cfg(test)]
@@ -67,6 +240,68 @@ mod tests {
     use super::super::model::{ix, u_per_h_to_model};
     use super::*;
     use crate::closed_loop::plant::integrator::rk4_step;
+
+    const AUG: usize = N + 3;
+
+    /// The same discretisation by nalgebra's Pade exponential of the augmented system: the
+    /// tests' oracle.
+    pub fn discretize_pade(
+        model: &ProcessModel,
+        a: &[[f64; N]; N],
+        c: &[f64; N],
+        ts_min: f64,
+    ) -> Discrete {
+        let b = model.input_matrix();
+        let mut m = SMatrix::<f64, AUG, AUG>::zeros();
+        for i in 0..N {
+            for j in 0..N {
+                m[(i, j)] = a[i][j] * ts_min;
+            }
+            m[(i, N)] = b[i][0] * ts_min;
+            m[(i, N + 1)] = b[i][1] * ts_min;
+            m[(i, N + 2)] = c[i] * ts_min;
+        }
+        let e = m.exp();
+        Discrete {
+            ad: e.fixed_view::<N, N>(0, 0).into_owned(),
+            bd: e.fixed_view::<N, 2>(0, N).into_owned(),
+            cd: e.fixed_view::<N, 1>(0, N + 2).into_owned(),
+        }
+    }
+
+    #[test]
+    fn the_taylor_discretisation_equals_the_pade_exponential() {
+        for (aware, kind) in [
+            (false, Linearization::Foh),
+            (true, Linearization::Foh),
+            (true, Linearization::Zoh),
+        ] {
+            let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
+            let ub = u_per_h_to_model(1.1, 75.0);
+            let mut x = m.steady_state(220.0, ub);
+            x[ix::M1] = 40.0;
+            x[ix::M2] = 30.0;
+            if aware {
+                x[ix::QP1] = 2e5;
+                x[ix::QP2] = 3e3;
+                x[ix::QP3] = 1e4;
+            }
+            let (a, c) = continuous(&m, &x, kind);
+            let (fast, pade) = (
+                discretize(&m, &a, &c, 5.0),
+                discretize_pade(&m, &a, &c, 5.0),
+            );
+            let close = |p: f64, q: f64| (p - q).abs() <= 1e-12 * (1.0 + p.abs());
+            for i in 0..N {
+                for j in 0..N {
+                    assert!(close(pade.ad[(i, j)], fast.ad[(i, j)]), "ad {i},{j}");
+                }
+                assert!(close(pade.bd[(i, 0)], fast.bd[(i, 0)]), "bd {i}");
+                assert!(close(pade.bd[(i, 1)], fast.bd[(i, 1)]), "bd {i}");
+                assert!(close(pade.cd[i], fast.cd[i]), "cd {i}");
+            }
+        }
+    }
 
     #[test]
     fn discrete_model_matches_integrating_the_linear_ode() {

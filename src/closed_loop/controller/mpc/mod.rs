@@ -9,14 +9,14 @@
 //! - control horizon: moves held over blocks of 1, 1, 2, 4 and 52 periods (5 variables per
 //!   input), the first move applied;
 //! - cost: sum over the horizon of (glucose - reference)^2 (mg/dL)^2, plus `insulin_weight`
-//!   x sum of block length x ((u - basal) / basal)^2; the independent arm adds a cost of
-//!   pramlintide, by default the cost of the insulin a 6 mcg/U co-formulation would carry
-//!   with it (`insulin_weight` x (p / (6 basal))^2), or `pramlintide_weight` x (p / 1 mcg)^2;
+//!   x sum of block length x ((u - basal) / basal)^2; the independent arm adds
+//!   `pramlintide_weight` x sum of block length x (p / 1 mcg)^2, a small regulariser;
 //! - bounds: 0 <= insulin <= `max_basal_multiple` x basal per period; 0 <= pramlintide <=
-//!   `max_pramlintide_mcg_per_step` (60 mcg, the largest single dose of the drug's label for
-//!   type 1 diabetes) and, with a daily budget, <= what is left of `pramlintide_budget_mcg_per_u_tdi`
-//!   x TDI over the last 24 h (the pramlintide a 6:1 co-formulation brings with the
-//!   patient's usual daily insulin); docs/model.md, "The independent arm";
+//!   `max_pramlintide_mcg_per_step` (60 mcg, the label's largest single dose in type 1
+//!   diabetes) and <= what is left of the daily budget, `pramlintide_budget_mcg_per_u_tdi`
+//!   (6) x TDI over the last 24 h: the pramlintide a 6:1 co-formulation brings with the
+//!   patient's usual daily insulin. The budget, not the weight, sets the independent arm's
+//!   operating point (docs/model.md, "The independent arm");
 //! - safety: no insulin at all while CGM < 70 mg/dL; with `max_iob_fraction_tdi` set,
 //!   insulin above basal only while insulin on board (delivered minus basal over the last
 //!   4 h, weighted linearly down to 0 at 4 h) stays below that fraction of TDI;
@@ -26,6 +26,7 @@
 //! a twin-chosen bolus (`crate::closed_loop::meal_detector::dosing`) to this period's insulin;
 //! the QP then plans knowing that bolus, and the IOB limit applies to the MPC's own share.
 
+pub mod box_qp;
 pub mod estimator;
 pub mod linearize;
 pub mod model;
@@ -42,15 +43,30 @@ use linearize::{Discrete, Linearization, continuous, discretize};
 use model::{N, ProcessModel, u_per_h_to_model};
 use nalgebra::{DMatrix, DVector, SMatrix};
 
-/// What a mcg of pramlintide costs the independent dual-hormone MPC.
+/// Which solver the MPC's QP goes to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpSolver {
+    /// The exact primal active-set method for box constraints ([`box_qp`]).
+    ActiveSet,
+    /// clarabel's interior-point method ([`qp`]).
+    Clarabel,
+}
+
+/// The active-set solution compared with clarabel at reference accuracy (one step).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum PramlintideWeight {
-    /// The cost of the insulin that a co-formulation of `CO_FORMULATION_MCG_PER_U` would
-    /// deliver with it: `insulin_weight` x (p / (ratio x basal))^2 per period. Ties the open
-    /// weight to the calibrated insulin weight instead of to an outcome.
-    CoFormulation,
-    /// `w` x (p / 1 mcg)^2 per period.
-    PerMcgSquared(f64),
+pub struct QpCheck {
+    /// Does clarabel classify every bound decisively (dual and slack 1e4 apart)? A bound
+    /// the optimum touches with a multiplier near zero (weakly active) is not decisive: an
+    /// interior-point method cannot tell it from a free variable a hair inside.
+    pub decisive: bool,
+    /// Where decisive: do both solvers put the same variables at the same bounds?
+    pub same_active_set: bool,
+    /// Where decisive: largest |difference| from clarabel's solution polished on its active
+    /// set (U or mcg).
+    pub max_abs_difference: f64,
+    /// Objective of the active-set solution minus clarabel's, relative to |objective|: never
+    /// meaningfully positive if the active-set solution is the minimiser.
+    pub objective_excess: f64,
 }
 
 /// The seed's co-formulation ratio, mcg of pramlintide per U of insulin.
@@ -79,7 +95,7 @@ pub struct MpcSettings {
     pub blocks: Vec<usize>,
     pub reference_tau_min: f64,
     pub insulin_weight: f64,
-    pub pramlintide_weight: PramlintideWeight,
+    pub pramlintide_weight: f64,
     pub max_basal_multiple: f64,
     pub max_pramlintide_mcg_per_step: f64,
     /// Independent arm: pramlintide over any 24 h at most this x TDI (mcg per U/day);
@@ -95,6 +111,10 @@ pub struct MpcSettings {
     /// Injected fault (scenario `[[faults]]`): every QP gets an empty box, so the solver
     /// reports it infeasible and the controller falls back.
     pub fault_unsolvable_qp: bool,
+    pub qp_solver: QpSolver,
+    /// Also solve every QP with clarabel at reference accuracy and record the comparison in
+    /// [`StepStats::qp_check`] (for tests; slow).
+    pub check_qp: bool,
 }
 
 impl Default for MpcSettings {
@@ -107,7 +127,7 @@ impl Default for MpcSettings {
             blocks: vec![1, 1, 2, 4, 52],
             reference_tau_min: 30.0,
             insulin_weight: 3000.0,
-            pramlintide_weight: PramlintideWeight::CoFormulation,
+            pramlintide_weight: 1.0,
             max_basal_multiple: 10.0,
             max_pramlintide_mcg_per_step: 60.0,
             pramlintide_budget_mcg_per_u_tdi: Some(CO_FORMULATION_MCG_PER_U),
@@ -117,6 +137,8 @@ impl Default for MpcSettings {
             pramlintide: PramlintidePlan::None,
             mdd: None,
             fault_unsolvable_qp: false,
+            qp_solver: QpSolver::ActiveSet,
+            check_qp: false,
         }
     }
 }
@@ -128,6 +150,8 @@ pub struct StepStats {
     pub solved: bool,
     /// Wall time of the QP solve alone (setup + solve), seconds.
     pub qp_seconds: f64,
+    /// With `check_qp`: the comparison with clarabel.
+    pub qp_check: Option<QpCheck>,
 }
 
 pub struct Mpc {
@@ -322,7 +346,7 @@ impl Mpc {
     ) -> Option<(f64, f64)> {
         let s = &self.settings;
         let np = s.horizon_steps;
-        let independent = s.pramlintide == PramlintidePlan::Independent && s.pram_aware;
+        let mut independent = s.pramlintide == PramlintidePlan::Independent && s.pram_aware;
         // Effective input columns per decision: insulin (with its co-formulated pramlintide).
         let mut b_ins = d.bd.column(0) * self.per_u;
         let mut known = SMatrix::<f64, N, 1>::zeros();
@@ -356,6 +380,11 @@ impl Mpc {
             vi = d.ad * vi;
             vp = d.ad * vp;
         }
+        // Pramlintide acts on predicted glucose only through a meal in the model's gut: with
+        // none there, its decisions have no effect and their optimum is exactly 0.
+        if independent && step_p.iter().all(|&v| v == 0.0) {
+            independent = false;
+        }
         let g0 = x0[0] * c_row;
         let r = self.reference(g0);
 
@@ -385,13 +414,7 @@ impl Mpc {
             h[(j, j)] += 2.0 * wi * len as f64;
             g[j] -= 2.0 * wi * len as f64 * basal_step_u;
             if independent {
-                let wp = match s.pramlintide_weight {
-                    PramlintideWeight::CoFormulation => {
-                        s.insulin_weight / (CO_FORMULATION_MCG_PER_U * basal_step_u).powi(2)
-                    }
-                    PramlintideWeight::PerMcgSquared(w) => w,
-                };
-                h[(nb + j, nb + j)] += 2.0 * wp * len as f64;
+                h[(nb + j, nb + j)] += 2.0 * s.pramlintide_weight * len as f64;
             }
         }
         let hi_u = s.max_basal_multiple * basal_step_u;
@@ -407,26 +430,88 @@ impl Mpc {
             lo.iter_mut().zip(&hi).for_each(|(l, h)| *l = h + 1.0);
         }
         let started = std::time::Instant::now();
-        let solution = qp::solve_box(&h, &g, &lo, &hi);
+        let solution = match s.qp_solver {
+            QpSolver::ActiveSet => box_qp::solve(&h, &g, &lo, &hi)
+                .map(|b| (b.u, b.iterations))
+                .ok(),
+            QpSolver::Clarabel => qp::solve_box(&h, &g, &lo, &hi)
+                .map(|q| (q.u, q.iterations))
+                .ok(),
+        };
         let qp_seconds = started.elapsed().as_secs_f64();
-        match solution {
-            Ok(sol) => {
-                self.last_step = StepStats {
-                    qp_iterations: sol.iterations,
-                    solved: true,
-                    qp_seconds,
-                };
-                Some((sol.u[0], if independent { sol.u[nb] } else { 0.0 }))
+        let qp_check =
+            (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(&h, &g, &lo, &hi));
+        self.last_step = StepStats {
+            qp_iterations: solution.as_ref().map_or(0, |x| x.1),
+            solved: solution.is_some(),
+            qp_seconds,
+            qp_check,
+        };
+        solution.map(|(u, _)| (u[0], if independent { u[nb] } else { 0.0 }))
+    }
+}
+
+/// Solves the QP with both solvers and compares them. clarabel (at 1e-12 tolerances) gives
+/// the reference active set independently from complementarity: a bound is active when its
+/// dual exceeds its slack 1e4-fold, inactive when the slack exceeds the dual 1e4-fold.
+/// When every bound is so classified, clarabel's solution is polished to the exact
+/// minimiser on that active set, certified by the KKT conditions, and compared.
+fn compare_with_clarabel(h: &DMatrix<f64>, g: &DVector<f64>, lo: &[f64], hi: &[f64]) -> QpCheck {
+    const DECISIVE: f64 = 1e4;
+    let exact = box_qp::solve(h, g, lo, hi).expect("solved above");
+    let objective = |u: &[f64]| {
+        let u = DVector::from_column_slice(u);
+        0.5 * u.dot(&(h * &u)) + g.dot(&u)
+    };
+    let Ok(reference) = qp::solve_box_to(h, g, lo, hi, qp::Accuracy::Reference) else {
+        return QpCheck {
+            decisive: false,
+            same_active_set: false,
+            max_abs_difference: f64::INFINITY,
+            objective_excess: f64::INFINITY,
+        };
+    };
+    let (fe, fc) = (objective(&exact.u), objective(&reference.u));
+    let objective_excess = (fe - fc) / fc.abs().max(1e-300);
+    let n = g.len();
+    let mut decisive = true;
+    let active: Vec<box_qp::Bound> = (0..n)
+        .map(|i| {
+            let (zu, su) = reference.upper[i];
+            let (zl, sl) = reference.lower[i];
+            if lo[i] == hi[i] || zl > DECISIVE * sl {
+                box_qp::Bound::Lower
+            } else if zu > DECISIVE * su {
+                box_qp::Bound::Upper
+            } else {
+                decisive &= sl > DECISIVE * zl && su > DECISIVE * zu;
+                box_qp::Bound::Free
             }
-            Err(_) => {
-                self.last_step = StepStats {
-                    qp_iterations: 0,
-                    solved: false,
-                    qp_seconds,
-                };
-                None
-            }
-        }
+        })
+        .collect();
+    if !decisive {
+        return QpCheck {
+            decisive,
+            same_active_set: true,
+            max_abs_difference: 0.0,
+            objective_excess,
+        };
+    }
+    let Some(polished) = box_qp::polish(h, g, lo, hi, &active) else {
+        return QpCheck {
+            decisive,
+            same_active_set: false,
+            max_abs_difference: f64::INFINITY,
+            objective_excess,
+        };
+    };
+    QpCheck {
+        decisive,
+        same_active_set: active == exact.active,
+        max_abs_difference: (0..n)
+            .map(|i| (polished[i] - exact.u[i]).abs())
+            .fold(0.0, f64::max),
+        objective_excess,
     }
 }
 

@@ -1,5 +1,7 @@
 //! The condensed MPC problem, min 1/2 u'Hu + g'u subject to lo <= u <= hi, solved with
-//! clarabel (interior point). A solve that does not converge is a status, not an error.
+//! clarabel (interior point): the general solver, selectable with `mpc.qp_solver =
+//! "clarabel"`, and the reference the exact active-set solver ([`super::box_qp`], the
+//! default) is checked against. A solve that does not converge is a status, not an error.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -11,6 +13,9 @@ use nalgebra::{DMatrix, DVector};
 pub struct QpSolution {
     pub u: Vec<f64>,
     pub iterations: u32,
+    /// Per variable: its upper bound's and its lower bound's (dual, slack) at the solution.
+    pub upper: Vec<(f64, f64)>,
+    pub lower: Vec<(f64, f64)>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -25,6 +30,26 @@ pub fn solve_box(
     g: &DVector<f64>,
     lo: &[f64],
     hi: &[f64],
+) -> Result<QpSolution, QpFailure> {
+    solve_box_to(h, g, lo, hi, Accuracy::Default)
+}
+
+/// How closely clarabel solves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Accuracy {
+    /// clarabel's default tolerances (1e-8).
+    Default,
+    /// Tolerances of 1e-12: a reference to check the exact active-set solver against.
+    Reference,
+}
+
+/// [`solve_box`] at the chosen accuracy.
+pub fn solve_box_to(
+    h: &DMatrix<f64>,
+    g: &DVector<f64>,
+    lo: &[f64],
+    hi: &[f64],
+    accuracy: Accuracy,
 ) -> Result<QpSolution, QpFailure> {
     let n = g.len();
     // Upper triangle of H, column by column.
@@ -46,11 +71,22 @@ pub fn solve_box(
     }
     let a = CscMatrix::new(2 * n, n, colptr, rowval, nzval);
     let b: Vec<f64> = hi.iter().copied().chain(lo.iter().map(|l| -l)).collect();
-    let settings = DefaultSettingsBuilder::default()
+    let mut builder = DefaultSettingsBuilder::default();
+    builder
         .verbose(false)
         .presolve_enable(false)
         .iterative_refinement_enable(false)
-        .max_iter(50)
+        .max_iter(50);
+    if accuracy == Accuracy::Reference {
+        builder
+            .iterative_refinement_enable(true)
+            .max_iter(200)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .tol_ktratio(1e-10);
+    }
+    let settings = builder
         .build()
         .map_err(|e| QpFailure::Setup(format!("{e:?}")))?;
     let q: Vec<f64> = g.iter().copied().collect();
@@ -58,10 +94,15 @@ pub fn solve_box(
         .map_err(|e| QpFailure::Setup(format!("{e:?}")))?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(QpSolution {
-            u: solver.solution.x.clone(),
-            iterations: solver.solution.iterations,
-        }),
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            let (z, sl) = (&solver.solution.z, &solver.solution.s);
+            Ok(QpSolution {
+                u: solver.solution.x.clone(),
+                iterations: solver.solution.iterations,
+                upper: (0..n).map(|i| (z[i], sl[i])).collect(),
+                lower: (0..n).map(|i| (z[n + i], sl[n + i])).collect(),
+            })
+        }
         s => Err(QpFailure::Status(s)),
     }
 }

@@ -1,0 +1,491 @@
+//! `trial calibrate PROTOCOL.toml`: choosing the open constants in the open. A protocol
+//! declares the free parameters, the published cells that may be fitted (the anchors, each
+//! with a tolerance) and the search; every other published cell is a prediction.
+//!
+//! Phases, each journalled (resumable) and deterministic:
+//! 1. screen: the grid, then a seeded Latin hypercube, then Nelder-Mead from the best screened
+//!    points, each setting on an evenly spread subset of the cohort;
+//! 2. confirm: the settings whose screened anchors are all within `confirm_slack` x their
+//!    tolerance (at least `confirm_min`, at most `confirm_max`, best loss first) on the whole
+//!    cohort. The **ensemble** is every confirmed setting whose anchors are all within
+//!    tolerance; the **best** setting is the ensemble's lowest loss (the lowest loss of all
+//!    confirmed settings when the ensemble is empty);
+//! 3. predict: the ensemble (or `max_members` of it) on the prediction scenarios' arms, every
+//!    non-anchor published cell as the best setting's value and [min, max] over the ensemble.
+//!
+//! Loss = sum over anchors of ((ours - published) / tolerance)^2, ours being the cohort mean,
+//! as the published cells are. A setting with a failed patient has infinite loss.
+
+pub mod evaluate;
+pub mod protocol;
+pub mod report;
+pub mod search;
+
+use evaluate::{Evaluator, cell_mean, failures, screen_patients};
+use protocol::Protocol;
+use search::Setting;
+
+/// Which phase produced an evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    Grid,
+    Random,
+    NelderMead,
+    Confirm,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Grid => "grid",
+            Phase::Random => "random",
+            Phase::NelderMead => "nelder_mead",
+            Phase::Confirm => "confirm",
+        }
+    }
+}
+
+/// One setting evaluated on one cohort.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    /// 1-based, in evaluation order.
+    pub id: usize,
+    pub phase: Phase,
+    pub setting: Setting,
+    pub patients: usize,
+    /// Failed patients over every anchored arm.
+    pub failed: usize,
+    /// Per anchor, the cohort mean.
+    pub cells: Vec<Option<f64>>,
+    pub loss: f64,
+    /// For a confirmation: the screening evaluation it confirms.
+    pub confirms: Option<usize>,
+}
+
+impl Evaluation {
+    /// Anchors within tolerance.
+    pub fn met(&self, p: &Protocol) -> usize {
+        self.within(p, 1.0)
+    }
+
+    /// Anchors within `factor` x tolerance.
+    pub fn within(&self, p: &Protocol, factor: f64) -> usize {
+        p.anchors
+            .iter()
+            .zip(&self.cells)
+            .filter(|(a, c)| c.is_some_and(|v| (v - a.published).abs() <= factor * a.tolerance))
+            .count()
+    }
+}
+
+/// One predicted published cell.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prediction {
+    pub table: String,
+    pub arm: String,
+    pub cell: String,
+    pub published: f64,
+    pub best: Option<f64>,
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+    pub members: usize,
+}
+
+impl Prediction {
+    /// Is the published value inside [min, max]? `None` when the run has no value for the
+    /// cell (an MDD cell of an arm without a detector).
+    pub fn inside(&self) -> Option<bool> {
+        match (self.min, self.max) {
+            (Some(lo), Some(hi)) => Some(lo <= self.published && self.published <= hi),
+            _ => None,
+        }
+    }
+
+    /// How far the published value lies outside the band (published - nearest edge; 0 inside).
+    pub fn outside_by(&self) -> Option<f64> {
+        match (self.min, self.max) {
+            (Some(lo), _) if self.published < lo => Some(self.published - lo),
+            (_, Some(hi)) if self.published > hi => Some(self.published - hi),
+            (Some(_), Some(_)) => Some(0.0),
+            _ => None,
+        }
+    }
+}
+
+/// Everything a calibration found.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub screen: Vec<String>,
+    pub evaluations: Vec<Evaluation>,
+    /// Confirmation evaluations (ids) meeting every anchor, best loss first.
+    pub ensemble: Vec<usize>,
+    /// The best confirmation evaluation (id).
+    pub best: Option<usize>,
+    /// Ensemble members run for the predictions (ids).
+    pub predicted_members: Vec<usize>,
+    pub predictions: Vec<Prediction>,
+}
+
+/// What the caller wants told while it runs.
+pub trait Progress {
+    fn phase(&self, message: &str);
+}
+
+/// Runs a whole calibration.
+pub fn run(
+    protocol: &Protocol,
+    evaluator: &mut Evaluator,
+    progress: &dyn Progress,
+) -> anyhow::Result<Outcome> {
+    let mut c = Calibration {
+        p: protocol,
+        ev: evaluator,
+        evaluations: Vec::new(),
+        screen: screen_patients(&protocol.scenario, protocol.search.screen_patients),
+        anchor_arms: protocol.anchor_arms(),
+    };
+    let s = &protocol.search;
+    let grid = search::grid(&protocol.parameters);
+    progress.phase(&format!(
+        "grid: {} settings on {} patients",
+        grid.len(),
+        c.screen.len()
+    ));
+    c.screen_batch(&grid, Phase::Grid)?;
+    let random = search::latin_hypercube(&protocol.parameters, s.random, s.seed);
+    if !random.is_empty() {
+        progress.phase(&format!(
+            "random: {} Latin-hypercube settings (seed {})",
+            random.len(),
+            s.seed
+        ));
+        c.screen_batch(&random, Phase::Random)?;
+    }
+    if s.nelder_mead_evaluations > 0 {
+        progress.phase(&format!(
+            "Nelder-Mead: {} evaluations from the {} best settings",
+            s.nelder_mead_evaluations, s.nelder_mead_starts
+        ));
+        c.nelder_mead()?;
+    }
+    let chosen = c.to_confirm();
+    progress.phase(&format!(
+        "confirm: {} settings on all {} patients",
+        chosen.len(),
+        protocol.scenario.patients.len()
+    ));
+    c.confirm(&chosen)?;
+    let confirmed: Vec<&Evaluation> = c
+        .evaluations
+        .iter()
+        .filter(|e| e.phase == Phase::Confirm)
+        .collect();
+    let by_loss = |v: &mut Vec<&Evaluation>| {
+        v.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
+    };
+    let mut ensemble: Vec<&Evaluation> = confirmed
+        .iter()
+        .copied()
+        .filter(|e| e.loss.is_finite() && e.met(protocol) == protocol.anchors.len())
+        .collect();
+    by_loss(&mut ensemble);
+    let mut all = confirmed.clone();
+    by_loss(&mut all);
+    let best = ensemble
+        .first()
+        .or(all.first())
+        .filter(|e| e.loss.is_finite())
+        .map(|e| e.id);
+    let ensemble: Vec<usize> = ensemble.iter().map(|e| e.id).collect();
+
+    let (predicted_members, predictions) = match (&protocol.predict, best) {
+        (Some(pr), Some(best)) => {
+            let members = members_to_run(&ensemble, best, pr.max_members);
+            progress.phase(&format!(
+                "predict: {} settings on the arms of {}",
+                members.len(),
+                pr.tables.join(", ")
+            ));
+            let preds = c.predict(&members, best)?;
+            (members, preds)
+        }
+        _ => (Vec::new(), Vec::new()),
+    };
+    let screen = c
+        .screen
+        .iter()
+        .map(|&i| protocol.scenario.patients[i].id.clone())
+        .collect();
+    Ok(Outcome {
+        screen,
+        evaluations: c.evaluations,
+        ensemble,
+        best,
+        predicted_members,
+        predictions,
+    })
+}
+
+/// The members run for predictions: the whole ensemble, or `max` of it spread evenly over its
+/// loss order (the best always first); just the best when the ensemble is empty.
+fn members_to_run(ensemble: &[usize], best: usize, max: Option<usize>) -> Vec<usize> {
+    if ensemble.is_empty() {
+        return vec![best];
+    }
+    match max {
+        Some(m) if m < ensemble.len() => {
+            if m == 1 {
+                return vec![ensemble[0]];
+            }
+            let mut out: Vec<usize> = (0..m)
+                .map(|i| ensemble[i * (ensemble.len() - 1) / (m - 1)])
+                .collect();
+            out.dedup();
+            out
+        }
+        _ => ensemble.to_vec(),
+    }
+}
+
+struct Calibration<'a> {
+    p: &'a Protocol,
+    ev: &'a mut Evaluator,
+    evaluations: Vec<Evaluation>,
+    screen: Vec<usize>,
+    anchor_arms: Vec<usize>,
+}
+
+impl Calibration<'_> {
+    fn record(
+        &mut self,
+        phase: Phase,
+        setting: &Setting,
+        results: &[evaluate::ArmResults],
+        confirms: Option<usize>,
+    ) -> usize {
+        let p = self.p;
+        let cells: Vec<Option<f64>> = p
+            .anchors
+            .iter()
+            .map(|a| {
+                let k = self
+                    .anchor_arms
+                    .iter()
+                    .position(|&i| p.scenario.arms[i].name == a.arm)
+                    .expect("anchor arms are in the scenario");
+                cell_mean(&results[k], &a.cell)
+            })
+            .collect();
+        let failed = results.iter().map(|r| failures(r)).sum();
+        let loss = if failed > 0 || cells.iter().any(Option::is_none) {
+            f64::INFINITY
+        } else {
+            p.anchors
+                .iter()
+                .zip(&cells)
+                .map(|(a, c)| ((c.expect("checked") - a.published) / a.tolerance).powi(2))
+                .sum()
+        };
+        let id = self.evaluations.len() + 1;
+        self.evaluations.push(Evaluation {
+            id,
+            phase,
+            setting: setting.clone(),
+            patients: results.first().map_or(0, Vec::len),
+            failed,
+            cells,
+            loss,
+            confirms,
+        });
+        id
+    }
+
+    /// The screening evaluation of `setting`, if there is one.
+    fn screened(&self, setting: &Setting) -> Option<&Evaluation> {
+        self.evaluations
+            .iter()
+            .find(|e| e.phase != Phase::Confirm && &e.setting == setting)
+    }
+
+    fn screen_batch(&mut self, settings: &[Setting], phase: Phase) -> anyhow::Result<()> {
+        let new: Vec<Setting> = settings
+            .iter()
+            .filter(|s| self.screened(s).is_none())
+            .cloned()
+            .collect();
+        let results = self
+            .ev
+            .run(0, &self.p.scenario, &new, &self.anchor_arms, &self.screen)?;
+        for (s, r) in new.iter().zip(&results) {
+            self.record(phase, s, r, None);
+        }
+        Ok(())
+    }
+
+    /// The screening loss of one setting (evaluating it when new).
+    fn screen_one(&mut self, setting: &Setting) -> anyhow::Result<f64> {
+        if let Some(e) = self.screened(setting) {
+            return Ok(e.loss);
+        }
+        self.screen_batch(std::slice::from_ref(setting), Phase::NelderMead)?;
+        Ok(self.evaluations.last().expect("just recorded").loss)
+    }
+
+    fn nelder_mead(&mut self) -> anyhow::Result<()> {
+        let s = &self.p.search;
+        let params = &self.p.parameters;
+        // Starts: the best screened settings, distinct.
+        let mut ranked: Vec<&Evaluation> = self
+            .evaluations
+            .iter()
+            .filter(|e| e.loss.is_finite())
+            .collect();
+        ranked.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
+        let starts: Vec<Setting> = ranked
+            .iter()
+            .take(s.nelder_mead_starts)
+            .map(|e| e.setting.clone())
+            .collect();
+        if starts.is_empty() {
+            return Ok(());
+        }
+        let per_start = s.nelder_mead_evaluations / starts.len();
+        let mut extra = s.nelder_mead_evaluations % starts.len();
+        for start in starts {
+            let budget = per_start + usize::from(extra > 0);
+            extra = extra.saturating_sub(1);
+            let x0 = search::coordinates(params, &start);
+            let mut failure: Option<anyhow::Error> = None;
+            let mut f = |x: &[f64]| -> f64 {
+                if failure.is_some() {
+                    return f64::INFINITY;
+                }
+                let setting = search::at_coordinates(params, &start, x);
+                match self.screen_one(&setting) {
+                    Ok(l) => l,
+                    Err(e) => {
+                        failure = Some(e);
+                        f64::INFINITY
+                    }
+                }
+            };
+            search::nelder_mead(&x0, 0.15, budget, &mut f);
+            if let Some(e) = failure {
+                return Err(e);
+            }
+        }
+        Ok(())
+    }
+
+    /// Screening evaluations to confirm, best loss first.
+    fn to_confirm(&self) -> Vec<usize> {
+        let s = &self.p.search;
+        let mut ranked: Vec<&Evaluation> = self
+            .evaluations
+            .iter()
+            .filter(|e| e.loss.is_finite())
+            .collect();
+        ranked.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
+        let n = self.p.anchors.len();
+        ranked
+            .iter()
+            .enumerate()
+            .filter(|(i, e)| *i < s.confirm_min || e.within(self.p, s.confirm_slack) == n)
+            .take(s.confirm_max)
+            .map(|(_, e)| e.id)
+            .collect()
+    }
+
+    fn confirm(&mut self, ids: &[usize]) -> anyhow::Result<()> {
+        let settings: Vec<Setting> = ids
+            .iter()
+            .map(|&id| self.evaluations[id - 1].setting.clone())
+            .collect();
+        let everyone: Vec<usize> = (0..self.p.scenario.patients.len()).collect();
+        let results = self
+            .ev
+            .run(0, &self.p.scenario, &settings, &self.anchor_arms, &everyone)?;
+        for ((s, r), &id) in settings.iter().zip(&results).zip(ids) {
+            self.record(Phase::Confirm, s, r, Some(id));
+        }
+        Ok(())
+    }
+
+    fn predict(&mut self, members: &[usize], best: usize) -> anyhow::Result<Vec<Prediction>> {
+        let p = self.p;
+        let pr = p.predict.as_ref().expect("called with predictions");
+        let settings: Vec<Setting> = members
+            .iter()
+            .map(|&id| self.evaluations[id - 1].setting.clone())
+            .collect();
+        let best_setting = &self.evaluations[best - 1].setting;
+        // arm name -> per member results, from the first prediction scenario that has it.
+        let mut by_arm: std::collections::BTreeMap<String, Vec<evaluate::ArmResults>> =
+            Default::default();
+        for (si, sc) in pr.scenarios.iter().enumerate() {
+            let arms: Vec<usize> = (0..sc.arms.len())
+                .filter(|&a| {
+                    let name = &sc.arms[a].name;
+                    !by_arm.contains_key(name)
+                        && pr
+                            .tables
+                            .iter()
+                            .any(|t| p.published.tables[t].arms.iter().any(|x| x == name))
+                })
+                .collect();
+            if arms.is_empty() {
+                continue;
+            }
+            let everyone: Vec<usize> = (0..sc.patients.len()).collect();
+            // Scenario index 1 + si: the base scenario is 0 in the journal.
+            let index = if sc.path == p.scenario.path {
+                0
+            } else {
+                1 + si
+            };
+            let results = self.ev.run(index, sc, &settings, &arms, &everyone)?;
+            for (k, &a) in arms.iter().enumerate() {
+                by_arm.insert(
+                    sc.arms[a].name.clone(),
+                    results
+                        .iter()
+                        .map(|per_setting| per_setting[k].clone())
+                        .collect(),
+                );
+            }
+        }
+        let best_k = settings
+            .iter()
+            .position(|s| s == best_setting)
+            .expect("the best setting is always run");
+        let mut out = Vec::new();
+        for t in &pr.tables {
+            let table = &p.published.tables[t];
+            for (ai, arm) in table.arms.iter().enumerate() {
+                // In the order of our outcome columns (the paper's row order).
+                let cells = crate::metrics::COLUMNS
+                    .iter()
+                    .filter_map(|c| table.cells.get_key_value(*c));
+                for (cell, values) in cells {
+                    if p.anchors.iter().any(|a| &a.arm == arm && &a.cell == cell) {
+                        continue;
+                    }
+                    let per_member: Vec<Option<f64>> =
+                        by_arm[arm].iter().map(|r| cell_mean(r, cell)).collect();
+                    let known: Vec<f64> = per_member.iter().flatten().copied().collect();
+                    out.push(Prediction {
+                        table: t.clone(),
+                        arm: arm.clone(),
+                        cell: cell.clone(),
+                        published: values[ai][0],
+                        best: per_member[best_k],
+                        min: known.iter().copied().reduce(f64::min),
+                        max: known.iter().copied().reduce(f64::max),
+                        members: known.len(),
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,760 @@
+//! A calibration protocol (TOML) as the user writes it, checked whole before anything runs:
+//! the base scenario, the free parameters (arm settings from the one registry, with a range or
+//! a list of values), the anchors (published cells, each with a tolerance), the search, and
+//! the arms whose cells are predicted. Errors name the file, line and field.
+
+use crate::error::{InputError, line_column};
+use crate::paper::{Published, load_published};
+use crate::scenario::settings::{self, Domain, Value};
+use crate::scenario::{self, Scenario, arms::from_toml};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProtocolSpec {
+    name: Option<String>,
+    description: Option<String>,
+    /// The scenario whose arms carry the anchors (relative to the protocol file).
+    scenario: Spanned<PathBuf>,
+    /// The published cells (default: the scenario directory's `published/jacobs2025.toml`).
+    published: Option<Spanned<PathBuf>>,
+    parameters: Spanned<Vec<ParameterSpec>>,
+    anchors: Spanned<Vec<AnchorSpec>>,
+    #[serde(default)]
+    search: SearchSpec,
+    predict: Option<PredictSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ParameterSpec {
+    setting: Spanned<String>,
+    range: Option<Spanned<[f64; 2]>>,
+    scale: Option<Spanned<Scale>>,
+    grid: Option<Spanned<i64>>,
+    values: Option<Spanned<Vec<toml::Value>>>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scale {
+    Linear,
+    Log,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AnchorSpec {
+    table: Spanned<String>,
+    arm: Spanned<String>,
+    cell: Spanned<String>,
+    tolerance: Spanned<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SearchSpec {
+    #[serde(default = "default_seed")]
+    seed: u64,
+    #[serde(default = "default_screen")]
+    screen_patients: Spanned<i64>,
+    #[serde(default = "zero")]
+    random: Spanned<i64>,
+    #[serde(default = "zero")]
+    nelder_mead_starts: Spanned<i64>,
+    #[serde(default = "zero")]
+    nelder_mead_evaluations: Spanned<i64>,
+    #[serde(default = "default_slack")]
+    confirm_slack: Spanned<f64>,
+    #[serde(default = "default_confirm_min")]
+    confirm_min: Spanned<i64>,
+    #[serde(default = "default_confirm_max")]
+    confirm_max: Spanned<i64>,
+}
+
+impl Default for SearchSpec {
+    fn default() -> Self {
+        SearchSpec {
+            seed: default_seed(),
+            screen_patients: default_screen(),
+            random: zero(),
+            nelder_mead_starts: zero(),
+            nelder_mead_evaluations: zero(),
+            confirm_slack: default_slack(),
+            confirm_min: default_confirm_min(),
+            confirm_max: default_confirm_max(),
+        }
+    }
+}
+
+fn zero() -> Spanned<i64> {
+    Spanned::new(0..0, 0)
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_screen() -> Spanned<i64> {
+    Spanned::new(0..0, 25)
+}
+fn default_slack() -> Spanned<f64> {
+    Spanned::new(0..0, 2.0)
+}
+fn default_confirm_min() -> Spanned<i64> {
+    Spanned::new(0..0, 5)
+}
+fn default_confirm_max() -> Spanned<i64> {
+    Spanned::new(0..0, 20)
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PredictSpec {
+    /// Scenarios whose arms are predicted (relative to the protocol file).
+    scenarios: Spanned<Vec<Spanned<PathBuf>>>,
+    /// Published tables whose cells are predicted.
+    tables: Spanned<Vec<Spanned<String>>>,
+    /// Run at most this many ensemble members (evenly spread over the ensemble's loss order).
+    max_members: Option<Spanned<i64>>,
+}
+
+/// How one free parameter varies.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Span {
+    /// A continuous range, `grid` points for the grid phase, searched by the random and
+    /// Nelder-Mead phases on this scale.
+    Range {
+        lo: f64,
+        hi: f64,
+        scale: Scale,
+        grid: usize,
+        whole: bool,
+    },
+    /// Exactly these values.
+    Values(Vec<Value>),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Parameter {
+    /// An arm setting key (`mpc.insulin_weight`).
+    pub setting: String,
+    pub span: Span,
+}
+
+impl Parameter {
+    /// The value at unit coordinate `t` in [0, 1] of a range.
+    pub fn at(&self, t: f64) -> Value {
+        match &self.span {
+            Span::Range {
+                lo,
+                hi,
+                scale,
+                whole,
+                ..
+            } => {
+                let t = t.clamp(0.0, 1.0);
+                let v = match scale {
+                    Scale::Linear => lo + t * (hi - lo),
+                    Scale::Log => (lo.ln() + t * (hi.ln() - lo.ln())).exp(),
+                };
+                Value::Number(if *whole { v.round() } else { round_sig(v, 4) })
+            }
+            Span::Values(v) => v[((t * v.len() as f64) as usize).min(v.len() - 1)].clone(),
+        }
+    }
+
+    /// The unit coordinate of a range value.
+    pub fn coordinate(&self, v: &Value) -> f64 {
+        match (&self.span, v) {
+            (Span::Range { lo, hi, scale, .. }, Value::Number(x)) => match scale {
+                Scale::Linear => (x - lo) / (hi - lo),
+                Scale::Log => (x.ln() - lo.ln()) / (hi.ln() - lo.ln()),
+            },
+            _ => 0.0,
+        }
+    }
+
+    pub fn is_range(&self) -> bool {
+        matches!(self.span, Span::Range { .. })
+    }
+}
+
+/// `x` to `digits` significant digits, so that settings read as the numbers they are.
+pub fn round_sig(x: f64, digits: i32) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let p = 10f64.powi(digits - 1 - x.abs().log10().floor() as i32);
+    (x * p).round() / p
+}
+
+/// A published cell the calibration must reproduce.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Anchor {
+    pub table: String,
+    pub arm: String,
+    pub cell: String,
+    pub published: f64,
+    pub tolerance: f64,
+}
+
+impl Anchor {
+    pub fn label(&self) -> String {
+        format!("{}.{}.{}", self.table, self.arm, self.cell)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Search {
+    pub seed: u64,
+    pub screen_patients: usize,
+    pub random: usize,
+    pub nelder_mead_starts: usize,
+    pub nelder_mead_evaluations: usize,
+    pub confirm_slack: f64,
+    pub confirm_min: usize,
+    pub confirm_max: usize,
+}
+
+#[derive(Clone, Debug)]
+pub struct Predict {
+    pub scenarios: Vec<Scenario>,
+    pub tables: Vec<String>,
+    pub max_members: Option<usize>,
+}
+
+/// A checked protocol with its scenarios loaded.
+#[derive(Clone, Debug)]
+pub struct Protocol {
+    pub name: String,
+    pub description: Option<String>,
+    pub path: PathBuf,
+    pub scenario: Scenario,
+    pub published_path: PathBuf,
+    pub published: Published,
+    pub parameters: Vec<Parameter>,
+    pub anchors: Vec<Anchor>,
+    pub search: Search,
+    pub predict: Option<Predict>,
+    /// SHA-256 of the protocol file.
+    pub sha256: String,
+}
+
+impl Protocol {
+    /// The arms of the base scenario that carry anchors, in scenario order.
+    pub fn anchor_arms(&self) -> Vec<usize> {
+        (0..self.scenario.arms.len())
+            .filter(|&i| {
+                self.anchors
+                    .iter()
+                    .any(|a| a.arm == self.scenario.arms[i].name)
+            })
+            .collect()
+    }
+}
+
+fn located<T>(path: &Path, text: &str, s: &Spanned<T>, field: &str, msg: String) -> InputError {
+    scenario::at(path, text, s, field, msg)
+}
+
+fn positive_count(
+    path: &Path,
+    text: &str,
+    v: &Spanned<i64>,
+    field: &str,
+    min: i64,
+) -> Result<usize, InputError> {
+    let n = *v.get_ref();
+    if n < min || n > 1_000_000 {
+        return Err(located(
+            path,
+            text,
+            v,
+            field,
+            format!("{n} is outside [{min}, 1000000]"),
+        ));
+    }
+    Ok(n as usize)
+}
+
+/// Reads and checks a protocol, loading its scenarios and the published table.
+pub fn load(path: &Path) -> Result<Protocol, InputError> {
+    let text = crate::error::read_to_string(path, "(file)")?;
+    let spec: ProtocolSpec = toml::from_str(&text).map_err(|e| {
+        let mut err = InputError::new(path, "(syntax)", e.message().to_string());
+        if let Some(span) = e.span() {
+            let (l, c) = line_column(&text, span.start);
+            err = err.at(l, c);
+            err.field = scenario::key_at(&text, span.start);
+        }
+        err
+    })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let load_scenario = |p: &Spanned<PathBuf>, field: &str| {
+        let file = scenario::resolve(base, p.get_ref());
+        if !file.is_file() {
+            return Err(located(
+                path,
+                &text,
+                p,
+                field,
+                format!("scenario {} does not exist", file.display()),
+            ));
+        }
+        scenario::load(&file)
+    };
+    let scenario = load_scenario(&spec.scenario, "scenario")?;
+    let published_path = match &spec.published {
+        Some(p) => {
+            let file = scenario::resolve(base, p.get_ref());
+            if !file.is_file() {
+                return Err(located(
+                    path,
+                    &text,
+                    p,
+                    "published",
+                    format!("{} does not exist", file.display()),
+                ));
+            }
+            file
+        }
+        None => scenario
+            .path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("published/jacobs2025.toml"),
+    };
+    let published = load_published(&published_path)?;
+
+    // Parameters.
+    if spec.parameters.get_ref().is_empty() {
+        return Err(located(
+            path,
+            &text,
+            &spec.parameters,
+            "parameters",
+            "a calibration needs at least one [[parameters]]".into(),
+        ));
+    }
+    let mut parameters: Vec<Parameter> = Vec::new();
+    for p in spec.parameters.get_ref() {
+        let key = p.setting.get_ref();
+        let Some(setting) = settings::find(key).filter(|s| s.domain.sweepable()) else {
+            return Err(located(
+                path,
+                &text,
+                &p.setting,
+                "parameters.setting",
+                format!(
+                    "`{key}` is not a setting that can vary; one of {}",
+                    settings::sweepable_keys().join(", ")
+                ),
+            ));
+        };
+        if parameters.iter().any(|q| &q.setting == key) {
+            return Err(located(
+                path,
+                &text,
+                &p.setting,
+                "parameters.setting",
+                format!("`{key}` is declared twice"),
+            ));
+        }
+        let span = match (&p.range, &p.values) {
+            (Some(_), Some(v)) => {
+                return Err(located(
+                    path,
+                    &text,
+                    v,
+                    "parameters.values",
+                    "give either range or values, not both".into(),
+                ));
+            }
+            (None, None) => {
+                return Err(located(
+                    path,
+                    &text,
+                    &p.setting,
+                    "parameters.range",
+                    format!("`{key}` needs a range = [low, high] or values = [...]"),
+                ));
+            }
+            (Some(r), None) => {
+                let [lo, hi] = *r.get_ref();
+                let Some((dlo, dhi)) = setting.domain.numeric_bounds() else {
+                    return Err(located(
+                        path,
+                        &text,
+                        r,
+                        "parameters.range",
+                        format!("`{key}` takes words, not a range: use values"),
+                    ));
+                };
+                let domain_ok = |x: f64| setting.domain.check(&Value::Number(x)).is_ok();
+                if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less)
+                    || !domain_ok(lo)
+                    || !domain_ok(hi)
+                {
+                    return Err(located(
+                        path,
+                        &text,
+                        r,
+                        "parameters.range",
+                        format!(
+                            "[{lo}, {hi}] must be low < high within {}'s domain [{dlo}, {dhi}]",
+                            key
+                        ),
+                    ));
+                }
+                let scale = p.scale.as_ref().map_or(Scale::Linear, |s| *s.get_ref());
+                if scale == Scale::Log && lo <= 0.0 {
+                    return Err(located(
+                        path,
+                        &text,
+                        r,
+                        "parameters.range",
+                        "a log scale needs a positive low end".into(),
+                    ));
+                }
+                let grid = match &p.grid {
+                    Some(g) => positive_count(path, &text, g, "parameters.grid", 1)?,
+                    None => 3,
+                };
+                Span::Range {
+                    lo,
+                    hi,
+                    scale,
+                    grid,
+                    whole: matches!(setting.domain, Domain::Whole { .. }),
+                }
+            }
+            (None, Some(v)) => {
+                if let Some(s) = &p.scale {
+                    return Err(located(
+                        path,
+                        &text,
+                        s,
+                        "parameters.scale",
+                        "only used with a range".into(),
+                    ));
+                }
+                if v.get_ref().is_empty() {
+                    return Err(located(
+                        path,
+                        &text,
+                        v,
+                        "parameters.values",
+                        "no values".into(),
+                    ));
+                }
+                let mut values = Vec::new();
+                for raw in v.get_ref() {
+                    let value = from_toml(raw)
+                        .and_then(|x| setting.domain.check(&x))
+                        .map_err(|m| {
+                            located(
+                                path,
+                                &text,
+                                v,
+                                "parameters.values",
+                                format!("{m} for {key}"),
+                            )
+                        })?;
+                    if values.contains(&value) {
+                        return Err(located(
+                            path,
+                            &text,
+                            v,
+                            "parameters.values",
+                            format!("{value} is listed twice"),
+                        ));
+                    }
+                    values.push(value);
+                }
+                Span::Values(values)
+            }
+        };
+        parameters.push(Parameter {
+            setting: key.clone(),
+            span,
+        });
+    }
+
+    // Anchors.
+    if spec.anchors.get_ref().is_empty() {
+        return Err(located(
+            path,
+            &text,
+            &spec.anchors,
+            "anchors",
+            "a calibration needs at least one [[anchors]]".into(),
+        ));
+    }
+    let mut anchors: Vec<Anchor> = Vec::new();
+    for a in spec.anchors.get_ref() {
+        let table_name = a.table.get_ref();
+        let Some(table) = published.tables.get(table_name) else {
+            return Err(located(
+                path,
+                &text,
+                &a.table,
+                "anchors.table",
+                format!(
+                    "{} has no table `{table_name}` (it has {})",
+                    published_path.display(),
+                    published
+                        .tables
+                        .keys()
+                        .cloned()
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        };
+        let arm = a.arm.get_ref();
+        let Some(arm_pos) = table.arms.iter().position(|x| x == arm) else {
+            return Err(located(
+                path,
+                &text,
+                &a.arm,
+                "anchors.arm",
+                format!(
+                    "{table_name} has no arm `{arm}` ({})",
+                    table.arms.join(", ")
+                ),
+            ));
+        };
+        if !scenario.arms.iter().any(|x| &x.name == arm) {
+            return Err(located(
+                path,
+                &text,
+                &a.arm,
+                "anchors.arm",
+                format!(
+                    "the scenario {} has no arm `{arm}`",
+                    scenario.path.display()
+                ),
+            ));
+        }
+        let cell = a.cell.get_ref();
+        let Some(cells) = table.cells.get(cell) else {
+            return Err(located(
+                path,
+                &text,
+                &a.cell,
+                "anchors.cell",
+                format!(
+                    "{table_name} has no cell `{cell}` ({})",
+                    table.cells.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        };
+        let tolerance = *a.tolerance.get_ref();
+        if !(tolerance.is_finite() && tolerance > 0.0) {
+            return Err(located(
+                path,
+                &text,
+                &a.tolerance,
+                "anchors.tolerance",
+                format!("{tolerance} must be a positive number (in the cell's unit)"),
+            ));
+        }
+        let anchor = Anchor {
+            table: table_name.clone(),
+            arm: arm.clone(),
+            cell: cell.clone(),
+            published: cells[arm_pos][0],
+            tolerance,
+        };
+        if anchors
+            .iter()
+            .any(|x| x.arm == anchor.arm && x.cell == anchor.cell)
+        {
+            return Err(located(
+                path,
+                &text,
+                &a.cell,
+                "anchors.cell",
+                format!("{}.{} is anchored twice", anchor.arm, anchor.cell),
+            ));
+        }
+        anchors.push(anchor);
+    }
+    // Every parameter must act on an anchored arm, or the anchors cannot identify it.
+    for (p, ps) in parameters.iter().zip(spec.parameters.get_ref()) {
+        let setting = settings::find(&p.setting).expect("checked");
+        let acts = scenario
+            .arms
+            .iter()
+            .filter(|a| anchors.iter().any(|x| x.arm == a.name))
+            .any(|a| (setting.get)(a).is_some());
+        if !acts {
+            return Err(located(
+                path,
+                &text,
+                &ps.setting,
+                "parameters.setting",
+                format!(
+                    "`{}` does not act on any anchored arm, so no anchor can identify it",
+                    p.setting
+                ),
+            ));
+        }
+    }
+
+    let s = &spec.search;
+    let screen = positive_count(path, &text, &s.screen_patients, "search.screen_patients", 1)?;
+    let search = Search {
+        seed: s.seed,
+        screen_patients: screen.min(scenario.patients.len()),
+        random: positive_count(path, &text, &s.random, "search.random", 0)?,
+        nelder_mead_starts: positive_count(
+            path,
+            &text,
+            &s.nelder_mead_starts,
+            "search.nelder_mead_starts",
+            0,
+        )?,
+        nelder_mead_evaluations: positive_count(
+            path,
+            &text,
+            &s.nelder_mead_evaluations,
+            "search.nelder_mead_evaluations",
+            0,
+        )?,
+        confirm_slack: {
+            let v = *s.confirm_slack.get_ref();
+            if !(v.is_finite() && v >= 1.0) {
+                return Err(located(
+                    path,
+                    &text,
+                    &s.confirm_slack,
+                    "search.confirm_slack",
+                    format!("{v} must be at least 1 (a multiple of each tolerance)"),
+                ));
+            }
+            v
+        },
+        confirm_min: positive_count(path, &text, &s.confirm_min, "search.confirm_min", 1)?,
+        confirm_max: positive_count(path, &text, &s.confirm_max, "search.confirm_max", 1)?,
+    };
+    if search.confirm_min > search.confirm_max {
+        return Err(located(
+            path,
+            &text,
+            &s.confirm_min,
+            "search.confirm_min",
+            format!(
+                "{} is above confirm_max ({})",
+                search.confirm_min, search.confirm_max
+            ),
+        ));
+    }
+    if search.nelder_mead_evaluations > 0
+        && (search.nelder_mead_starts == 0 || !parameters.iter().any(Parameter::is_range))
+    {
+        return Err(located(
+            path,
+            &text,
+            &s.nelder_mead_evaluations,
+            "search.nelder_mead_evaluations",
+            "Nelder-Mead needs nelder_mead_starts >= 1 and at least one parameter with a range"
+                .into(),
+        ));
+    }
+
+    let predict = match &spec.predict {
+        None => None,
+        Some(p) => {
+            let mut scenarios = Vec::new();
+            for s in p.scenarios.get_ref() {
+                let sc = load_scenario(s, "predict.scenarios")?;
+                if sc
+                    .patients
+                    .iter()
+                    .map(|x| &x.id)
+                    .ne(scenario.patients.iter().map(|x| &x.id))
+                {
+                    return Err(located(
+                        path,
+                        &text,
+                        s,
+                        "predict.scenarios",
+                        format!(
+                            "{} has another cohort than the base scenario: predictions must be \
+                             made for the patients the anchors were fitted on",
+                            sc.path.display()
+                        ),
+                    ));
+                }
+                scenarios.push(sc);
+            }
+            let mut tables = Vec::new();
+            for t in p.tables.get_ref() {
+                let Some(table) = published.tables.get(t.get_ref()) else {
+                    return Err(located(
+                        path,
+                        &text,
+                        t,
+                        "predict.tables",
+                        format!("no published table `{}`", t.get_ref()),
+                    ));
+                };
+                for arm in &table.arms {
+                    if !scenarios
+                        .iter()
+                        .any(|s| s.arms.iter().any(|a| &a.name == arm))
+                    {
+                        return Err(located(
+                            path,
+                            &text,
+                            t,
+                            "predict.tables",
+                            format!(
+                                "no prediction scenario has the arm `{arm}` of {}",
+                                t.get_ref()
+                            ),
+                        ));
+                    }
+                }
+                tables.push(t.get_ref().clone());
+            }
+            let max_members = match &p.max_members {
+                Some(m) => Some(positive_count(path, &text, m, "predict.max_members", 1)?),
+                None => None,
+            };
+            Some(Predict {
+                scenarios,
+                tables,
+                max_members,
+            })
+        }
+    };
+    let name = spec.name.clone().unwrap_or_else(|| {
+        path.file_stem()
+            .map_or("calibration".into(), |s| s.to_string_lossy().to_string())
+    });
+    if !scenario::arms::valid_name(&name) {
+        return Err(InputError::new(
+            path,
+            "name",
+            format!(
+                "`{name}`: use letters, digits, `_`, `-` or `.`, starting with a letter or digit"
+            ),
+        ));
+    }
+    Ok(Protocol {
+        name,
+        description: spec.description,
+        path: path.to_path_buf(),
+        scenario,
+        published_path,
+        published,
+        parameters,
+        anchors,
+        search,
+        predict,
+        sha256: scenario::sha256_hex(text.as_bytes()),
+    })
+}

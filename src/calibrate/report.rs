@@ -1,0 +1,396 @@
+//! What a calibration writes: every evaluated setting with its anchor cells and loss
+//! (`evaluations.csv`/`.parquet`), the ensemble (`ensemble.csv`), the predicted cells with
+//! their bands (`predictions.csv`/`.parquet`), the best setting as a scenario fragment
+//! (`best.toml`) and `calibration.md`, which repeats the whole declaration. Every file is a
+//! function of the protocol and the results only (no clock, no path of the machine), so a
+//! second run writes the same bytes.
+
+use super::protocol::{Protocol, Span};
+use super::{Evaluation, Outcome, Phase};
+use crate::scenario::settings;
+use crate::table::{ColumnData, Table, markdown};
+use std::collections::BTreeMap;
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |x| format!("{x:.2}"))
+}
+
+/// `evaluations`: one row per evaluation.
+pub fn evaluations(p: &Protocol, o: &Outcome) -> Table {
+    table_of(p, &o.evaluations.iter().collect::<Vec<_>>())
+}
+
+/// `ensemble`: the ensemble's confirmation rows, best first.
+pub fn ensemble(p: &Protocol, o: &Outcome) -> Table {
+    let rows: Vec<&Evaluation> = o
+        .ensemble
+        .iter()
+        .map(|&id| &o.evaluations[id - 1])
+        .collect();
+    table_of(p, &rows)
+}
+
+fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
+    let mut t = Table::default();
+    t.push(
+        "id",
+        ColumnData::Int(rows.iter().map(|e| e.id as i64).collect()),
+    );
+    t.push(
+        "phase",
+        ColumnData::Text(rows.iter().map(|e| e.phase.name().to_string()).collect()),
+    );
+    t.push(
+        "confirms",
+        ColumnData::Int(
+            rows.iter()
+                .map(|e| e.confirms.map_or(0, |c| c as i64))
+                .collect(),
+        ),
+    );
+    t.push(
+        "patients",
+        ColumnData::Int(rows.iter().map(|e| e.patients as i64).collect()),
+    );
+    t.push(
+        "failed",
+        ColumnData::Int(rows.iter().map(|e| e.failed as i64).collect()),
+    );
+    for (k, param) in p.parameters.iter().enumerate() {
+        t.push(
+            &param.setting,
+            ColumnData::Text(rows.iter().map(|e| e.setting[k].to_string()).collect()),
+        );
+    }
+    for (k, a) in p.anchors.iter().enumerate() {
+        t.push(
+            &a.label(),
+            ColumnData::Float(rows.iter().map(|e| e.cells[k]).collect()),
+        );
+    }
+    t.push(
+        "anchors_met",
+        ColumnData::Int(rows.iter().map(|e| e.met(p) as i64).collect()),
+    );
+    t.push(
+        "loss",
+        ColumnData::Float(
+            rows.iter()
+                .map(|e| e.loss.is_finite().then_some(e.loss))
+                .collect(),
+        ),
+    );
+    t
+}
+
+/// `predictions`: one row per predicted cell.
+pub fn predictions(o: &Outcome) -> Table {
+    let ps = &o.predictions;
+    let mut t = Table::default();
+    let text =
+        |f: &dyn Fn(&super::Prediction) -> String| ColumnData::Text(ps.iter().map(f).collect());
+    t.push("table", text(&|x| x.table.clone()));
+    t.push("arm", text(&|x| x.arm.clone()));
+    t.push("cell", text(&|x| x.cell.clone()));
+    t.push(
+        "published",
+        ColumnData::Float(ps.iter().map(|x| Some(x.published)).collect()),
+    );
+    t.push(
+        "best",
+        ColumnData::Float(ps.iter().map(|x| x.best).collect()),
+    );
+    t.push("min", ColumnData::Float(ps.iter().map(|x| x.min).collect()));
+    t.push("max", ColumnData::Float(ps.iter().map(|x| x.max).collect()));
+    t.push(
+        "members",
+        ColumnData::Int(ps.iter().map(|x| x.members as i64).collect()),
+    );
+    t.push(
+        "published_outside_by",
+        ColumnData::Float(ps.iter().map(|x| x.outside_by()).collect()),
+    );
+    t.push(
+        "published_inside",
+        text(&|x| match x.inside() {
+            Some(true) => "yes".into(),
+            Some(false) => "no".into(),
+            None => "-".into(),
+        }),
+    );
+    t
+}
+
+/// The best setting as a fragment to paste into a scenario's arms.
+pub fn best_toml(p: &Protocol, o: &Outcome) -> String {
+    let Some(best) = o.best.map(|id| &o.evaluations[id - 1]) else {
+        return format!(
+            "# Calibration `{}`: no setting was evaluated without failures.\n",
+            p.name
+        );
+    };
+    let in_ensemble = o.ensemble.contains(&best.id);
+    let mut tables: BTreeMap<&str, Vec<String>> = BTreeMap::new();
+    for (param, v) in p.parameters.iter().zip(&best.setting) {
+        let s = settings::find(&param.setting).expect("checked");
+        tables
+            .entry(s.table())
+            .or_default()
+            .push(format!("{} = {}", s.name(), v.toml()));
+    }
+    let mut out = format!(
+        "# The best setting of calibration `{}` (evaluation {}, loss {:.3}, {} of {} anchors \
+         within tolerance{}).\n# Paste under the [[arms]] it applies to; `trial run --settings \
+         best.toml` applies it to every arm it acts on.\n",
+        p.name,
+        best.id,
+        best.loss,
+        best.met(p),
+        p.anchors.len(),
+        if in_ensemble {
+            ""
+        } else {
+            "; not in the ensemble"
+        }
+    );
+    for (table, lines) in tables {
+        out.push_str(&format!("[arms.{table}]\n"));
+        for l in lines {
+            out.push_str(&l);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+fn span_text(span: &Span) -> String {
+    match span {
+        Span::Range {
+            lo,
+            hi,
+            scale,
+            grid,
+            ..
+        } => format!(
+            "[{lo}, {hi}], {} scale, {grid} grid point{}",
+            match scale {
+                super::protocol::Scale::Linear => "linear",
+                super::protocol::Scale::Log => "log",
+            },
+            if *grid == 1 { "" } else { "s" }
+        ),
+        Span::Values(v) => v
+            .iter()
+            .map(|x| format!("`{}`", x.toml()))
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
+/// `calibration.md`.
+pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> String {
+    let mut md = format!("# Calibration `{}`\n\n", p.name);
+    if let Some(d) = &p.description {
+        md.push_str(d.trim());
+        md.push_str("\n\n");
+    }
+    let s = &p.search;
+    md.push_str(&format!(
+        "Protocol `{protocol_display}` (SHA-256 `{}`). Base scenario `{}`: {} patients, arms {}. \
+         Published cells: {}.\n\n",
+        &p.sha256[..16],
+        p.scenario.name,
+        p.scenario.patients.len(),
+        p.anchor_arms()
+            .iter()
+            .map(|&i| format!("`{}`", p.scenario.arms[i].name))
+            .collect::<Vec<_>>()
+            .join(", "),
+        p.published.source
+    ));
+
+    md.push_str("## Free parameters\n\nApplied to every arm they act on (anchored and predicted alike).\n\n");
+    let defaults = crate::scenario::default_arms();
+    let rows: Vec<Vec<String>> = p
+        .parameters
+        .iter()
+        .map(|q| {
+            let setting = settings::find(&q.setting).expect("checked");
+            let default = defaults
+                .iter()
+                .find_map(|a| (setting.get)(a))
+                .map_or("-".into(), |v| format!("`{}`", v.toml()));
+            vec![format!("`{}`", q.setting), span_text(&q.span), default]
+        })
+        .collect();
+    md.push_str(&markdown::table(
+        &[
+            "setting".into(),
+            "searched over".into(),
+            "default today".into(),
+        ],
+        &rows,
+    ));
+
+    md.push_str("\n## Anchors\n\nThe only published cells any constant was fitted to; loss = sum of ((ours - published) / tolerance)^2.\n\n");
+    let best = o.best.map(|id| &o.evaluations[id - 1]);
+    let members: Vec<&Evaluation> = o
+        .ensemble
+        .iter()
+        .map(|&id| &o.evaluations[id - 1])
+        .collect();
+    let rows: Vec<Vec<String>> = p
+        .anchors
+        .iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let vals: Vec<f64> = members.iter().filter_map(|e| e.cells[k]).collect();
+            let band = if vals.is_empty() {
+                "-".into()
+            } else {
+                format!(
+                    "[{:.2}, {:.2}]",
+                    vals.iter().copied().fold(f64::INFINITY, f64::min),
+                    vals.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                )
+            };
+            let bv = best.and_then(|b| b.cells[k]);
+            vec![
+                format!("`{}`", a.label()),
+                format!("{:.2}", a.published),
+                format!("±{}", a.tolerance),
+                fmt(bv),
+                band,
+                match bv {
+                    Some(v) if (v - a.published).abs() <= a.tolerance => "yes".into(),
+                    Some(_) => "no".into(),
+                    None => "-".into(),
+                },
+            ]
+        })
+        .collect();
+    md.push_str(&markdown::table(
+        &[
+            "anchor".into(),
+            "published".into(),
+            "tolerance".into(),
+            "best".into(),
+            "ensemble [min, max]".into(),
+            "best within tolerance".into(),
+        ],
+        &rows,
+    ));
+
+    let count = |ph: Phase| o.evaluations.iter().filter(|e| e.phase == ph).count();
+    md.push_str(&format!(
+        "\n## Search\n\nScreening cohort: {} patients spread evenly over the id-sorted cohort ({}). \
+         Grid {}, Latin hypercube {} (seed {}), Nelder-Mead {} (from the {} best, budget {}). \
+         Confirmed on all {} patients: {} settings (every anchor within {} x tolerance on the \
+         screen, at least {}, at most {}, best loss first).\n",
+        o.screen.len(),
+        o.screen.join(", "),
+        count(Phase::Grid),
+        count(Phase::Random),
+        s.seed,
+        count(Phase::NelderMead),
+        s.nelder_mead_starts,
+        s.nelder_mead_evaluations,
+        p.scenario.patients.len(),
+        count(Phase::Confirm),
+        s.confirm_slack,
+        s.confirm_min,
+        s.confirm_max,
+    ));
+
+    md.push_str(&format!(
+        "\n## Result\n\n**Ensemble: {} setting{}** whose every anchor is within tolerance on the whole cohort.\n",
+        o.ensemble.len(),
+        if o.ensemble.len() == 1 { "" } else { "s" }
+    ));
+    if let Some(b) = best {
+        md.push_str(&format!(
+            "\nBest setting (evaluation {}, loss {:.3}, {} of {} anchors within tolerance{}):\n\n```toml\n{}```\n",
+            b.id,
+            b.loss,
+            b.met(p),
+            p.anchors.len(),
+            if o.ensemble.contains(&b.id) { "" } else { ", outside the ensemble" },
+            best_toml(p, o).lines().filter(|l| !l.starts_with('#')).map(|l| format!("{l}\n")).collect::<String>()
+        ));
+    }
+    if !members.is_empty() {
+        md.push_str("\nEnsemble members, best first:\n\n");
+        let mut header = vec!["evaluation".to_string()];
+        header.extend(p.parameters.iter().map(|q| format!("`{}`", q.setting)));
+        header.push("loss".into());
+        let rows: Vec<Vec<String>> = members
+            .iter()
+            .map(|e| {
+                let mut r = vec![e.id.to_string()];
+                r.extend(e.setting.iter().map(|v| v.toml()));
+                r.push(format!("{:.3}", e.loss));
+                r
+            })
+            .collect();
+        md.push_str(&markdown::table(&header, &rows));
+    }
+
+    if !o.predictions.is_empty() {
+        let n_in = o
+            .predictions
+            .iter()
+            .filter(|x| x.inside() == Some(true))
+            .count();
+        let n_known = o
+            .predictions
+            .iter()
+            .filter(|x| x.inside().is_some())
+            .count();
+        md.push_str(&format!(
+            "\n## Predictions\n\nEvery published cell that is not an anchor, as the best setting's value and [min, max] over {} ensemble member{} run{}. A published value outside its band is a finding about the model (or about what the paper did that we do not know), not a number to tune away. **{} of {} published cells fall inside their band**{}.\n\n",
+            o.predicted_members.len(),
+            if o.predicted_members.len() == 1 { "" } else { "s" },
+            if o.ensemble.is_empty() { " (the ensemble is empty: the best setting alone, no band)" } else { "" },
+            n_in,
+            n_known,
+            if n_known < o.predictions.len() {
+                format!("; {} published cells have no counterpart in these arms (no meal detector)", o.predictions.len() - n_known)
+            } else {
+                String::new()
+            }
+        ));
+        let rows: Vec<Vec<String>> = o
+            .predictions
+            .iter()
+            .filter(|x| x.inside().is_some())
+            .map(|x| {
+                vec![
+                    x.table.clone(),
+                    format!("`{}`", x.arm),
+                    crate::table::schema::label(&x.cell).to_string(),
+                    format!("{:.2}", x.published),
+                    fmt(x.best),
+                    format!("[{}, {}]", fmt(x.min), fmt(x.max)),
+                    match x.outside_by() {
+                        Some(0.0) => "inside".into(),
+                        Some(d) => format!("**outside** by {d:+.2}"),
+                        None => "-".into(),
+                    },
+                ]
+            })
+            .collect();
+        md.push_str(&markdown::table(
+            &[
+                "table".into(),
+                "arm".into(),
+                "cell".into(),
+                "published".into(),
+                "best".into(),
+                "[min, max]".into(),
+                "published is".into(),
+            ],
+            &rows,
+        ));
+    }
+    md
+}

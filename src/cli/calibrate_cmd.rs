@@ -1,0 +1,169 @@
+//! `trial calibrate PROTOCOL.toml`: the search, the ensemble and the prediction bands of a
+//! calibration protocol (`crate::calibrate`), written to one directory.
+
+use super::Failure;
+use crate::calibrate::{self, evaluate::Evaluator, protocol, report};
+use crate::error::InputError;
+use crate::table::{atomic, csv_out, parquet};
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct CalibrateArgs {
+    /// The calibration protocol (TOML; see calibration/README.md).
+    pub protocol: PathBuf,
+    /// Output directory (default: runs/calibration/<protocol name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue an interrupted calibration in the same --out: every result it journalled is
+    /// read back instead of simulated again.
+    #[arg(long, conflicts_with = "restart")]
+    pub resume: bool,
+    /// Discard what an interrupted calibration left in --out and start over.
+    #[arg(long)]
+    pub restart: bool,
+    /// Keep the journal (OUT/parts) after a finished calibration.
+    #[arg(long)]
+    pub keep_parts: bool,
+    /// No progress and no report on stdout.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+struct Stderr {
+    quiet: bool,
+}
+
+impl calibrate::Progress for Stderr {
+    fn phase(&self, message: &str) {
+        if !self.quiet {
+            eprintln!("calibrate: {message}");
+        }
+    }
+}
+
+fn has_parts(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
+}
+
+pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
+    let t0 = Instant::now();
+    let protocol = protocol::load(&args.protocol)?;
+    if args.threads == Some(0) {
+        return Err(InputError::arg("--threads", "must be at least 1").into());
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs/calibration").join(&protocol.name));
+    if out.exists() && !out.is_dir() {
+        return Err(InputError::arg(
+            "--out",
+            format!("{} exists and is not a directory", out.display()),
+        )
+        .into());
+    }
+    let parts_dir = out.join("parts");
+    if args.restart && parts_dir.exists() {
+        std::fs::remove_dir_all(&parts_dir)
+            .with_context(|| format!("removing {}", parts_dir.display()))?;
+    }
+    if !args.resume && has_parts(&parts_dir) {
+        return Err(InputError::new(
+            &parts_dir,
+            "(directory)",
+            "holds the journal of an unfinished calibration; pass --resume to keep it or \
+             --restart to discard it",
+        )
+        .into());
+    }
+    std::fs::create_dir_all(&parts_dir)
+        .with_context(|| format!("creating {}", parts_dir.display()))?;
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = args.threads {
+            b = b.num_threads(n);
+        }
+        b.build().context("starting the worker threads")?
+    };
+    let keys: Vec<String> = protocol
+        .parameters
+        .iter()
+        .map(|p| p.setting.clone())
+        .collect();
+    let mut evaluator = Evaluator::new(&parts_dir, keys, !args.quiet);
+    let progress = Stderr { quiet: args.quiet };
+    let t1 = Instant::now();
+    let outcome = pool.install(|| calibrate::run(&protocol, &mut evaluator, &progress))?;
+    let simulate_s = t1.elapsed().as_secs_f64();
+
+    let shown = args.protocol.display().to_string();
+    let md = report::markdown_report(&protocol, &outcome, &shown);
+    let mut written = Vec::new();
+    let mut write = |name: &str, bytes: Vec<u8>| -> anyhow::Result<()> {
+        let path = out.join(name);
+        atomic::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        written.push(name.to_string());
+        Ok(())
+    };
+    let evaluations = report::evaluations(&protocol, &outcome);
+    write("evaluations.csv", csv_out::to_bytes(&evaluations))?;
+    write(
+        "evaluations.parquet",
+        parquet::to_bytes(&evaluations).context("encoding evaluations.parquet")?,
+    )?;
+    write(
+        "ensemble.csv",
+        csv_out::to_bytes(&report::ensemble(&protocol, &outcome)),
+    )?;
+    if protocol.predict.is_some() {
+        let predictions = report::predictions(&outcome);
+        write("predictions.csv", csv_out::to_bytes(&predictions))?;
+        write(
+            "predictions.parquet",
+            parquet::to_bytes(&predictions).context("encoding predictions.parquet")?,
+        )?;
+    }
+    write(
+        "best.toml",
+        report::best_toml(&protocol, &outcome).into_bytes(),
+    )?;
+    write("calibration.md", md.clone().into_bytes())?;
+    let run_json = serde_json::json!({
+        "trial_version": env!("CARGO_PKG_VERSION"),
+        "protocol": shown,
+        "protocol_sha256": protocol.sha256,
+        "threads": pool.current_num_threads(),
+        "evaluations": outcome.evaluations.len(),
+        "ensemble": outcome.ensemble.len(),
+        "results_simulated": evaluator.computed,
+        "results_read_back": evaluator.resumed,
+        "outputs": written,
+        "timings_s": {
+            "simulate": simulate_s,
+            "total": t0.elapsed().as_secs_f64(),
+        },
+    });
+    let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
+    atomic::write(&out.join("run.json"), &json).context("writing run.json")?;
+    if !args.keep_parts {
+        std::fs::remove_dir_all(&parts_dir)
+            .with_context(|| format!("removing {}", parts_dir.display()))?;
+    }
+    if !args.quiet {
+        println!("{md}");
+        println!(
+            "{} evaluations ({} results simulated, {} read back) in {simulate_s:.1} s; wrote {}",
+            outcome.evaluations.len(),
+            evaluator.computed,
+            evaluator.resumed,
+            out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
