@@ -1,8 +1,9 @@
-# Common tasks. The target directory lives outside the checkout so builds are reused.
-export CARGO_TARGET_DIR ?= $(HOME)/.cache/trial-target
-TRIAL := $(CARGO_TARGET_DIR)/release/trial
+# Common tasks. Every target builds through `cargo run --release` with the one feature set
+# of the README's commands, so `cargo run`, `cargo test`, `make` and .ci/run share one build
+# (in ./target, or in $CARGO_TARGET_DIR when it is set, as .ci/run does).
+TRIAL := cargo run --release --quiet --
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures slurm-smoke fuzz-quick fuzz
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures calibrate-a calibrate-b calibrate-smoke slurm-smoke fuzz-quick fuzz
 
 build:
 	cargo build --release
@@ -38,13 +39,24 @@ golden:
 ci:
 	bash .ci/run
 
-# Regenerate the seed's Tables 3 and 4 with the comparison to the paper (runs/table3, runs/table4).
+# Regenerate the seed's Tables 3 and 4 with the comparison to the paper (runs/table3, runs/table4)
+# at the defaults (protocol A's best setting), and both tables under both committed
+# calibrations: every cell's best-fit value and [min, max] over each protocol's ensemble.
+CALIBRATIONS := --calibration calibration/results/protocol_a --calibration calibration/results/protocol_b
 paper: build
-	$(TRIAL) run scenarios/table3.toml --quiet
-	$(TRIAL) paper runs/table3 --table table3 > /dev/null
-	$(TRIAL) run scenarios/table4.toml --quiet
-	$(TRIAL) paper runs/table4 --table table4 > /dev/null
+	$(TRIAL) run scenarios/table3.toml --quiet --restart
+	$(TRIAL) paper runs/table3 --table table3 $(CALIBRATIONS) > /dev/null
+	$(TRIAL) run scenarios/table4.toml --quiet --restart
+	$(TRIAL) paper runs/table4 --table table4 $(CALIBRATIONS) > /dev/null
 	@echo "wrote runs/table3/table3.md and runs/table4/table4.md"
+
+# The committed calibrations (calibration/README.md): protocol A fixes the defaults.
+calibrate-a: build
+	$(TRIAL) calibrate calibration/protocol_a.toml --out calibration/results/protocol_a --restart
+calibrate-b: build
+	$(TRIAL) calibrate calibration/protocol_b.toml --out calibration/results/protocol_b --restart
+calibrate-smoke: build
+	$(TRIAL) calibrate calibration/smoke.toml --out runs/calibration/smoke --restart
 
 # The figures in docs/ (needs runs/table3 with traces: make figures after make paper is not enough).
 figures: build
@@ -55,7 +67,7 @@ figures: build
 # Slurm on localhost: a 4-task array of shards and the merge, checked against a local run
 # (installs slurm-wlm and munge if missing; needs root).
 slurm-smoke: build
-	TRIAL=$(TRIAL) contrib/slurm/smoke-test.sh
+	TRIAL="$$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/trial" contrib/slurm/smoke-test.sh
 
 # The mutation fuzzers of every reader, 20 000 cases each (CI runs 300).
 fuzz-quick:

@@ -23,7 +23,7 @@ impl CsvFile {
     /// Reads `path`; fields are trimmed; a record of the wrong width is an error.
     pub fn read(path: &Path) -> Result<Self, InputError> {
         let bytes = std::fs::read(path)
-            .map_err(|e| InputError::new(path, "(file)", format!("cannot read file: {e}")))?;
+            .map_err(|e| InputError::new(path, "(file)", crate::error::cannot_read(path, &e)))?;
         Self::parse(path, &bytes)
     }
 
@@ -91,6 +91,18 @@ impl CsvFile {
 
     /// Rejects header names outside `known` (catches typos such as `weigth_kg`).
     pub fn deny_unknown_columns(&self, known: &[&str]) -> Result<(), InputError> {
+        if let Some(i) = self.headers.iter().position(String::is_empty) {
+            return Err(InputError::new(
+                &self.path,
+                "(header)",
+                format!(
+                    "column {} has no name (a trailing comma?); expected some of: {}",
+                    i + 1,
+                    known.join(", ")
+                ),
+            )
+            .at_line(1));
+        }
         match self.headers.iter().find(|h| !known.contains(&h.as_str())) {
             Some(h) => Err(InputError::new(
                 &self.path,

@@ -124,8 +124,18 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(
 
 /// Reads a whole file, mapping failures to an [`InputError`] on `field`.
 pub fn read_to_string(path: &Path, field: &str) -> Result<String, InputError> {
-    std::fs::read_to_string(path)
-        .map_err(|e| InputError::new(path, field, format!("cannot read file: {e}")))
+    std::fs::read_to_string(path).map_err(|e| InputError::new(path, field, cannot_read(path, &e)))
+}
+
+/// Why a file could not be read, in the user's terms (a directory is not "missing").
+pub fn cannot_read(path: &Path, e: &std::io::Error) -> String {
+    if path.is_dir() {
+        "is a directory, not a file".into()
+    } else if e.kind() == std::io::ErrorKind::NotFound {
+        "does not exist".into()
+    } else {
+        format!("cannot read file: {e}")
+    }
 }
 
 #[cfg(test)]

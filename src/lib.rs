@@ -2,7 +2,8 @@
 //! diabetes. The data flow, in module order:
 //!
 //! scenario (TOML) -> cohort (virtual patients) -> for each arm x patient, in parallel
-//! ([`engine`]): plant -> CGM -> controller -> pumps -> plant every 5 min ([`closed_loop`])
+//! ([`engine`]): plant ([`plant`]) -> CGM -> controller -> pumps -> plant every 5 min
+//! ([`closed_loop`])
 //! -> outcomes ([`metrics`]) -> tables ([`table`]: CSV, Parquet, Markdown). Each finished
 //! (arm, patient) result is also journalled as a part file ([`parts`]), which makes runs
 //! resumable and lets [`shard`]s of one run be merged. [`calibrate`] fits open constants to
@@ -20,10 +21,13 @@ pub mod error;
 pub mod mdd;
 pub mod meals;
 pub mod metrics;
+pub mod out_lock;
 pub mod paper;
 pub mod parts;
+pub mod plant;
 pub mod plot;
 pub mod rng;
+pub mod run;
 pub mod scenario;
 pub mod shard;
 pub mod stats;

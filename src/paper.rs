@@ -23,6 +23,13 @@ pub struct Published {
     pub tables: BTreeMap<String, PublishedTable>,
 }
 
+impl Published {
+    /// The table names, for messages.
+    pub fn table_names(&self) -> String {
+        self.tables.keys().cloned().collect::<Vec<_>>().join(", ")
+    }
+}
+
 pub fn load_published(path: &Path) -> Result<Published, InputError> {
     let text = crate::error::read_to_string(path, "(file)")?;
     let p: Published = toml::from_str(&text).map_err(|e| {
@@ -81,43 +88,42 @@ fn ours(run: &Path) -> Result<ArmSummaries, InputError> {
     Ok(out)
 }
 
-/// The Markdown report for one published table.
+/// The Markdown report for one published table. Rows follow the paper's order (our outcome
+/// columns' order); arms the run lacks are named and left out.
 pub fn report(run: &Path, published: &Published, table: &str) -> Result<String, InputError> {
-    let t = published.tables.get(table).ok_or_else(|| {
-        InputError::arg(
-            "--table",
-            format!(
-                "the published file has no table `{table}` (it has {})",
-                published
-                    .tables
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        )
-    })?;
+    let t = published_table(published, table)?;
     let ours = ours(run)?;
-    if let Some(missing) = t.arms.iter().find(|a| !ours.contains_key(*a)) {
+    let arms: Vec<(usize, &String)> = t
+        .arms
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| ours.contains_key(*a))
+        .collect();
+    if arms.is_empty() {
         return Err(InputError::new(
             &run.join("summary.csv"),
             "arm",
-            format!("the run has no arm `{missing}` that {table} needs"),
+            format!(
+                "the run has none of the arms of {table} ({})",
+                t.arms.join(", ")
+            ),
         ));
     }
+    let missing: Vec<&String> = t.arms.iter().filter(|a| !ours.contains_key(*a)).collect();
     let mut header = vec!["".to_string()];
-    for a in &t.arms {
+    for (_, a) in &arms {
         header.push(format!("{a}: ours"));
         header.push("paper".into());
         header.push("diff".into());
     }
     let mut rows = Vec::new();
-    for (col, cells) in &t.cells {
+    for (col, cells) in paper_order(t) {
         let mut r = vec![format!("{} `{col}`", crate::table::schema::label(col))];
-        for (a, [pm, ps]) in t.arms.iter().zip(cells) {
+        for &(i, a) in &arms {
+            let [pm, ps] = cells[i];
             let (m, s) = ours[a].get(col).copied().unwrap_or((f64::NAN, f64::NAN));
             r.push(markdown::mean_sd(m, s));
-            r.push(markdown::mean_sd(*pm, *ps));
+            r.push(markdown::mean_sd(pm, ps));
             r.push(if m.is_finite() {
                 format!("{:+.2}", m - pm)
             } else {
@@ -130,31 +136,141 @@ pub fn report(run: &Path, published: &Published, table: &str) -> Result<String, 
     let paper_tir: Vec<f64> = t
         .cells
         .get("pct_70_180")
-        .map(|v| v.iter().map(|c| c[0]).collect())
+        .map(|v| arms.iter().map(|&(i, _)| v[i][0]).collect())
         .unwrap_or_default();
     let rank = |xs: &[f64], i: usize| 1 + xs.iter().filter(|x| **x > xs[i]).count();
-    let our_tir: Vec<f64> = t.arms.iter().map(|a| tir(a)).collect();
+    let our_tir: Vec<f64> = arms.iter().map(|(_, a)| tir(a)).collect();
     let mut verdicts = String::new();
-    if paper_tir.len() == t.arms.len() {
-        for (i, a) in t.arms.iter().enumerate().skip(1) {
-            let (dp, dq) = (paper_tir[i] - paper_tir[0], our_tir[i] - our_tir[0]);
+    if paper_tir.len() == arms.len() && arms.len() > 1 {
+        for k in 1..arms.len() {
+            let (dp, dq) = (paper_tir[k] - paper_tir[0], our_tir[k] - our_tir[0]);
             let direction = if dp.signum() == dq.signum() {
                 "same direction"
             } else {
                 "opposite direction"
             };
             verdicts.push_str(&format!(
-                "- `{a}`: TIR vs `{}` paper {dp:+.1}, ours {dq:+.1} points ({direction}); TIR rank among the arms paper {}, ours {}.\n",
-                t.arms[0],
-                rank(&paper_tir, i),
-                rank(&our_tir, i)
+                "- `{}`: TIR vs `{}` paper {dp:+.1}, ours {dq:+.1} points ({direction}); TIR rank among the arms paper {}, ours {}.\n",
+                arms[k].1,
+                arms[0].1,
+                rank(&paper_tir, k),
+                rank(&our_tir, k)
             ));
         }
     }
+    let absent = if missing.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "The run has no arm {}: {} of {}'s {} arms are reported.\n\n",
+            missing
+                .iter()
+                .map(|a| format!("`{a}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            arms.len(),
+            table,
+            t.arms.len()
+        )
+    };
     Ok(format!(
-        "# {table}: ours against the paper\n\nRun `{}`; paper: {}. Cells are mean (SD) across patients; diff = ours - paper.\n\n{}\n## Verdicts on ordering\n\n{verdicts}",
+        "# {table}: ours against the paper\n\nRun `{}`; paper: {}. Cells are mean (SD) across patients; diff = ours - paper.\n\n{absent}{}\n## Verdicts on ordering\n\n{verdicts}",
         run.display(),
         published.source,
+        markdown::table(&header, &rows)
+    ))
+}
+
+fn published_table<'a>(
+    published: &'a Published,
+    table: &str,
+) -> Result<&'a PublishedTable, InputError> {
+    published.tables.get(table).ok_or_else(|| {
+        InputError::arg(
+            "--table",
+            format!(
+                "the published file has no table `{table}` (it has {})",
+                published.table_names()
+            ),
+        )
+    })
+}
+
+/// The table's cells in the order of our outcome columns, which is the paper's row order.
+fn paper_order(t: &PublishedTable) -> impl Iterator<Item = (&'static str, &Vec<[f64; 2]>)> {
+    crate::metrics::COLUMNS
+        .iter()
+        .filter_map(|c| t.cells.get(*c).map(|v| (*c, v)))
+}
+
+/// The table under a calibration (its `predictions.csv`), as a Markdown section: per cell and
+/// arm, the best setting's value and [min, max] over the ensemble, and whether the published
+/// value falls inside; the protocol's anchors marked as such.
+pub fn bands_section(
+    calibration: &Path,
+    published: &Published,
+    table: &str,
+) -> Result<String, InputError> {
+    let t = published_table(published, table)?;
+    let path = calibration.join("predictions.csv");
+    let csv = CsvFile::read(&path)?;
+    let col = |name: &str| csv.require(name);
+    let (ct, ca, cc) = (col("table")?, col("arm")?, col("cell")?);
+    let (cb, cmin, cmax, cin) = (
+        col("best")?,
+        col("min")?,
+        col("max")?,
+        col("published_inside")?,
+    );
+    let canchor = col("anchor")?;
+    let mut cells: BTreeMap<(String, String), String> = BTreeMap::new();
+    let (mut inside, mut known) = (0, 0);
+    for row in csv.rows.iter().filter(|r| r.fields[ct] == table) {
+        let f = |i: usize| row.fields[i].as_str();
+        let text = if f(cb).is_empty() {
+            "-".to_string()
+        } else {
+            let num = |s: &str| s.parse::<f64>().map_or("-".into(), |v| format!("{v:.2}"));
+            let anchor = f(canchor) == "yes";
+            let verdict = match f(cin) {
+                _ if anchor => "(anchor)",
+                "yes" => "inside",
+                "no" => "**outside**",
+                _ => "-",
+            };
+            known += usize::from(!anchor && f(cin) != "-");
+            inside += usize::from(!anchor && f(cin) == "yes");
+            format!(
+                "{} [{}, {}] {verdict}",
+                num(f(cb)),
+                num(f(cmin)),
+                num(f(cmax))
+            )
+        };
+        cells.insert((f(ca).to_string(), f(cc).to_string()), text);
+    }
+    let name = calibration
+        .file_name()
+        .map_or("calibration".into(), |n| n.to_string_lossy().to_string());
+    let mut header = vec!["".to_string()];
+    header.extend(t.arms.iter().map(|a| format!("{a}: best [min, max]")));
+    let rows: Vec<Vec<String>> = paper_order(t)
+        .map(|(c, published_cells)| {
+            let mut r = vec![format!("{} `{c}`", crate::table::schema::label(c))];
+            for (i, a) in t.arms.iter().enumerate() {
+                r.push(
+                    cells
+                        .get(&(a.clone(), c.to_string()))
+                        .cloned()
+                        .unwrap_or_else(|| format!("- (paper {:.2})", published_cells[i][0])),
+                );
+            }
+            r
+        })
+        .collect();
+    Ok(format!(
+        "\n## Under calibration `{name}`\n\nFrom `{}`: every cell as that protocol's best setting's value and [min, max] over its ensemble, and whether the paper's value falls inside; cells marked (anchor) were fitted. {inside} of {known} predicted cells inside.\n\n{}",
+        path.display(),
         markdown::table(&header, &rows)
     ))
 }

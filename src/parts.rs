@@ -4,13 +4,16 @@
 //! Layout of `a<arm index>-<patient id>-<hash>.part`:
 //!
 //! ```text
-//! trial-part 1\n
+//! trial-part 2\n
 //! {"fingerprint": ..., "arm_index": ..., ..., "outcome_bits": [...], "trace_steps": n}\n
 //! n x 7 little-endian f64 (the trace, column after column; absent when trace_steps is null)
+//! sha256 <64 hex digits: the SHA-256 of every byte above>\n
 //! ```
 //!
 //! Floats are stored as their IEEE-754 bits, so a merged or resumed table is byte-identical
-//! to the table of an uninterrupted run. A part is written to a hidden temporary name and
+//! to the table of an uninterrupted run. The checksum line makes an edited or damaged part an
+//! error (recomputed on `--resume`, refused by `trial merge`) rather than a silent wrong
+//! outcome. A part is written to a hidden temporary name and
 //! renamed into place, so no part is ever half-written under its final name. The
 //! fingerprint (SHA-256 of the program version, the seed and every input file's SHA-256)
 //! ties a part to the exact inputs that produced it.
@@ -24,9 +27,11 @@ use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8] = b"trial-part 1\n";
+const MAGIC: &[u8] = b"trial-part 2\n";
+/// `sha256 ` + 64 hex digits + newline.
+const TRAILER_LEN: usize = 7 + 64 + 1;
 /// Number of per-step series in a trace.
-const TRACE_SERIES: usize = 7;
+const TRACE_SERIES: usize = 8;
 pub const EXTENSION: &str = "part";
 
 /// What ties a part to the inputs that produced it.
@@ -109,6 +114,8 @@ pub fn encode(result: &PatientResult, fingerprint: &str, scenario: &str) -> Vec<
             }
         }
     }
+    let sum = sha256_hex(&bytes);
+    bytes.extend_from_slice(format!("sha256 {sum}\n").as_bytes());
     bytes
 }
 
@@ -121,6 +128,7 @@ fn trace_series(t: &Trace) -> [&Vec<f64>; TRACE_SERIES] {
         &t.carbs_g,
         &t.rescue_g,
         &t.mdd_bolus_u,
+        &t.exercise_pct_vo2max,
     ]
 }
 
@@ -136,13 +144,36 @@ pub struct Part {
 /// Parses a part file; every defect is an [`InputError`] naming the file and the field.
 pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
     let err = |field: &str, msg: String| InputError::new(path, field, msg);
-    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| {
-        err(
+    if !bytes.starts_with(MAGIC) {
+        return Err(err(
             "(format)",
-            "not a trial part file (it must start with `trial-part 1`)".into(),
+            "not a trial part file of this version (it must start with `trial-part 2`)".into(),
         )
-        .at_line(1)
-    })?;
+        .at_line(1));
+    }
+    let body_len = bytes
+        .len()
+        .checked_sub(TRAILER_LEN)
+        .filter(|&n| n >= MAGIC.len());
+    let Some(body_len) = body_len else {
+        return Err(err("(checksum)", "no checksum line (truncated?)".into()));
+    };
+    let (body, trailer) = bytes.split_at(body_len);
+    let written = trailer
+        .strip_prefix(b"sha256 ")
+        .and_then(|t| t.strip_suffix(b"\n"))
+        .and_then(|t| std::str::from_utf8(t).ok());
+    match written {
+        None => return Err(err("(checksum)", "no checksum line (truncated?)".into())),
+        Some(sum) if sum != sha256_hex(body) => {
+            return Err(err(
+                "(checksum)",
+                "does not match the part's content: the file was edited or damaged".into(),
+            ));
+        }
+        Some(_) => {}
+    }
+    let rest = &body[MAGIC.len()..];
     let end = rest
         .iter()
         .position(|&b| b == b'\n')
@@ -225,6 +256,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
                 carbs_g: next(),
                 rescue_g: next(),
                 mdd_bolus_u: next(),
+                exercise_pct_vo2max: next(),
             })
         }
     };
@@ -333,6 +365,7 @@ mod tests {
                 carbs_g: vec![0.0, 45.0],
                 rescue_g: vec![0.0, 0.0],
                 mdd_bolus_u: vec![0.0, 3.1],
+                exercise_pct_vo2max: vec![0.0, 60.0],
             }),
         }
     }
@@ -351,6 +384,16 @@ mod tests {
             assert_eq!(back.result.trace, r.trace);
             assert_eq!(back.result.patient_id, r.patient_id);
         }
+    }
+
+    #[test]
+    fn an_edited_outcome_is_caught_by_the_checksum() {
+        // Regression: editing one outcome's bits gave a TIR of 104.9% through --resume.
+        let mut bytes = encode(&result(false), "abc", "s");
+        let at = bytes.iter().position(|&b| b == b'[').unwrap() + 1;
+        bytes[at] = if bytes[at] == b'9' { b'8' } else { b'9' };
+        let e = decode(Path::new("x.part"), &bytes).unwrap_err();
+        assert_eq!(e.field, "(checksum)");
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! `trial plot`: the seed's two kinds of figure as SVG, drawn by a small writer here (plain
 //! SVG lines, polygons and text; no font embedding, no plotting crate to build):
 //! - `meal`: one patient's response to one meal under each arm: CGM, insulin and pramlintide
-//!   delivered, and the detector's boluses (like the seed's Figure 2);
+//!   delivered, the detector's boluses (like the seed's Figure 2) and exercise sessions
+//!   (shaded);
 //! - `profile`: glucose by time of day across all patients and days, median with 25-75% and
 //!   5-95% bands, arms overlaid (like the seed's Figure 3).
 //!
@@ -25,6 +26,8 @@ pub struct ArmTrace {
     pub insulin: Vec<f64>,
     pub pram: Vec<f64>,
     pub bolus: Vec<f64>,
+    /// Exercise intensity, % VO2max (0 = none).
+    pub exercise: Vec<f64>,
 }
 
 /// Arms in file order, each with its patients' traces.
@@ -41,6 +44,8 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
             .collect())
     };
     let (arm, pid) = (file.text("arm")?, file.text("patient_id")?);
+    // Traces written before exercise was modelled have no such column: no sessions.
+    let exercise = num("exercise_pct_vo2max").unwrap_or_else(|_| vec![0.0; arm.len()]);
     let (minutes, cgm, ins, pram, bolus) = (
         num("minutes")?,
         num("cgm_mg_dl")?,
@@ -65,6 +70,7 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
         entry.insulin.push(ins[i]);
         entry.pram.push(pram[i]);
         entry.bolus.push(bolus[i]);
+        entry.exercise.push(exercise[i]);
     }
     Ok(out)
 }
@@ -201,6 +207,23 @@ fn legend(svg: &mut String, x: f64, y: f64, names: &[&str]) {
     }
 }
 
+/// A round tick step (1, 2 or 5 x 10^k) giving about `count` ticks over `span`.
+fn nice_step(span: f64, count: f64) -> f64 {
+    let raw = (span / count).max(1e-12);
+    let magnitude = 10f64.powf(raw.log10().floor());
+    let unit = raw / magnitude;
+    let nice = if unit <= 1.0 {
+        1.0
+    } else if unit <= 2.0 {
+        2.0
+    } else if unit <= 5.0 {
+        5.0
+    } else {
+        10.0
+    };
+    nice * magnitude
+}
+
 fn ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
     let mut t = (lo / step).ceil() * step;
     let mut out = Vec::new();
@@ -293,16 +316,19 @@ pub fn meal_figure(
         &mut svg,
         "insulin (U/h)",
         "hours from the meal",
-        &ticks(0.0, max_ins * 1.1, (max_ins / 3.0).max(0.1).ceil()),
+        &ticks(0.0, max_ins * 1.1, nice_step(max_ins, 3.0)),
         &xt,
     );
     pram_panel.frame(
         &mut svg,
         "pramlintide (mcg/h)",
         "hours from the meal",
-        &ticks(0.0, max_pram * 1.1, (max_pram / 3.0).max(1.0).ceil()),
+        &ticks(0.0, max_pram * 1.1, nice_step(max_pram, 3.0)),
         &xt,
     );
+    if let Some((s, idx)) = series.first() {
+        exercise_spans(&mut svg, &cgm_panel, s, idx);
+    }
     let x = panels[0].x(meal_min);
     let _ = write!(
         svg,
@@ -345,10 +371,37 @@ pub fn meal_figure(
     legend(&mut svg, 705.0, 60.0, &names);
     let _ = write!(
         svg,
-        r#"<text x="705" y="{}" font-size="11">circles: detector boluses</text></svg>"#,
-        60.0 + 16.0 * names.len() as f64 + 8.0
+        r#"<text x="705" y="{}" font-size="11">circles: detector boluses</text><text x="705" y="{}" font-size="11">shaded: exercise</text></svg>"#,
+        60.0 + 16.0 * names.len() as f64 + 8.0,
+        60.0 + 16.0 * names.len() as f64 + 24.0
     );
     Ok(svg)
+}
+
+/// Shades the periods of `idx` in which the patient exercised (the same in every arm).
+fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) {
+    let period = f64::from(crate::units::CONTROL_PERIOD_MIN);
+    let mut k = 0;
+    while k < idx.len() {
+        let intensity = s.exercise[idx[k]];
+        if intensity <= 0.0 {
+            k += 1;
+            continue;
+        }
+        let start = s.minutes[idx[k]];
+        while k < idx.len() && s.exercise[idx[k]] == intensity {
+            k += 1;
+        }
+        let end = (s.minutes[idx[k - 1]] + period).min(panel.xr.1);
+        let _ = write!(
+            svg,
+            r##"<rect x="{:.1}" y="{}" width="{:.1}" height="{}" fill="#2ca02c" fill-opacity="0.15"><title>exercise at {intensity}% VO2max</title></rect>"##,
+            panel.x(start),
+            panel.y0,
+            panel.x(end) - panel.x(start),
+            panel.h
+        );
+    }
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -369,20 +422,9 @@ pub fn profile_figure(traces: &Traces) -> String {
         svg,
         r#"<text x="450" y="22" font-size="15" text-anchor="middle">CGM by time of day across all patients and days: median, 25-75% and 5-95%</text>"#
     );
-    let p = Panel::row(40.0, 360.0, (0.0, 1440.0), (40.0, 400.0));
-    let xt: Vec<(f64, String)> = ticks(0.0, 1440.0, 180.0)
-        .into_iter()
-        .map(|t| (t, format!("{:02}:00", (t / 60.0) as u32)))
-        .collect();
-    p.frame(
-        &mut svg,
-        "CGM (mg/dL)",
-        "time of day",
-        &[70.0, 180.0, 250.0, 300.0],
-        &xt,
-    );
-    let mut names = Vec::new();
-    for (i, (arm, patients)) in traces.iter().enumerate() {
+    // Every arm's quantiles first, so that the axis holds the highest 95th percentile.
+    let mut profiles = Vec::new();
+    for (arm, patients) in traces.iter() {
         let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 288];
         for s in patients.values() {
             for (m, g) in s.minutes.iter().zip(&s.cgm) {
@@ -394,15 +436,52 @@ pub fn profile_figure(traces: &Traces) -> String {
         for b in &mut bins {
             b.sort_by(f64::total_cmp);
         }
-        let xs: Vec<f64> = (0..288).map(|k| k as f64 * 5.0).collect();
         let q = |qq: f64| bins.iter().map(|b| quantile(b, qq)).collect::<Vec<f64>>();
+        profiles.push((arm.as_str(), [q(0.05), q(0.25), q(0.5), q(0.75), q(0.95)]));
+    }
+    let top = profiles
+        .iter()
+        .flat_map(|(_, q)| q[4].iter().copied())
+        .filter(|v| v.is_finite())
+        .fold(300.0, f64::max);
+    let y_top = (top / 50.0).ceil() * 50.0 + 10.0;
+    let p = Panel::row(40.0, 360.0, (0.0, 1440.0), (40.0, y_top));
+    let xt: Vec<(f64, String)> = ticks(0.0, 1440.0, 180.0)
+        .into_iter()
+        .map(|t| (t, format!("{:02}:00", (t / 60.0) as u32)))
+        .collect();
+    let yt: Vec<f64> = [70.0, 180.0, 250.0]
+        .into_iter()
+        .chain(ticks(300.0, y_top, 100.0))
+        .collect();
+    p.frame(&mut svg, "CGM (mg/dL)", "time of day", &yt, &xt);
+    let mut names = Vec::new();
+    let xs: Vec<f64> = (0..288).map(|k| k as f64 * 5.0).collect();
+    for (i, (arm, q)) in profiles.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
-        p.band(&mut svg, &xs, &q(0.05), &q(0.95), c, 0.10);
-        p.band(&mut svg, &xs, &q(0.25), &q(0.75), c, 0.25);
-        p.line(&mut svg, &xs, &q(0.5), c, 2.0);
-        names.push(arm.as_str());
+        p.band(&mut svg, &xs, &q[0], &q[4], c, 0.10);
+        p.band(&mut svg, &xs, &q[1], &q[3], c, 0.25);
+        p.line(&mut svg, &xs, &q[2], c, 2.0);
+        names.push(*arm);
     }
     legend(&mut svg, 705.0, 60.0, &names);
     svg.push_str("</svg>");
     svg
+}
+
+#[cfg(test)]
+mod tick_tests {
+    use super::*;
+
+    #[test]
+    fn ticks_fall_on_round_numbers() {
+        // Regression: the pramlintide axis read 81, 162, 243.
+        assert_eq!(nice_step(243.0, 3.0), 100.0);
+        assert_eq!(nice_step(2.4, 3.0), 1.0);
+        assert_eq!(nice_step(0.9, 3.0), 0.5);
+        assert_eq!(
+            ticks(0.0, 270.0, nice_step(243.0, 3.0)),
+            vec![0.0, 100.0, 200.0]
+        );
+    }
 }

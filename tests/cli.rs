@@ -41,6 +41,13 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
             );
             let s = scenario_with(tmp.path(), &root().join("cohorts/smoke.csv"), &meals);
             run_scenario(&s, &out, &[])
+        } else if name.starts_with("calibration_") {
+            trial(&[
+                "calibrate",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
         } else if name.starts_with("cgm_") {
             trial(&["metrics", file.to_str().unwrap()])
         } else if name.starts_with("mat_") {
@@ -613,4 +620,23 @@ fn plots_draw_every_arm_from_the_traces() {
         meal.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// The README's arm-settings table is `trial settings` (one registry for the parser, sweeps,
+/// calibration and the documentation).
+#[test]
+fn the_readme_settings_table_is_the_registry() {
+    let o = trial(&["settings"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8(o.stdout).unwrap();
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let start = readme
+        .find("<!-- settings:start -->\n")
+        .expect("start marker")
+        + 24;
+    let end = readme.find("<!-- settings:end -->").expect("end marker");
+    assert!(
+        readme[start..end] == table,
+        "README.md's settings table differs from `trial settings`: paste its output between the markers"
+    );
 }

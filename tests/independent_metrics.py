@@ -1,4 +1,4 @@
-"""An independent implementation of the outcome definitions (model.md section 7 and the
+"""An independent implementation of the outcome definitions (docs/model.md, "Outcomes", and the
 resampling rule of src/metrics/cgm_file.rs), written in plain Python from the text of the
 definitions, for plain `minutes,glucose_mg_dl` files. Prints JSON keyed by column name."""
 import json

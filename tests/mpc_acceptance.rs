@@ -4,12 +4,12 @@
 use std::path::PathBuf;
 use trial::closed_loop::cgm::{SensorKind, SensorSettings};
 use trial::closed_loop::controller::{Controller, Mpc, MpcSettings, PramlintidePlan};
-use trial::closed_loop::plant::PlantSettings;
 use trial::closed_loop::pump::PumpLimits;
 use trial::closed_loop::rescue::RescueSettings;
 use trial::closed_loop::{AnnounceSettings, LoopResult, LoopSettings, run_patient};
 use trial::cohort::{self, VirtualPatient};
 use trial::meals::{MealEvent, MealKind, MealSchedule};
+use trial::plant::PlantSettings;
 
 fn cohort() -> Vec<VirtualPatient> {
     cohort::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cohorts/ohsu99.csv")).unwrap()
@@ -33,6 +33,7 @@ fn settings() -> LoopSettings {
             max_per_period: 150.0,
         },
         rescue: RescueSettings::default(),
+        exercise: Default::default(),
     }
 }
 
@@ -67,8 +68,30 @@ fn run(
     .unwrap()
 }
 
+/// The data-collection controller of scenarios/mdd/dataset.toml: the MPC's mechanics are
+/// tested on it, apart from the calibrated defaults (protocol A's much larger insulin weight
+/// makes a slower controller; the tests below say by how much).
+fn reference_mpc() -> MpcSettings {
+    let mut s = MpcSettings {
+        insulin_weight: 3000.0,
+        max_iob_fraction_tdi: Some(0.025),
+        reference_tau_min: 30.0,
+        ..MpcSettings::default()
+    };
+    s.estimator.disturbance_sd = 0.25;
+    s
+}
+
+/// From 160 mg/dL on a basal day every patient settles into 90-140 mg/dL and stays there,
+/// never below 70: within 4 h with the reference controller, within 8 h at the defaults.
 #[test]
-fn basal_day_from_160_settles_in_90_140_within_4_h_without_lows() {
+fn basal_day_from_160_settles_in_90_140_without_lows() {
+    for (settings, hours) in [(reference_mpc(), 4), (MpcSettings::default(), 8)] {
+        settles_within(settings, hours);
+    }
+}
+
+fn settles_within(settings: MpcSettings, hours: usize) {
     let schedule = MealSchedule {
         days: 1,
         events: vec![],
@@ -76,7 +99,7 @@ fn basal_day_from_160_settles_in_90_140_within_4_h_without_lows() {
     let mut worst_settle = 0;
     let mut failures = Vec::new();
     for p in cohort() {
-        let r = run(&p, &schedule, MpcSettings::default(), PramlintidePlan::None);
+        let r = run(&p, &schedule, settings.clone(), PramlintidePlan::None);
         let cgm = &r.trace.cgm_mg_dl;
         let min = cgm.iter().copied().fold(f64::INFINITY, f64::min);
         // First step from which every later reading is in 90-140.
@@ -84,7 +107,7 @@ fn basal_day_from_160_settles_in_90_140_within_4_h_without_lows() {
             .find(|&k| cgm[k..].iter().all(|g| (90.0..=140.0).contains(g)))
             .unwrap_or(cgm.len());
         worst_settle = worst_settle.max(settle);
-        if settle > 48 || min < 70.0 {
+        if settle > hours * 12 || min < 70.0 {
             failures.push(format!(
                 "{}: settles at {} min, min {min:.1}",
                 p.id,
@@ -92,10 +115,16 @@ fn basal_day_from_160_settles_in_90_140_within_4_h_without_lows() {
             ));
         }
     }
-    eprintln!("slowest settling: {} min", worst_settle * 5);
+    eprintln!(
+        "insulin weight {}: slowest settling {} min",
+        settings.insulin_weight,
+        worst_settle * 5
+    );
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// The reference controller answers an unannounced 60 g meal with insulin above basal within
+/// 30 min of the glucose rise, in every patient.
 #[test]
 fn unannounced_meal_raises_insulin_within_30_min_of_the_glucose_rise() {
     let meal_min = 360;
@@ -110,7 +139,7 @@ fn unannounced_meal_raises_insulin_within_30_min_of_the_glucose_rise() {
     let mut failures = Vec::new();
     let mut worst = 0;
     for p in cohort() {
-        let r = run(&p, &schedule, MpcSettings::default(), PramlintidePlan::None);
+        let r = run(&p, &schedule, reference_mpc(), PramlintidePlan::None);
         let (cgm, ins) = (&r.trace.cgm_mg_dl, &r.trace.insulin_u);
         let k0 = (meal_min / 5) as usize;
         let basal_step = p.therapy.basal_u_per_h / 12.0;

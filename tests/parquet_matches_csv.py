@@ -1,5 +1,8 @@
 """Checks that every Parquet table of a run directory opens in pyarrow with the same columns
-and values as its CSV twin (traces.parquet is checked for its schema and row count)."""
+and values as its CSV twin (traces.parquet is checked for its schema and row count), and that
+what users do first works: filtering by arm in pyarrow and pandas, pyarrow.compute on text
+columns (text must be plain or large strings, not Arrow's string_view, which older and
+some current readers cannot filter)."""
 import csv
 import math
 import sys
@@ -27,9 +30,27 @@ for name in ["patients", "summary"]:
                 assert float(cv) == pv or (math.isnan(pv) and cv == "NaN"), f"{name}.{col}[{i}]: {pv!r} vs {cv!r}"
 traces = pq.read_table(run / "traces.parquet")
 expected = ["arm", "patient_id", "minutes", "cgm_mg_dl", "plasma_glucose_mg_dl", "insulin_u",
-            "pramlintide_mcg", "carbs_g", "rescue_g", "mdd_bolus_u"]
+            "pramlintide_mcg", "carbs_g", "rescue_g", "mdd_bolus_u", "exercise_pct_vo2max"]
 assert traces.column_names == expected, traces.column_names
 with open(run / "patients.csv", newline="") as f:
     steps = sum(int(r["days"]) * 288 for r in csv.DictReader(f))
 assert traces.num_rows == steps, (traces.num_rows, steps)
-print("parquet matches csv")
+import pyarrow as pa
+import pyarrow.compute as pc
+for name in ["patients", "summary", "traces"]:
+    path = run / f"{name}.parquet"
+    table = pq.read_table(path)
+    for field in table.schema:
+        assert not str(field.type).startswith("string_view"), f"{name}.{field.name}: {field.type}"
+    arm = table.column("arm")[0].as_py()
+    filtered = pq.read_table(path, filters=[("arm", "=", arm)])
+    want = sum(1 for v in table.column("arm").to_pylist() if v == arm)
+    assert filtered.num_rows == want, (name, filtered.num_rows, want)
+    assert pc.sum(pc.equal(table.column("arm"), arm)).as_py() == want
+    try:
+        import pandas as pd
+    except ImportError:
+        continue
+    frame = pd.read_parquet(path, filters=[("arm", "=", arm)])
+    assert len(frame) == want, (name, len(frame), want)
+print("parquet matches csv; filters and compute work on", pa.__version__)

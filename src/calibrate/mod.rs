@@ -8,10 +8,11 @@
 //! 2. confirm: the settings whose screened anchors are all within `confirm_slack` x their
 //!    tolerance (at least `confirm_min`, at most `confirm_max`, best loss first) on the whole
 //!    cohort. The **ensemble** is every confirmed setting whose anchors are all within
-//!    tolerance; the **best** setting is the ensemble's lowest loss (the lowest loss of all
-//!    confirmed settings when the ensemble is empty);
+//!    `ensemble_slack` (default 1) x their tolerance; the **best** setting is the ensemble's
+//!    lowest loss (the lowest loss of all confirmed settings when the ensemble is empty);
 //! 3. predict: the ensemble (or `max_members` of it) on the prediction scenarios' arms, every
-//!    non-anchor published cell as the best setting's value and [min, max] over the ensemble.
+//!    published cell of the prediction tables as the best setting's value and [min, max] over
+//!    the ensemble; the non-anchor cells are the predictions.
 //!
 //! Loss = sum over anchors of ((ours - published) / tolerance)^2, ours being the cohort mean,
 //! as the published cells are. A setting with a failed patient has infinite loss.
@@ -89,6 +90,8 @@ pub struct Prediction {
     pub min: Option<f64>,
     pub max: Option<f64>,
     pub members: usize,
+    /// An anchor of the protocol (reported for completeness, not a prediction).
+    pub anchor: bool,
 }
 
 impl Prediction {
@@ -186,7 +189,10 @@ pub fn run(
     let mut ensemble: Vec<&Evaluation> = confirmed
         .iter()
         .copied()
-        .filter(|e| e.loss.is_finite() && e.met(protocol) == protocol.anchors.len())
+        .filter(|e| {
+            e.loss.is_finite()
+                && e.within(protocol, protocol.search.ensemble_slack) == protocol.anchors.len()
+        })
         .collect();
     by_loss(&mut ensemble);
     let mut all = confirmed.clone();
@@ -335,13 +341,8 @@ impl Calibration<'_> {
         let s = &self.p.search;
         let params = &self.p.parameters;
         // Starts: the best screened settings, distinct.
-        let mut ranked: Vec<&Evaluation> = self
-            .evaluations
-            .iter()
-            .filter(|e| e.loss.is_finite())
-            .collect();
-        ranked.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
-        let starts: Vec<Setting> = ranked
+        let starts: Vec<Setting> = self
+            .ranked()
             .iter()
             .take(s.nelder_mead_starts)
             .map(|e| e.setting.clone())
@@ -377,17 +378,22 @@ impl Calibration<'_> {
         Ok(())
     }
 
-    /// Screening evaluations to confirm, best loss first.
-    fn to_confirm(&self) -> Vec<usize> {
-        let s = &self.p.search;
+    /// The evaluations so far without a failure, best loss first (ties: the earlier).
+    fn ranked(&self) -> Vec<&Evaluation> {
         let mut ranked: Vec<&Evaluation> = self
             .evaluations
             .iter()
             .filter(|e| e.loss.is_finite())
             .collect();
         ranked.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
-        let n = self.p.anchors.len();
         ranked
+    }
+
+    /// Screening evaluations to confirm, best loss first.
+    fn to_confirm(&self) -> Vec<usize> {
+        let s = &self.p.search;
+        let n = self.p.anchors.len();
+        self.ranked()
             .iter()
             .enumerate()
             .filter(|(i, e)| *i < s.confirm_min || e.within(self.p, s.confirm_slack) == n)
@@ -467,9 +473,7 @@ impl Calibration<'_> {
                     .iter()
                     .filter_map(|c| table.cells.get_key_value(*c));
                 for (cell, values) in cells {
-                    if p.anchors.iter().any(|a| &a.arm == arm && &a.cell == cell) {
-                        continue;
-                    }
+                    let anchor = p.anchors.iter().any(|a| &a.arm == arm && &a.cell == cell);
                     let per_member: Vec<Option<f64>> =
                         by_arm[arm].iter().map(|r| cell_mean(r, cell)).collect();
                     let known: Vec<f64> = per_member.iter().flatten().copied().collect();
@@ -482,6 +486,7 @@ impl Calibration<'_> {
                         min: known.iter().copied().reduce(f64::min),
                         max: known.iter().copied().reduce(f64::max),
                         members: known.len(),
+                        anchor,
                     });
                 }
             }

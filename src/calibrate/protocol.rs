@@ -3,7 +3,7 @@
 //! a list of values), the anchors (published cells, each with a tolerance), the search, and
 //! the arms whose cells are predicted. Errors name the file, line and field.
 
-use crate::error::{InputError, line_column};
+use crate::error::InputError;
 use crate::paper::{Published, load_published};
 use crate::scenario::settings::{self, Domain, Value};
 use crate::scenario::{self, Scenario, arms::from_toml};
@@ -68,6 +68,8 @@ struct SearchSpec {
     nelder_mead_evaluations: Spanned<i64>,
     #[serde(default = "default_slack")]
     confirm_slack: Spanned<f64>,
+    #[serde(default = "default_ensemble_slack")]
+    ensemble_slack: Spanned<f64>,
     #[serde(default = "default_confirm_min")]
     confirm_min: Spanned<i64>,
     #[serde(default = "default_confirm_max")]
@@ -83,6 +85,7 @@ impl Default for SearchSpec {
             nelder_mead_starts: zero(),
             nelder_mead_evaluations: zero(),
             confirm_slack: default_slack(),
+            ensemble_slack: default_ensemble_slack(),
             confirm_min: default_confirm_min(),
             confirm_max: default_confirm_max(),
         }
@@ -100,6 +103,9 @@ fn default_screen() -> Spanned<i64> {
 }
 fn default_slack() -> Spanned<f64> {
     Spanned::new(0..0, 2.0)
+}
+fn default_ensemble_slack() -> Spanned<f64> {
+    Spanned::new(0..0, 1.0)
 }
 fn default_confirm_min() -> Spanned<i64> {
     Spanned::new(0..0, 5)
@@ -213,6 +219,8 @@ pub struct Search {
     pub nelder_mead_starts: usize,
     pub nelder_mead_evaluations: usize,
     pub confirm_slack: f64,
+    /// The ensemble admits a setting whose every anchor is within this x its tolerance.
+    pub ensemble_slack: f64,
     pub confirm_min: usize,
     pub confirm_max: usize,
 }
@@ -281,15 +289,8 @@ fn positive_count(
 /// Reads and checks a protocol, loading its scenarios and the published table.
 pub fn load(path: &Path) -> Result<Protocol, InputError> {
     let text = crate::error::read_to_string(path, "(file)")?;
-    let spec: ProtocolSpec = toml::from_str(&text).map_err(|e| {
-        let mut err = InputError::new(path, "(syntax)", e.message().to_string());
-        if let Some(span) = e.span() {
-            let (l, c) = line_column(&text, span.start);
-            err = err.at(l, c);
-            err.field = scenario::key_at(&text, span.start);
-        }
-        err
-    })?;
+    let spec: ProtocolSpec =
+        toml::from_str(&text).map_err(|e| scenario::toml_error(path, &text, &e))?;
     let base = path.parent().unwrap_or(Path::new("."));
     let load_scenario = |p: &Spanned<PathBuf>, field: &str| {
         let file = scenario::resolve(base, p.get_ref());
@@ -503,12 +504,7 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                 format!(
                     "{} has no table `{table_name}` (it has {})",
                     published_path.display(),
-                    published
-                        .tables
-                        .keys()
-                        .cloned()
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    published.table_names()
                 ),
             ));
         };
@@ -631,6 +627,19 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                     &text,
                     &s.confirm_slack,
                     "search.confirm_slack",
+                    format!("{v} must be at least 1 (a multiple of each tolerance)"),
+                ));
+            }
+            v
+        },
+        ensemble_slack: {
+            let v = *s.ensemble_slack.get_ref();
+            if !(v.is_finite() && v >= 1.0) {
+                return Err(located(
+                    path,
+                    &text,
+                    &s.ensemble_slack,
+                    "search.ensemble_slack",
                     format!("{v} must be at least 1 (a multiple of each tolerance)"),
                 ));
             }

@@ -107,6 +107,10 @@ pub fn predictions(o: &Outcome) -> Table {
         ColumnData::Int(ps.iter().map(|x| x.members as i64).collect()),
     );
     t.push(
+        "anchor",
+        text(&|x| if x.anchor { "yes" } else { "no" }.into()),
+    );
+    t.push(
         "published_outside_by",
         ColumnData::Float(ps.iter().map(|x| x.outside_by()).collect()),
     );
@@ -302,10 +306,19 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         s.confirm_max,
     ));
 
+    let all_met = o
+        .evaluations
+        .iter()
+        .filter(|e| e.phase == Phase::Confirm && e.met(p) == p.anchors.len())
+        .count();
+    let slack = s.ensemble_slack;
     md.push_str(&format!(
-        "\n## Result\n\n**Ensemble: {} setting{}** whose every anchor is within tolerance on the whole cohort.\n",
+        "\n## Result\n\nOn the whole cohort, {all_met} confirmed setting{} meet{} every anchor within its tolerance. **Ensemble: {} setting{}** whose every anchor is within {}its tolerance.\n",
+        if all_met == 1 { "" } else { "s" },
+        if all_met == 1 { "s" } else { "" },
         o.ensemble.len(),
-        if o.ensemble.len() == 1 { "" } else { "s" }
+        if o.ensemble.len() == 1 { "" } else { "s" },
+        if slack == 1.0 { String::new() } else { format!("{slack} x ") },
     ));
     if let Some(b) = best {
         md.push_str(&format!(
@@ -336,16 +349,13 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
     }
 
     if !o.predictions.is_empty() {
-        let n_in = o
-            .predictions
+        let predicted: Vec<&super::Prediction> =
+            o.predictions.iter().filter(|x| !x.anchor).collect();
+        let n_in = predicted
             .iter()
             .filter(|x| x.inside() == Some(true))
             .count();
-        let n_known = o
-            .predictions
-            .iter()
-            .filter(|x| x.inside().is_some())
-            .count();
+        let n_known = predicted.iter().filter(|x| x.inside().is_some()).count();
         md.push_str(&format!(
             "\n## Predictions\n\nEvery published cell that is not an anchor, as the best setting's value and [min, max] over {} ensemble member{} run{}. A published value outside its band is a finding about the model (or about what the paper did that we do not know), not a number to tune away. **{} of {} published cells fall inside their band**{}.\n\n",
             o.predicted_members.len(),
@@ -353,14 +363,13 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             if o.ensemble.is_empty() { " (the ensemble is empty: the best setting alone, no band)" } else { "" },
             n_in,
             n_known,
-            if n_known < o.predictions.len() {
-                format!("; {} published cells have no counterpart in these arms (no meal detector)", o.predictions.len() - n_known)
+            if n_known < predicted.len() {
+                format!("; {} published cells have no counterpart in these arms (no meal detector)", predicted.len() - n_known)
             } else {
                 String::new()
             }
         ));
-        let rows: Vec<Vec<String>> = o
-            .predictions
+        let rows: Vec<Vec<String>> = predicted
             .iter()
             .filter(|x| x.inside().is_some())
             .map(|x| {

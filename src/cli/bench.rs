@@ -11,14 +11,13 @@
 //!   cost per patient-day on `--threads` threads.
 
 use super::Failure;
-use super::run_cmd::apply_overrides;
 use crate::closed_loop::controller::{Command, Controller, Mpc, Observation};
-use crate::closed_loop::plant::steady_state::steady_state;
-use crate::closed_loop::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant, Plant};
 use crate::closed_loop::run_patient;
 use crate::engine::{self, RunOptions};
 use crate::error::InputError;
 use crate::parts;
+use crate::plant::steady_state::steady_state;
+use crate::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant, Plant};
 use crate::rng::patient_seed;
 use crate::scenario::ControllerConfig;
 use crate::scenario::{self, Scenario};
@@ -85,8 +84,8 @@ fn detector_costs(
     json: bool,
 ) -> Result<(), Failure> {
     use crate::closed_loop::controller::PramlintidePlan;
+    use crate::closed_loop::controller::mpc::dosing::{DosingSettings, Twin};
     use crate::closed_loop::controller::mpc::model::{ProcessModel, ix, u_per_h_to_model};
-    use crate::closed_loop::meal_detector::dosing::{DosingSettings, Twin};
     use crate::closed_loop::meal_detector::features::N_FEATURES;
     use crate::closed_loop::meal_detector::network::Network;
     let net = Network::load(model)?;
@@ -179,6 +178,8 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
         return;
     }
     let n = steps.len();
+    // The QP's share of the step: total QP time over total step time.
+    let share = qps.iter().sum::<f64>() / steps.iter().sum::<f64>();
     let (med, p99) = (median(steps.clone()) * 1e6, quantile(steps, 0.99) * 1e6);
     let qp_med = median(qps) * 1e6;
     let (it_med, it_max) = (median(iters.clone()), quantile(iters, 1.0));
@@ -186,6 +187,7 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
         ("mpc_step_median_us", med),
         ("mpc_step_p99_us", p99),
         ("mpc_qp_median_us", qp_med),
+        ("mpc_qp_share", share),
         ("mpc_qp_iterations_median", it_med),
         ("mpc_qp_iterations_max", it_max),
     ] {
@@ -193,8 +195,9 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     }
     if !json {
         println!(
-            "MPC step ({}, {n} steps, 1 thread): median {med:.1} us, p99 {p99:.1} us; QP alone median {qp_med:.1} us, {it_med} iterations (max {it_max})",
-            arm.name
+            "MPC step ({}, {n} steps, 1 thread): median {med:.1} us, p99 {p99:.1} us; QP alone median {qp_med:.1} us ({:.0}% of the step time), {it_med} iterations (max {it_max})",
+            arm.name,
+            100.0 * share
         );
     }
 }
@@ -281,11 +284,11 @@ fn journal_costs(
 }
 
 pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
-    if args.threads == 0 || args.repeat == 0 {
-        return Err(InputError::arg("--threads/--repeat", "must be at least 1").into());
+    super::check_threads(Some(args.threads))?;
+    if args.repeat == 0 {
+        return Err(InputError::arg("--repeat", "must be at least 1").into());
     }
-    let mut s = scenario::load(&args.scenario)?;
-    apply_overrides(&mut s, None, None)?;
+    let s = crate::run::load_scenario(&args.scenario, Default::default())?;
     let mut report = serde_json::Map::new();
     report.insert("scenario".into(), s.name.clone().into());
     report.insert("patients".into(), s.patients.len().into());

@@ -54,20 +54,12 @@ fn has_parts(dir: &Path) -> bool {
 pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     let t0 = Instant::now();
     let protocol = protocol::load(&args.protocol)?;
-    if args.threads == Some(0) {
-        return Err(InputError::arg("--threads", "must be at least 1").into());
-    }
+    super::check_threads(args.threads)?;
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs/calibration").join(&protocol.name));
-    if out.exists() && !out.is_dir() {
-        return Err(InputError::arg(
-            "--out",
-            format!("{} exists and is not a directory", out.display()),
-        )
-        .into());
-    }
+    let _lock = super::lock_out(&out)?;
     let parts_dir = out.join("parts");
     if args.restart && parts_dir.exists() {
         std::fs::remove_dir_all(&parts_dir)
@@ -84,13 +76,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     }
     std::fs::create_dir_all(&parts_dir)
         .with_context(|| format!("creating {}", parts_dir.display()))?;
-    let pool = {
-        let mut b = rayon::ThreadPoolBuilder::new();
-        if let Some(n) = args.threads {
-            b = b.num_threads(n);
-        }
-        b.build().context("starting the worker threads")?
-    };
+    let pool = super::thread_pool(args.threads)?;
     let keys: Vec<String> = protocol
         .parameters
         .iter()

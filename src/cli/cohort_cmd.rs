@@ -34,7 +34,10 @@ pub enum CohortCommand {
         id_prefix: String,
     },
     /// Print a per-column summary of a cohort CSV.
-    Show { file: PathBuf },
+    Show {
+        /// A cohort CSV.
+        file: PathBuf,
+    },
 }
 
 pub fn run(cmd: CohortCommand) -> Result<ExitCode, Failure> {

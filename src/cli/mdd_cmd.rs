@@ -1,7 +1,6 @@
 //! `trial mdd dataset | train | eval`: make training data from simulations, train the meal
 //! detector, and score it on a held-out scenario.
 
-use super::run_cmd::apply_overrides;
 use super::{Failure, check_output_file};
 use crate::closed_loop::meal_detector::network::Network;
 use crate::engine::{self, RunOptions, Status};
@@ -22,25 +21,32 @@ use std::sync::Arc;
 pub enum MddCommand {
     /// Simulate one arm of a scenario and write labelled feature windows (Parquet).
     Dataset {
+        /// The scenario whose simulated days become data (no detector needed in its arms).
         scenario: PathBuf,
         /// The arm whose days become training data (default: the first).
         #[arg(long)]
         arm: Option<String>,
+        /// The Parquet file to write.
         #[arg(long)]
         out: PathBuf,
     },
     /// Train the detector on a dataset; writes the weights with their provenance.
     Train {
+        /// A dataset written by `trial mdd dataset`.
         data: PathBuf,
+        /// The weights file to write (JSON, with its provenance).
         #[arg(long)]
         out: PathBuf,
+        /// Seed of the initial weights and of the batch order.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Passes over the training rows.
         #[arg(long, default_value_t = 12)]
         epochs: usize,
     },
     /// Run a scenario's MDD arms and report sensitivity, FP/day, units/day, delay, carb error.
     Eval {
+        /// A scenario with at least one MDD arm.
         scenario: PathBuf,
         /// Use this weights file in every MDD arm instead of the scenario's.
         #[arg(long)]
@@ -58,8 +64,7 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
     match cmd {
         MddCommand::Dataset { scenario, arm, out } => {
             check_output_file("--out", &out)?;
-            let mut s = scenario::load(&scenario)?;
-            apply_overrides(&mut s, None, None)?;
+            let mut s = crate::run::load_scenario(&scenario, Default::default())?;
             if let Some(name) = &arm {
                 let Some(a) = s.arms.iter().find(|a| &a.name == name).cloned() else {
                     return Err(
@@ -173,13 +178,13 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
                     && let Some(mdd) = &mut m.mdd
                 {
                     if let Some(n) = &network {
-                        mdd.network = n.clone();
+                        mdd.detector.network = n.clone();
                     }
                     if let Some(t) = threshold {
-                        mdd.threshold = t;
+                        mdd.detector.threshold = t;
                     }
                     if let Some(l) = lockout_min {
-                        mdd.lockout_min = l;
+                        mdd.detector.lockout_min = l;
                     }
                 }
             }

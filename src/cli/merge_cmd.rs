@@ -4,7 +4,6 @@
 use super::Failure;
 use super::run_cmd::report_failures;
 use crate::engine::Status;
-use crate::error::InputError;
 use crate::shard;
 use crate::table::{atomic, run_dir};
 use anyhow::Context;
@@ -25,14 +24,9 @@ pub struct MergeArgs {
 }
 
 pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
-    if args.out.exists() && !args.out.is_dir() {
-        return Err(InputError::arg(
-            "--out",
-            format!("{} exists and is not a directory", args.out.display()),
-        )
-        .into());
-    }
+    crate::out_lock::check_out_dir("--out", &args.out)?;
     let merged = shard::merge(&args.parts)?;
+    let _lock = super::lock_out(&args.out)?;
     let m = &merged.manifest;
     let (written, markdown) =
         run_dir::write_tables(&args.out, &m.scenario, &merged.results, m.traces)?;

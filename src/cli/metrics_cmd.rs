@@ -9,7 +9,7 @@ use std::process::ExitCode;
 pub struct MetricsArgs {
     /// `minutes,glucose_mg_dl` CSV or a Dexcom Clarity export.
     pub file: PathBuf,
-    /// Print one JSON object keyed by column name (null where a column does not apply).
+    /// Print one JSON object: the glucose columns in table order, then the counts.
     #[arg(long)]
     pub json: bool,
 }
@@ -17,24 +17,29 @@ pub struct MetricsArgs {
 pub fn run(args: MetricsArgs) -> Result<ExitCode, Failure> {
     let record = cgm_file::read(&args.file)?;
     let outcome = metrics::from_cgm(&record.samples, cgm_file::SAMPLE_MIN);
+    // A CGM record carries no doses: only the glucose columns apply.
+    let glucose = COLUMNS
+        .iter()
+        .zip(outcome.values)
+        .take(metrics::GLUCOSE_COLUMNS);
     if args.json {
-        let mut map = serde_json::Map::new();
-        for (name, v) in COLUMNS.iter().zip(outcome.values) {
-            map.insert(
-                name.to_string(),
-                v.map_or(serde_json::Value::Null, serde_json::Value::from),
-            );
-        }
-        map.insert("n_readings".into(), record.readings.into());
-        map.insert(
-            "n_samples".into(),
-            record.samples.iter().flatten().count().into(),
-        );
-        map.insert(
-            "n_missing".into(),
-            record.samples.iter().filter(|s| s.is_none()).count().into(),
-        );
-        println!("{}", serde_json::Value::Object(map));
+        // Written by hand so that the keys keep the table's column order.
+        let mut fields: Vec<String> = glucose
+            .map(|(name, v)| {
+                let v = v.map_or(serde_json::Value::Null, serde_json::Value::from);
+                format!("{}:{v}", serde_json::Value::from(*name))
+            })
+            .collect();
+        fields.push(format!("\"n_readings\":{}", record.readings));
+        fields.push(format!(
+            "\"n_samples\":{}",
+            record.samples.iter().flatten().count()
+        ));
+        fields.push(format!(
+            "\"n_missing\":{}",
+            record.samples.iter().filter(|s| s.is_none()).count()
+        ));
+        println!("{{{}}}", fields.join(","));
     } else {
         println!(
             "{}: {} readings on {} 5-min samples ({} missing)",
@@ -43,7 +48,7 @@ pub fn run(args: MetricsArgs) -> Result<ExitCode, Failure> {
             record.samples.len(),
             record.samples.iter().filter(|s| s.is_none()).count()
         );
-        for (name, v) in COLUMNS.iter().zip(outcome.values) {
+        for (name, v) in glucose {
             match v {
                 Some(x) => println!("{name:<26} {x:.4}"),
                 None => println!("{name:<26} -"),

@@ -1,5 +1,6 @@
-//! The command line: clap definitions and dispatch. Exit codes: 0 done; 1 finished but some
-//! patients failed (their rows say why); 2 bad input or usage, with nothing written.
+//! The command line: clap definitions and dispatch. Exit codes ([`EXIT_CODES`]): 0 done; 1
+//! finished but some patients failed (their rows say why); 2 bad input or usage, with nothing
+//! written; 3 an I/O or environment failure (an unwritable output, a full disk, no threads).
 
 mod bench;
 mod calibrate_cmd;
@@ -12,16 +13,23 @@ mod metrics_cmd;
 mod paper_cmd;
 mod plot_cmd;
 mod run_cmd;
+mod settings_cmd;
 
 use crate::error::InputError;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// What each exit code means (shown by `--help`).
+pub const EXIT_CODES: &str = "Exit codes: 0 done; 1 finished, but some patients failed (their rows \
+say why); 2 bad input or usage (the message names the file, line and field; nothing is \
+written); 3 an I/O or environment failure (an unwritable output, a full disk, no threads).";
+
 #[derive(Parser, Debug)]
 #[command(
     name = "trial",
     version,
-    about = "In-silico clinical trials of insulin and pramlintide delivery in type 1 diabetes"
+    about = "In-silico clinical trials of insulin and pramlintide delivery in type 1 diabetes",
+    after_help = EXIT_CODES
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -46,6 +54,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Fit open constants to declared published cells (anchors); predict the others with bands.
     Calibrate(calibrate_cmd::CalibrateArgs),
+    /// Every arm setting: key, values, unit, default, meaning (the README's table).
+    Settings(settings_cmd::SettingsArgs),
     /// Paired per-patient comparisons between arms or runs (t-test, Wilcoxon, Bonferroni).
     Compare(compare_cmd::CompareArgs),
     /// A run beside the seed's published table (ours, paper, difference, ordering verdicts).
@@ -61,7 +71,7 @@ pub enum Command {
 pub enum Failure {
     /// Bad input or usage: exit 2, nothing written.
     Input(InputError),
-    /// Anything else (I/O while writing, ...): exit 1.
+    /// An I/O or environment failure (writing outputs, starting threads): exit 3.
     Other(anyhow::Error),
 }
 
@@ -77,6 +87,15 @@ impl From<anyhow::Error> for Failure {
     }
 }
 
+impl From<crate::run::RunError> for Failure {
+    fn from(e: crate::run::RunError) -> Self {
+        match e {
+            crate::run::RunError::Input(e) => Failure::Input(e),
+            crate::run::RunError::Io(e) => Failure::Other(e),
+        }
+    }
+}
+
 /// Parses the arguments, runs the command and returns the exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -89,6 +108,7 @@ pub fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::Mdd(c) => mdd_cmd::run(c),
         Command::Calibrate(a) => calibrate_cmd::run(a),
+        Command::Settings(a) => settings_cmd::run(a),
         Command::Compare(a) => compare_cmd::run(a),
         Command::Paper(a) => paper_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
@@ -101,9 +121,40 @@ pub fn main() -> ExitCode {
         }
         Err(Failure::Other(e)) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            ExitCode::from(3)
         }
     }
+}
+
+/// The most worker threads `--threads` accepts: far beyond any useful count (each thread
+/// needs a stack; 100 000 of them exhaust the machine).
+pub(crate) const MAX_THREADS: usize = 1024;
+
+/// Checks `--threads N` before anything is done.
+pub(crate) fn check_threads(threads: Option<usize>) -> Result<(), InputError> {
+    match threads {
+        Some(n) if !(1..=MAX_THREADS).contains(&n) => Err(InputError::arg(
+            "--threads",
+            format!("{n} is outside [1, {MAX_THREADS}]"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The worker pool of `--threads N` (default: all cores).
+pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
+    check_threads(threads)?;
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        b = b.num_threads(n);
+    }
+    b.build()
+        .map_err(|e| Failure::Other(anyhow::anyhow!("starting the worker threads: {e}")))
+}
+
+/// Takes the lock of an output directory (`crate::out_lock`), checking the path first.
+pub(crate) fn lock_out(out: &std::path::Path) -> Result<crate::out_lock::OutLock, Failure> {
+    Ok(crate::run::lock(out)?)
 }
 
 /// Makes sure an output file can be written, before any work is done.

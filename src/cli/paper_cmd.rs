@@ -1,4 +1,5 @@
-//! `trial paper RUN [--published FILE] [--table table3]`: writes RUN/<table>.md.
+//! `trial paper RUN --table table3 [--published FILE] [--calibration DIR]...`: writes
+//! RUN/<table>.md, our cells beside the paper's and, per calibration, its prediction bands.
 
 use super::Failure;
 use crate::paper;
@@ -16,11 +17,18 @@ pub struct PaperArgs {
     /// Which published table (e.g. table3, table4).
     #[arg(long)]
     pub table: String,
+    /// A calibration's output directory (its predictions.csv): adds that protocol's bands
+    /// for the table. Repeatable.
+    #[arg(long, value_name = "DIR")]
+    pub calibration: Vec<PathBuf>,
 }
 
 pub fn run(args: PaperArgs) -> Result<ExitCode, Failure> {
     let published = paper::load_published(&args.published)?;
-    let md = paper::report(&args.run, &published, &args.table)?;
+    let mut md = paper::report(&args.run, &published, &args.table)?;
+    for c in &args.calibration {
+        md.push_str(&paper::bands_section(c, &published, &args.table)?);
+    }
     let out = args.run.join(format!("{}.md", args.table));
     atomic::write(&out, md.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
     println!("{md}");

@@ -10,7 +10,9 @@ use std::process::ExitCode;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum Figure {
+    /// One patient's meal under each arm: CGM, insulin, pramlintide, detector boluses.
     Meal,
+    /// CGM by time of day over every patient-day: median, 25-75% and 5-95%.
     Profile,
 }
 
@@ -18,6 +20,7 @@ pub enum Figure {
 pub struct PlotArgs {
     /// A run directory made with --traces.
     pub run: PathBuf,
+    /// Which figure.
     #[arg(long, value_enum)]
     pub figure: Figure,
     /// Arms to draw, in this order (default: all).
@@ -29,6 +32,7 @@ pub struct PlotArgs {
     /// meal: minute of the meal (from the simulation start).
     #[arg(long)]
     pub meal_min: Option<f64>,
+    /// The SVG file to write.
     #[arg(long)]
     pub out: PathBuf,
 }

@@ -1,21 +1,21 @@
 //! One patient in one arm, every 5 minutes: plant -> CGM -> (rescue) -> controller -> pumps
-//! -> plant. [`run_patient`] is the whole loop; the components live in the submodules and
-//! know nothing of each other.
+//! -> plant. [`run_patient`] is the whole loop; the devices and controllers live in the
+//! submodules, the body in [`crate::plant`], and they know nothing of each other.
 
 pub mod cgm;
 pub mod controller;
 pub mod meal_detector;
-pub mod plant;
 pub mod pump;
 pub mod rescue;
 
 use crate::cohort::VirtualPatient;
 use crate::meals::MealSchedule;
+use crate::plant::exercise::{self, Multipliers, Session};
+use crate::plant::steady_state::{SteadyStateError, steady_state};
+use crate::plant::{CarbRoute, OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
 use crate::rng::{Rng, Stream};
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 use controller::{Announcement, Controller, DeviceHistory, Observation, PramlintidePlan};
-use plant::steady_state::{SteadyStateError, steady_state};
-use plant::{CarbRoute, OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
 use pump::{Pump, PumpLimits};
 use rescue::{RescueSettings, Rescuer};
 
@@ -29,6 +29,27 @@ pub struct LoopSettings {
     pub insulin_pump: PumpLimits,
     pub pramlintide_pump: PumpLimits,
     pub rescue: RescueSettings,
+    pub exercise: ExercisePlan,
+}
+
+/// A scenario's exercise sessions, each for every patient (`None`) or for the listed ids.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExercisePlan {
+    pub sessions: Vec<(Option<Vec<String>>, Session)>,
+}
+
+impl ExercisePlan {
+    /// The sessions of one patient, by onset.
+    pub fn for_patient(&self, id: &str) -> Vec<Session> {
+        let mut out: Vec<Session> = self
+            .sessions
+            .iter()
+            .filter(|(who, _)| who.as_ref().is_none_or(|ids| ids.iter().any(|i| i == id)))
+            .map(|(_, s)| *s)
+            .collect();
+        out.sort_by_key(|s| s.onset_min);
+        out
+    }
 }
 
 /// Which meals the user announces, and how late.
@@ -66,6 +87,8 @@ pub struct Trace {
     /// Meal bolus chosen by the detector at this period, U (0 when it did not fire or
     /// there is no detector).
     pub mdd_bolus_u: Vec<f64>,
+    /// Intensity of the exercise session in progress at this period, % VO2max (0 = none).
+    pub exercise_pct_vo2max: Vec<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -77,21 +100,6 @@ pub struct LoopResult {
     pub fallbacks: u32,
     /// Meal detections, if the controller has a detector (`None` otherwise).
     pub detections: Option<Vec<meal_detector::Detection>>,
-}
-
-/// Pramlintide to deliver this period under the arm's plan, given the insulin just delivered.
-fn pramlintide_command(
-    plan: PramlintidePlan,
-    insulin_delivered_u: f64,
-    controller_mcg: f64,
-    period_min: u32,
-) -> f64 {
-    match plan {
-        PramlintidePlan::None => 0.0,
-        PramlintidePlan::FixedRatio { mcg_per_u } => mcg_per_u * insulin_delivered_u,
-        PramlintidePlan::Basal { mcg_per_h } => mcg_per_h * f64::from(period_min) / 60.0,
-        PramlintidePlan::Independent => controller_mcg,
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -151,6 +159,8 @@ pub fn run_patient(
     let mut pram_pump = Pump::new(settings.pramlintide_pump);
     let mut rescuer = Rescuer::new(settings.rescue);
     let announced = announcements(schedule, announce, patient_seed);
+    let sessions = settings.exercise.for_patient(&patient.id);
+    let mut effect = Multipliers::NONE;
 
     let period = CONTROL_PERIOD_MIN;
     let steps = (schedule.duration_min() / period) as usize;
@@ -163,6 +173,7 @@ pub fn run_patient(
         &mut trace.plasma_glucose_mg_dl,
         &mut trace.carbs_g,
         &mut trace.rescue_g,
+        &mut trace.exercise_pct_vo2max,
     ] {
         v.reserve_exact(steps);
     }
@@ -174,6 +185,13 @@ pub fn run_patient(
         let end = now + period;
         let plasma = plant.glucose_mg_dl();
         let cgm = sensor.read(now, plasma);
+        if !sessions.is_empty() {
+            let m = exercise::multipliers_at(&sessions, now);
+            if m != effect {
+                plant.exercise(m);
+                effect = m;
+            }
+        }
 
         let mut carbs = 0.0;
         while next_meal < schedule.events.len() && schedule.events[next_meal].minutes < end {
@@ -204,12 +222,7 @@ pub fn run_patient(
             announced: &due,
         });
         let insulin = insulin_pump.deliver(command.insulin_u);
-        let pram = pram_pump.deliver(pramlintide_command(
-            pram,
-            insulin,
-            command.pramlintide_mcg,
-            period,
-        ));
+        let pram = pram_pump.deliver(pram.mcg(insulin, command.pramlintide_mcg, period));
         plant.advance(now, period, insulin, pram)?;
 
         history.cgm_mg_dl.push(cgm);
@@ -218,6 +231,9 @@ pub fn run_patient(
         trace.plasma_glucose_mg_dl.push(plasma);
         trace.carbs_g.push(carbs);
         trace.rescue_g.push(rescue);
+        trace
+            .exercise_pct_vo2max
+            .push(exercise::intensity_at(&sessions, now));
     }
     trace.mdd_bolus_u = vec![0.0; steps];
     for d in controller.detections().unwrap_or(&[]) {

@@ -13,6 +13,15 @@ pub struct PumpLimits {
     pub max_per_period: f64,
 }
 
+impl PumpLimits {
+    /// No increment and no limit: every commanded dose (>= 0) delivered as it is, as the OHSU
+    /// code delivers its doses (`pumps.exact`).
+    pub const EXACT: PumpLimits = PumpLimits {
+        increment: 0.0,
+        max_per_period: f64::INFINITY,
+    };
+}
+
 #[derive(Clone, Debug)]
 pub struct Pump {
     limits: PumpLimits,
@@ -40,6 +49,9 @@ impl Pump {
         if commanded.is_nan() || commanded <= 0.0 {
             self.carry = 0.0;
             return 0.0;
+        }
+        if self.limits == PumpLimits::EXACT {
+            return commanded;
         }
         let total = commanded + self.carry;
         // The small epsilon keeps 3 x 0.05 from counting as 2.999... pulses.
@@ -70,6 +82,14 @@ mod tests {
         let per_period = 0.8 / 12.0; // 0.8 U/h in 5-min periods
         let total: f64 = (0..12 * 24).map(|_| p.deliver(per_period)).sum();
         assert!((total - 0.8 * 24.0).abs() < 0.05 + 1e-9, "{total}");
+    }
+
+    #[test]
+    fn an_exact_pump_delivers_what_it_is_told() {
+        let mut p = Pump::new(PumpLimits::EXACT);
+        assert_eq!(p.deliver(0.0123456), 0.0123456);
+        assert_eq!(p.deliver(31.7), 31.7);
+        assert_eq!(p.deliver(-1.0), 0.0);
     }
 
     #[test]

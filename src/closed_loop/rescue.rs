@@ -1,4 +1,4 @@
-//! Rescue carbohydrate, the OHSU rule (`GetRescueCarb`; model.md section 1): when the CGM
+//! Rescue carbohydrate, the OHSU rule (`GetRescueCarb`; docs/model.md, "Devices"): when the CGM
 //! reads below 70 mg/dL, 20 g is eaten 20 minutes later (absorbed by the plant's fast rescue
 //! gut), and glucose is checked again 40 minutes after the rescue is eaten. "40 min after a
 //! rescue" is read as after the eating, so that the first rescue can act before a second one

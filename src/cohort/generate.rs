@@ -1,5 +1,5 @@
 //! `trial cohort generate`: the published OHSU population generator (Resalat et al. 2019;
-//! model.md section 2), implemented from its description with our own seeded RNG.
+//! docs/model.md, "The cohort"), implemented from its description with our own seeded RNG.
 //!
 //! 1. A population scale Sc in 0.05..=2.0 (step 0.05) is chosen so that TDIR at 76.3 kg with
 //!    the nominal Hovorka sensitivities times Sc is closest to 42.3 U/day (it comes out 0.4).
@@ -16,8 +16,8 @@
 //!    nominal patient here).
 
 use super::{Physiology, VirtualPatient, therapy};
-use crate::closed_loop::plant::steady_state::steady_state;
-use crate::closed_loop::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
+use crate::plant::steady_state::steady_state;
+use crate::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
 use crate::rng::{Rng, Stream};
 use crate::units::MU_PER_U;
 

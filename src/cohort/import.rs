@@ -3,9 +3,9 @@
 //! equal the plant's, since our plant does not let them vary per patient.
 
 use super::{Physiology, VirtualPatient, mat, therapy};
-use crate::closed_loop::plant::OhsuParams;
 use crate::csv_input::CsvFile;
 use crate::error::InputError;
+use crate::plant::OhsuParams;
 use std::path::Path;
 
 /// Row names of `YmSbjt`, in file order (the population README).
@@ -114,7 +114,7 @@ fn patient(
 
 fn import_mat(path: &Path, prefix: &str) -> Result<Vec<VirtualPatient>, InputError> {
     let bytes = std::fs::read(path)
-        .map_err(|e| InputError::new(path, "(file)", format!("cannot read file: {e}")))?;
+        .map_err(|e| InputError::new(path, "(file)", crate::error::cannot_read(path, &e)))?;
     let vars = mat::read(&bytes).map_err(|e| InputError::new(path, e.variable, e.message))?;
     let get = |name: &str| {
         vars.get(name).ok_or_else(|| {

@@ -60,6 +60,10 @@ pub const THERAPY_COLUMNS: [&str; 4] = [
 ];
 
 /// Loads a cohort CSV, deriving any therapy setting it does not give.
+/// Body weights a cohort row may have, kg: beyond them the per-kg model's doses mean nothing.
+pub const MIN_WEIGHT_KG: f64 = 10.0;
+pub const MAX_WEIGHT_KG: f64 = 400.0;
+
 pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
     let csv = CsvFile::read(path)?;
     let mut known = vec![ID_COLUMN];
@@ -92,8 +96,19 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
         if patients.iter().any(|p| p.id == id) {
             return Err(csv.error(row, id_col, format!("patient id `{id}` appears twice")));
         }
+        let weight_kg = csv.positive_at(row, phys_cols[0])?;
+        if !(MIN_WEIGHT_KG..=MAX_WEIGHT_KG).contains(&weight_kg) {
+            return Err(csv.error(
+                row,
+                phys_cols[0],
+                format!(
+                    "{weight_kg} kg is outside the [{MIN_WEIGHT_KG}, {MAX_WEIGHT_KG}] kg of a \
+                     person (the model is per kg: an implausible weight gives implausible doses)"
+                ),
+            ));
+        }
         let physiology = Physiology {
-            weight_kg: csv.positive_at(row, phys_cols[0])?,
+            weight_kg,
             sf1_per_min_per_mu_l: csv.positive_at(row, phys_cols[1])?,
             sf2_per_min_per_mu_l: csv.positive_at(row, phys_cols[2])?,
             sf3_per_mu_l: csv.positive_at(row, phys_cols[3])?,

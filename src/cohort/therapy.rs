@@ -1,11 +1,11 @@
-//! Therapy settings by the OHSU rules (model.md section 1): the basal that holds 115 mg/dL at
+//! Therapy settings by the OHSU rules (docs/model.md, "Steady state and therapy"): the basal that holds 115 mg/dL at
 //! steady state, TDIR = 24 x 1.78 x basal, ICR = 1700 / TDIR / 3, and a correction factor by
 //! the "1700 rule", CF = 1700 / TDIR (the source leaves CF open; this is the common clinical
 //! rule of thumb and our documented choice).
 
 use super::{Physiology, Therapy};
-use crate::closed_loop::plant::OhsuParams;
-use crate::closed_loop::plant::steady_state::{SteadyStateError, steady_state};
+use crate::plant::OhsuParams;
+use crate::plant::steady_state::{SteadyStateError, steady_state};
 
 /// Glucose at which the OHSU code computes the basal rate, mg/dL.
 pub const BASAL_GLUCOSE_MG_DL: f64 = 115.0;

@@ -103,6 +103,20 @@ pub fn plan(
             ))
         }
     };
+    if let Some(list) = arms
+        && let Some((i, a)) = list
+            .iter()
+            .enumerate()
+            .find(|(i, a)| list[..*i].contains(a))
+    {
+        return Err(InputError::arg(
+            "--arms",
+            format!(
+                "arm `{a}` is named twice (position {}): an arm against itself compares nothing",
+                i + 1
+            ),
+        ));
+    }
     if runs.len() == 1 {
         let chosen: Vec<String> = arms.map_or_else(|| runs[0].arms.clone(), |a| a.to_vec());
         for a in &chosen {

@@ -1,6 +1,8 @@
 //! Meal logs from CSV: `patient_id,minutes,carbs_g[,kind]`, one eating event per row;
-//! `minutes` counts from the start of the simulation (integer, >= 0), `carbs_g` is grams of
-//! carbohydrate (0 < carbs <= 500), `kind` is `meal` or `snack` (default `meal`).
+//! `minutes` counts from the start of the simulation (integer, 0 to 365 days: a scenario lasts
+//! at most 365 days, and a larger number is usually a clock time such as epoch minutes),
+//! `carbs_g` is grams of carbohydrate (0 < carbs <= 500), `kind` is `meal` or `snack`
+//! (default `meal`). Rows whose `patient_id` is `*` are eaten by every patient of the cohort.
 
 use super::{MealEvent, MealKind};
 use crate::csv_input::CsvFile;
@@ -9,7 +11,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 pub const COLUMNS: [&str; 4] = ["patient_id", "minutes", "carbs_g", "kind"];
+/// The `patient_id` of rows that every patient eats.
+pub const EVERY_PATIENT: &str = "*";
 const MAX_CARBS_G: f64 = 500.0;
+/// The latest time a meal may have: the end of day 365, the longest scenario.
+pub const MAX_MINUTES: u32 = 365 * crate::units::MIN_PER_DAY;
 
 /// Reads a meal log; events per patient, sorted by time.
 pub fn read_csv(path: &Path) -> Result<BTreeMap<String, Vec<MealEvent>>, InputError> {
@@ -26,11 +32,21 @@ pub fn read_csv(path: &Path) -> Result<BTreeMap<String, Vec<MealEvent>>, InputEr
             return Err(csv.error(row, id, "patient id is empty"));
         }
         let m = csv.f64_at(row, minutes)?;
-        if m < 0.0 || m.fract() != 0.0 || m > f64::from(u32::MAX) {
+        if m < 0.0 || m.fract() != 0.0 {
             return Err(csv.error(
                 row,
                 minutes,
                 format!("must be a whole number of minutes >= 0, got {m}"),
+            ));
+        }
+        if m >= f64::from(MAX_MINUTES) {
+            return Err(csv.error(
+                row,
+                minutes,
+                format!(
+                    "{m} minutes is past the 365 days a scenario may last; minutes count from \
+                     the start of the simulation (is this a clock time, e.g. epoch minutes?)"
+                ),
             ));
         }
         let g = csv.f64_at(row, carbs)?;
@@ -93,5 +109,9 @@ mod tests {
         assert_eq!(e.field, "minutes");
         let e = parse("patient_id,minutes,grams\na,6,5\n").unwrap_err();
         assert_eq!(e.field, "grams");
+        // Regression: epoch minutes simulated 54 years and reported nonsense with exit 0.
+        let e = parse("patient_id,minutes,carbs_g\na,28000000,50\n").unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("minutes", Some(2)));
+        assert!(e.message.contains("365 days"), "{}", e.message);
     }
 }

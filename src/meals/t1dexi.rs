@@ -1,7 +1,7 @@
 //! T1DEXI meal logs from their SDTM transport files, turned into the meal CSV that scenarios
 //! read (`patient_id,minutes,carbs_g,kind`).
 //!
-//! Rules (model.md section 4):
+//! Rules (README, "Real meal logs"; docs/model.md, "Meals"):
 //! - Carbohydrate: rows of the FA dataset (FAMLPI, per food item, or FAMLPM, per meal) with
 //!   FATESTCD = "DCARBT" and FACAT = "CONSUMED"; grams in FASTRESN (FASTRESU, when present,
 //!   must be "g"); time in FADTC (ISO 8601, minutes at least). Without the FACAT filter the

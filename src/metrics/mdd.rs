@@ -1,4 +1,4 @@
-//! Scoring the meal detector (model.md section 6): a detection is a true positive when it
+//! Scoring the meal detector (docs/model.md, "Outcomes"): a detection is a true positive when it
 //! falls within 45 min after an eating event not yet matched (greedy in time, one detection
 //! per meal, the earliest open meal first). Sensitivity = TP / eating events;
 //! FP/day = (detections - TP) / days; MDD units/day = detector boluses per day; delay = mean

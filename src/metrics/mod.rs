@@ -1,5 +1,5 @@
 //! Outcomes of one patient in one arm (the seed's Table 3 rows), one definition per column
-//! (model.md section 7). Column names are an interface: users script against them.
+//! (docs/model.md, "Outcomes"). Column names are an interface: users script against them.
 //!
 //! On CGM samples g_i on a 5-min grid, n valid samples (missing ones excluded from n):
 //! - `pct_below_54`, `pct_below_70`: % of samples strictly below; `pct_70_180`: 70 <= g <= 180;
@@ -54,6 +54,9 @@ pub const COLUMNS: [&str; 22] = [
     "mdd_carb_rel_rmse",
 ];
 
+/// The first columns, computed from glucose alone (what a CGM record has).
+pub const GLUCOSE_COLUMNS: usize = 12;
+
 /// Minutes below 70 (and then at or above 70) that start (end) a level-1 low event.
 pub const LOW_EVENT_MIN: f64 = 15.0;
 
@@ -79,11 +82,11 @@ pub fn risk_f(g_mg_dl: f64) -> f64 {
 }
 
 /// Glucose columns (the first 12) from CGM samples `sample_min` apart; `None` = missing.
-pub fn glucose_columns(samples: &[Option<f64>], sample_min: f64) -> [Option<f64>; 12] {
+pub fn glucose_columns(samples: &[Option<f64>], sample_min: f64) -> [Option<f64>; GLUCOSE_COLUMNS] {
     let valid: Vec<f64> = samples.iter().flatten().copied().collect();
     let n = valid.len();
     if n == 0 {
-        return [None; 12];
+        return [None; GLUCOSE_COLUMNS];
     }
     let nf = n as f64;
     let pct =

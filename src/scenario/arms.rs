@@ -8,8 +8,8 @@ use super::settings::{self, Value};
 use super::spec::{ArmSpec, ControllerKind, SweepSpec};
 use super::{Arm, ControllerConfig, PramlintideArm, at, hashed, resolve};
 use crate::closed_loop::AnnounceSettings;
+use crate::closed_loop::controller::mpc::MddSettings;
 use crate::closed_loop::controller::{MpcSettings, StandardTherapySettings};
-use crate::closed_loop::meal_detector::MddSettings;
 use crate::closed_loop::meal_detector::network::Network;
 use crate::error::InputError;
 use crate::scenario::InputFile;
@@ -284,4 +284,55 @@ pub fn default_arms() -> Vec<Arm> {
         mcg_per_u: crate::closed_loop::controller::mpc::CO_FORMULATION_MCG_PER_U,
     };
     vec![standard, mpc]
+}
+
+/// A settings fragment (`best.toml` of a calibration): `[arms.<table>] key = value` lines.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SettingsFile {
+    arms: std::collections::BTreeMap<String, super::spec::SettingsTable>,
+}
+
+/// Applies a settings fragment to every arm each setting acts on; a setting that acts on no
+/// arm of the scenario is an error (it would silently do nothing). The file joins the run's
+/// inputs, so its results are fingerprinted with it.
+pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Result<(), InputError> {
+    let text = crate::error::read_to_string(path, "(file)")?;
+    let spec: SettingsFile =
+        toml::from_str(&text).map_err(|e| super::toml_error(path, &text, &e))?;
+    let src = Source { path, text: &text };
+    for (table, entries) in &spec.arms {
+        for (key, value) in entries.get_ref() {
+            let full = format!("{table}.{key}");
+            let field = format!("arms.{full}");
+            let setting = settings::find(&full)
+                .filter(|s| s.domain.sweepable())
+                .ok_or_else(|| {
+                    src.error(
+                        value,
+                        &field,
+                        format!("`{full}` is not a setting that can be set here"),
+                    )
+                })?;
+            let v = from_toml(value.get_ref())
+                .and_then(|v| setting.domain.check(&v))
+                .map_err(|m| src.error(value, &field, m))?;
+            let mut acted = false;
+            for arm in &mut scenario.arms {
+                if (setting.get)(arm).is_some() {
+                    (setting.set)(arm, &v).map_err(|m| src.error(value, &field, m))?;
+                    acted = true;
+                }
+            }
+            if !acted {
+                return Err(src.error(
+                    value,
+                    &field,
+                    format!("no arm of {} has `{full}`", scenario.path.display()),
+                ));
+            }
+        }
+    }
+    scenario.inputs.push(hashed("settings", path)?);
+    Ok(())
 }

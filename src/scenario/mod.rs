@@ -4,6 +4,7 @@
 //! column and field.
 
 pub mod arms;
+mod exercise;
 pub mod settings;
 pub mod spec;
 
@@ -13,7 +14,6 @@ use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::controller::{
     Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
 };
-use crate::closed_loop::plant::PlantSettings;
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
 use crate::closed_loop::{AnnounceSettings, LoopSettings};
@@ -21,11 +21,12 @@ use crate::cohort::{self, VirtualPatient};
 use crate::error::{InputError, line_column};
 use crate::meals::generator::{self, GeneratorSettings};
 use crate::meals::{MealEvent, MealSchedule, import};
+use crate::plant::{IntegratorKind, PlantSettings};
 use crate::rng::{Rng, Stream};
 use crate::units::MIN_PER_DAY;
 use sha2::{Digest, Sha256};
 pub use spec::FaultKind;
-use spec::{FaultSpec, MealSource, ScenarioSpec};
+use spec::{FaultSpec, MealSource, Preset, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -50,6 +51,21 @@ pub enum Meals {
 }
 
 impl Meals {
+    /// The longest simulation of any patient, days.
+    pub fn max_days(&self) -> u32 {
+        match self {
+            Meals::Generated(settings) => settings.max_days,
+            Meals::Logged { events, days } => days.unwrap_or_else(|| {
+                events
+                    .values()
+                    .filter_map(|e| e.last())
+                    .map(|e| e.minutes / MIN_PER_DAY + 1)
+                    .max()
+                    .unwrap_or(1)
+            }),
+        }
+    }
+
     /// The schedule of one patient: the same in every arm.
     pub fn schedule(&self, patient_id: &str, patient_seed: u64) -> MealSchedule {
         match self {
@@ -150,6 +166,8 @@ pub struct Scenario {
     pub inputs: Vec<InputFile>,
     /// Injected failures (empty in a normal run).
     pub faults: Vec<Fault>,
+    /// What the user should hear about a valid scenario (meals left out, ...).
+    pub warnings: Vec<String>,
 }
 
 /// One injected failure: `patient` fails by `kind` in `arm` (every arm when `None`).
@@ -223,6 +241,40 @@ pub(crate) fn key_at(text: &str, offset: usize) -> String {
     }
 }
 
+/// A TOML parse or type error, located: the line and column, and the dotted key at fault.
+/// A missing key is named as such (`meals.source`, or `arms` at the top level) rather than
+/// as whatever key happens to start the table it is missing from.
+pub(crate) fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> InputError {
+    let message = e.message().to_string();
+    let mut err = InputError::new(path, "(syntax)", message.clone());
+    let missing = message
+        .strip_prefix("missing field `")
+        .and_then(|m| m.split('`').next())
+        .map(str::to_string);
+    let Some(span) = e.span() else {
+        if let Some(m) = missing {
+            err.field = m;
+        }
+        return err;
+    };
+    match missing {
+        // The whole document: no line to point at.
+        Some(m) if span.start == 0 => err.field = m,
+        Some(m) => {
+            let (l, c) = line_column(text, span.start);
+            let table = key_at(text, span.start);
+            err = err.at(l, c);
+            err.field = format!("{table}.{m}");
+        }
+        None => {
+            let (l, c) = line_column(text, span.start);
+            err = err.at(l, c);
+            err.field = key_at(text, span.start);
+        }
+    }
+    err
+}
+
 /// Locates a spanned value for an error (`field` given explicitly).
 pub(crate) fn at<T>(
     path: &Path,
@@ -251,21 +303,29 @@ pub(crate) fn resolve(base: &Path, p: &Path) -> PathBuf {
 
 /// Parses and validates a scenario file, loading its cohort and meal files.
 pub fn load(path: &Path) -> Result<Scenario, InputError> {
+    load_with_cohort(path, None)
+}
+
+/// As [`load`], with the cohort CSV `cohort` (e.g. `trial run --cohort`) in place of the
+/// file's `cohort`.
+pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, InputError> {
     let text = crate::error::read_to_string(path, "(file)")?;
-    let spec: ScenarioSpec = toml::from_str(&text).map_err(|e| {
-        let mut err = InputError::new(path, "(syntax)", e.message().to_string());
-        if let Some(span) = e.span() {
-            let (l, c) = line_column(&text, span.start);
-            err = err.at(l, c);
-            err.field = key_at(&text, span.start);
-        }
-        err
-    })?;
+    let spec: ScenarioSpec = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mut inputs = vec![hashed("scenario", path)?];
+    let mut warnings = Vec::new();
 
     // Cohort.
-    let cohort_path = resolve(base, spec.cohort.get_ref());
+    let cohort_path = match cohort {
+        Some(c) if !c.is_file() => {
+            return Err(InputError::arg(
+                "--cohort",
+                format!("cohort file {} does not exist", c.display()),
+            ));
+        }
+        Some(c) => c.to_path_buf(),
+        None => resolve(base, spec.cohort.get_ref()),
+    };
     if !cohort_path.is_file() {
         return Err(at(
             path,
@@ -338,7 +398,15 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
                     format!("meal log {} does not exist", meal_path.display()),
                 ));
             }
-            let events = import::read_csv(&meal_path)?;
+            let mut events = import::read_csv(&meal_path)?;
+            // Rows for patient `*` are every patient's meals.
+            if let Some(shared) = events.remove(import::EVERY_PATIENT) {
+                for p in &patients {
+                    let own = events.entry(p.id.clone()).or_default();
+                    own.extend_from_slice(&shared);
+                    own.sort_by(|a, b| a.minutes.cmp(&b.minutes).then(a.kind.cmp(&b.kind)));
+                }
+            }
             if let Some(unknown) = events
                 .keys()
                 .find(|id| !patients.iter().any(|p| &p.id == *id))
@@ -360,10 +428,22 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
                 ));
             }
             inputs.push(hashed("meals", &meal_path)?);
-            Meals::Logged {
-                events,
-                days: m.days.as_ref().map(|d| d.get_ref().0),
+            let days = m.days.as_ref().map(|d| d.get_ref().0);
+            if let Some(d) = days {
+                let end = d * MIN_PER_DAY;
+                let after: usize = events
+                    .values()
+                    .map(|v| v.iter().filter(|e| e.minutes >= end).count())
+                    .sum();
+                if after > 0 {
+                    warnings.push(format!(
+                        "{}: {after} logged eating events fall after day {d} (meals.days = {d}) \
+                         and are not simulated",
+                        meal_path.display()
+                    ));
+                }
             }
+            Meals::Logged { events, days }
         }
     };
 
@@ -386,7 +466,54 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
         None if spec.sensor.kind == SensorKind::Ideal => None,
         None => Some((40.0, 400.0)),
     };
+    let raw: toml::Table = toml::from_str(&text).unwrap_or_default();
+    let given = |table: &str, key: &str| {
+        raw.get(table)
+            .and_then(|t| t.as_table())
+            .is_some_and(|t| t.contains_key(key))
+    };
+    // A preset changes defaults only: keys the file gives keep their values.
+    let (mut integrator, mut exact, mut rescue_delay) =
+        (sim.integrator, spec.pumps.exact, spec.rescue.delay_min.0);
+    if spec.preset == Some(Preset::OhsuCode) {
+        if !given("simulation", "integrator") {
+            integrator = IntegratorKind::Euler5;
+        }
+        if !given("pumps", "exact") {
+            exact = true;
+        }
+        if !given("rescue", "delay_min") {
+            rescue_delay = 15;
+        }
+    }
     let p = &spec.pumps;
+    if exact {
+        for key in [
+            "insulin_increment_u",
+            "insulin_max_per_step_u",
+            "pramlintide_increment_mcg",
+            "pramlintide_max_per_step_mcg",
+        ] {
+            if given("pumps", key) {
+                let e = InputError::new(
+                    path,
+                    format!("pumps.{key}"),
+                    "exact pumps (pumps.exact or preset = \"ohsu_code\") have no increment \
+                     and no limit: remove this key or set pumps.exact = false",
+                );
+                // The line of the key (the parsed value carries no position).
+                let line = text.lines().position(|l| {
+                    l.trim_start()
+                        .strip_prefix(key)
+                        .is_some_and(|r| r.trim_start().starts_with('='))
+                });
+                return Err(match line {
+                    Some(l) => e.at_line(l + 1),
+                    None => e,
+                });
+            }
+        }
+    }
     for (name, inc, max) in [
         (
             "pumps.insulin_increment_u",
@@ -411,7 +538,7 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
     let settings = LoopSettings {
         start_glucose_mg_dl: sim.start_glucose_mg_dl.0,
         plant: PlantSettings {
-            integrator: sim.integrator,
+            integrator,
             rk4_substep_min: sim.rk4_substep_min.0,
             clip_egp: sim.clip_egp,
             gut_slowing: sim.pramlintide_gut,
@@ -422,21 +549,30 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
             clip_mg_dl: clip,
             lag_min: spec.sensor.lag_min.0,
         },
-        insulin_pump: PumpLimits {
-            increment: p.insulin_increment_u.0,
-            max_per_period: p.insulin_max_per_step_u.0,
+        insulin_pump: if exact {
+            PumpLimits::EXACT
+        } else {
+            PumpLimits {
+                increment: p.insulin_increment_u.0,
+                max_per_period: p.insulin_max_per_step_u.0,
+            }
         },
-        pramlintide_pump: PumpLimits {
-            increment: p.pramlintide_increment_mcg.0,
-            max_per_period: p.pramlintide_max_per_step_mcg.0,
+        pramlintide_pump: if exact {
+            PumpLimits::EXACT
+        } else {
+            PumpLimits {
+                increment: p.pramlintide_increment_mcg.0,
+                max_per_period: p.pramlintide_max_per_step_mcg.0,
+            }
         },
         rescue: RescueSettings {
             enabled: r.enabled,
             threshold_mg_dl: r.threshold_mg_dl.0,
             carbs_g: r.carbs_g.0,
-            delay_min: r.delay_min.0,
+            delay_min: rescue_delay,
             recheck_min: r.recheck_min.0,
         },
+        exercise: exercise::plan(path, &text, &spec.exercise, &patients, meals.max_days())?,
     };
 
     // Arms.
@@ -469,10 +605,43 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
     }
     let faults = faults(path, &text, &spec.faults, &arms, &patients)?;
 
-    let name = spec.name.clone().unwrap_or_else(|| {
-        path.file_stem()
-            .map_or("scenario".into(), |s| s.to_string_lossy().to_string())
-    });
+    // The name is the default output directory (runs/<name>), so it must not be a path.
+    let name = match &spec.name {
+        Some(n) if arms::valid_name(n.get_ref()) => n.get_ref().clone(),
+        Some(n) => {
+            return Err(at(
+                path,
+                &text,
+                n,
+                "name",
+                format!(
+                    "`{}`: use letters, digits, `_`, `-` or `.`, starting with a letter or \
+                     digit (it names the output directory runs/<name>)",
+                    n.get_ref()
+                ),
+            ));
+        }
+        None => {
+            let stem = path
+                .file_stem()
+                .map_or("scenario".into(), |s| s.to_string_lossy().to_string());
+            let clean: String = stem
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || "_-.".contains(c) {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
+            if arms::valid_name(&clean) {
+                clean
+            } else {
+                format!("s{clean}")
+            }
+        }
+    };
     Ok(Scenario {
         name,
         description: spec.description,
@@ -484,6 +653,7 @@ pub fn load(path: &Path) -> Result<Scenario, InputError> {
         arms,
         inputs,
         faults,
+        warnings,
     })
 }
 

@@ -6,11 +6,11 @@
 //! disagree between them.
 //!
 //! Defaults are not written here: they are what a freshly built arm holds (`MpcSettings`,
-//! `MddSettings::new`, ...), read back through `get`.
+//! `MddSettings::new`, `DosingSettings::default`, ...), read back through `get`.
 
 use super::{Arm, ControllerConfig, PramlintideArm};
+use crate::closed_loop::controller::mpc::dosing::{DetectionDose, TwinModel};
 use crate::closed_loop::controller::mpc::linearize::Linearization;
-use crate::closed_loop::meal_detector::{DetectionDose, TwinModel};
 
 /// A value of a setting.
 #[derive(Clone, Debug, PartialEq)]
@@ -251,11 +251,11 @@ fn mpc_mut(arm: &mut Arm) -> Result<&mut crate::closed_loop::controller::MpcSett
     }
 }
 
-fn mdd(arm: &Arm) -> Option<&crate::closed_loop::meal_detector::MddSettings> {
+fn mdd(arm: &Arm) -> Option<&crate::closed_loop::controller::mpc::MddSettings> {
     mpc(arm).and_then(|m| m.mdd.as_ref())
 }
 
-fn mdd_mut(arm: &mut Arm) -> Result<&mut crate::closed_loop::meal_detector::MddSettings, String> {
+fn mdd_mut(arm: &mut Arm) -> Result<&mut crate::closed_loop::controller::mpc::MddSettings, String> {
     mpc_mut(arm)?
         .mdd
         .as_mut()
@@ -614,9 +614,9 @@ pub static SETTINGS: &[Setting] = &[
         domain: real(0.0, 1.0),
         unit: "",
         doc: "the detector fires at this meal probability",
-        get: |a| mdd(a).map(|m| Value::Number(m.threshold)),
+        get: |a| mdd(a).map(|m| Value::Number(m.detector.threshold)),
         set: |a, v| {
-            mdd_mut(a)?.threshold = number(v);
+            mdd_mut(a)?.detector.threshold = number(v);
             Ok(())
         },
     },
@@ -625,9 +625,9 @@ pub static SETTINGS: &[Setting] = &[
         domain: Domain::Whole { lo: 0, hi: 1440 },
         unit: "min",
         doc: "after a detection, no other for this long",
-        get: |a| mdd(a).map(|m| Value::Number(f64::from(m.lockout_min))),
+        get: |a| mdd(a).map(|m| Value::Number(f64::from(m.detector.lockout_min))),
         set: |a, v| {
-            mdd_mut(a)?.lockout_min = number(v) as u32;
+            mdd_mut(a)?.detector.lockout_min = number(v) as u32;
             Ok(())
         },
     },
@@ -640,7 +640,7 @@ pub static SETTINGS: &[Setting] = &[
         get: |a| {
             mdd(a).map(|m| {
                 Value::Word(
-                    match m.dose {
+                    match m.dosing.dose {
                         DetectionDose::Twin => "twin",
                         DetectionDose::None => "none",
                     }
@@ -649,7 +649,7 @@ pub static SETTINGS: &[Setting] = &[
             })
         },
         set: |a, v| {
-            mdd_mut(a)?.dose = if word(v) == "none" {
+            mdd_mut(a)?.dosing.dose = if word(v) == "none" {
                 DetectionDose::None
             } else {
                 DetectionDose::Twin
@@ -666,7 +666,7 @@ pub static SETTINGS: &[Setting] = &[
         get: |a| {
             mdd(a).map(|m| {
                 Value::Word(
-                    match m.twin_model {
+                    match m.dosing.twin_model {
                         TwinModel::InsulinOnly => "insulin_only",
                         TwinModel::Controller => "controller",
                     }
@@ -675,7 +675,7 @@ pub static SETTINGS: &[Setting] = &[
             })
         },
         set: |a, v| {
-            mdd_mut(a)?.twin_model = if word(v) == "controller" {
+            mdd_mut(a)?.dosing.twin_model = if word(v) == "controller" {
                 TwinModel::Controller
             } else {
                 TwinModel::InsulinOnly
@@ -705,10 +705,12 @@ pub fn markdown_table() -> String {
     let mut out =
         String::from("| key | values | unit | default | meaning |\n|---|---|---|---|---|\n");
     for s in SETTINGS {
-        let default = defaults
-            .iter()
-            .find_map(|a| (s.get)(a))
-            .map_or("-".to_string(), |v| format!("`{}`", v.toml()));
+        let default = match (s.domain, defaults.iter().find_map(|a| (s.get)(a))) {
+            (Domain::Path, _) => "- (off)".to_string(),
+            (Domain::Whole { .. }, Some(Value::Number(x))) => format!("`{x}`"),
+            (_, Some(v)) => format!("`{}`", v.toml()),
+            (_, None) => "-".to_string(),
+        };
         out.push_str(&format!(
             "| `[arms.{}] {}` | {} | {} | {} | {} |\n",
             s.table(),

@@ -3,8 +3,8 @@
 //! error carries the value's line and column); checks across values are in `validate`.
 
 use crate::closed_loop::cgm::SensorKind;
-use crate::closed_loop::plant::IntegratorKind;
-use crate::closed_loop::plant::pramlintide::GutSlowing;
+use crate::plant::IntegratorKind;
+use crate::plant::pramlintide::GutSlowing;
 use serde::{Deserialize, Deserializer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -14,9 +14,12 @@ use toml::Spanned;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSpec {
-    /// Shown in reports; defaults to the file's stem.
-    pub name: Option<String>,
+    /// Shown in reports and the default output directory; defaults to the file's stem.
+    pub name: Option<Spanned<String>>,
     pub description: Option<String>,
+    /// Sets several defaults at once to another group's conventions (`"ohsu_code"`: the
+    /// OHSU code's integrator, exact pumps and rescue timing). Keys given explicitly win.
+    pub preset: Option<Preset>,
     /// Trial seed: the root of every random stream (default 1). `--seed` overrides it.
     #[serde(default = "default_seed")]
     pub seed: u64,
@@ -36,9 +39,39 @@ pub struct ScenarioSpec {
     /// Grids over one setting of one arm, expanded into arms (`[[sweeps]]`).
     #[serde(default)]
     pub sweeps: Vec<SweepSpec>,
+    /// Exercise sessions (`[[exercise]]`), for every patient or for the listed ones.
+    #[serde(default)]
+    pub exercise: Vec<ExerciseSpec>,
     /// Injected failures (`[[faults]]`), for testing how a pipeline handles them.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+}
+
+/// A named set of defaults (README, "Matching the OHSU code").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// `simulation.integrator = "euler5"`, `pumps.exact = true`, `rescue.delay_min = 15`.
+    OhsuCode,
+}
+
+/// `[[exercise]]`: one session (Resalat 2019; docs/model.md, "Exercise").
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExerciseSpec {
+    /// Minute of the simulation at which the session starts (a multiple of 5).
+    pub start_min: Spanned<u32>,
+    /// Nominal length, minutes (a multiple of 5, 5..=600).
+    pub duration_min: Spanned<u32>,
+    /// Intensity, % of VO2max.
+    pub intensity_pct_vo2max: Positive<100>,
+    /// Fraction of the muscle mass at work.
+    pub active_muscle_fraction: Positive<1>,
+    /// Repeat the session at the same time every day of the simulation (default false).
+    #[serde(default)]
+    pub every_day: bool,
+    /// Patient ids the session is for (default: every patient).
+    pub patients: Option<Spanned<Vec<String>>>,
 }
 
 /// `[[faults]]`: make one patient fail on purpose, in one arm or (without `arm`) in every
@@ -201,6 +234,10 @@ pub struct PumpsSpec {
     /// Most pramlintide in one 5-min period, mcg (default 150: 25 U x 6 mcg/U).
     #[serde(default = "default_pram_max")]
     pub pramlintide_max_per_step_mcg: Positive<1000>,
+    /// Deliver every dose exactly as commanded: no increments, no limit per period, as the
+    /// OHSU code does (default false). Excludes the four keys above.
+    #[serde(default)]
+    pub exact: bool,
 }
 
 impl Default for PumpsSpec {
@@ -210,6 +247,7 @@ impl Default for PumpsSpec {
             insulin_max_per_step_u: default_insulin_max(),
             pramlintide_increment_mcg: default_pram_increment(),
             pramlintide_max_per_step_mcg: default_pram_max(),
+            exact: false,
         }
     }
 }

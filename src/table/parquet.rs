@@ -1,6 +1,9 @@
 //! Parquet writer through polars (eager DataFrame only). Text columns are UTF-8 strings,
 //! integers Int64, floats Float64 with nulls for missing values; Snappy compression, which
-//! every Parquet reader supports.
+//! every Parquet reader supports. The Arrow schema embedded in the file (which pyarrow and
+//! pandas use to restore types) is written at polars' oldest compatibility level: text as
+//! `large_string`, not the newer `string_view`, which pyarrow cannot filter on and pyarrow 14
+//! cannot open at all.
 
 use super::{ColumnData, Table};
 use polars::prelude::*;
@@ -19,9 +22,14 @@ pub fn to_bytes(table: &Table) -> PolarsResult<Vec<u8>> {
         })
         .collect();
     let mut df = DataFrame::new(table.rows(), columns)?;
+    let arrow = df.schema().to_arrow(CompatLevel::oldest());
+    let schema = polars_parquet::arrow::write::schema_to_metadata_key(&arrow);
     let mut buf = Vec::new();
     ParquetWriter::new(&mut buf)
         .with_compression(ParquetCompression::Snappy)
+        .with_key_value_metadata(Some(polars::io::parquet::write::KeyValueMetadata::Static(
+            vec![schema],
+        )))
         .finish(&mut df)?;
     Ok(buf)
 }

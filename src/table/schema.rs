@@ -238,5 +238,6 @@ pub fn traces(results: &[PatientResult]) -> Table {
     t.push("carbs_g", float(&|tr| &tr.carbs_g));
     t.push("rescue_g", float(&|tr| &tr.rescue_g));
     t.push("mdd_bolus_u", float(&|tr| &tr.mdd_bolus_u));
+    t.push("exercise_pct_vo2max", float(&|tr| &tr.exercise_pct_vo2max));
     t
 }

@@ -1,4 +1,4 @@
-//! Dexcom G6 error model of Vettoretti et al. 2019 (model.md section 3):
+//! Dexcom G6 error model of Vettoretti et al. 2019 (docs/model.md, "Devices"):
 //! CGM = a(d) IG + b(d) + v + cc, with calibration drift a(d) = 1.048 - 0.033 d + 0.002 d^2,
 //! b(d) = -6.398 + 6.179 d - 0.448 d^2 (d = days since the sensor started), AR(2) sensor noise
 //! v (1.220, -0.331; innovation variance 3.641) and AR(2) common component cc (1.34, -0.492;

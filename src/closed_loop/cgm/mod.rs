@@ -2,7 +2,7 @@
 //! 5 minutes. Noise is seeded per patient from the sensor stream, so every arm sees the same
 //! sensor errors (common random numbers).
 //!
-//! Models (model.md section 3): `ideal` (reads plasma glucose exactly, as the OHSU code does),
+//! Models (docs/model.md, "Devices"): `ideal` (reads plasma glucose exactly, as the OHSU code does),
 //! `breton2008` (Breton and Kovatchev 2008, the Dexcom row of simglucose) and `dexcom_g6`
 //! (Vettoretti et al. 2019). Noisy sensors optionally see interstitial glucose through a
 //! first-order lag (`lag_min`, default 0: the seed's simulator has none) and clip their

@@ -1,17 +1,16 @@
-//! Meal detection and dosing (MDD): meals are never announced; a neural network sees CGM,
-//! insulin and time and says "meal now, about N grams"; the dose is chosen on a digital twin;
-//! a safety layer drops doses predicted to bring glucose below 70 mg/dL (model.md section 6).
+//! Meal detection (the D of MDD): meals are never announced; a neural network sees CGM,
+//! insulin and time and says "meal now, about N grams" (docs/model.md, "Meal detection and
+//! dosing"). Dosing for a detected meal is the MPC's (`controller::mpc::dosing`): this module
+//! knows nothing of controllers.
 //!
 //! The detector fires when the network's meal probability reaches `threshold` and no
 //! detection happened in the last `lockout_min` minutes (one meal, one dose). On a detection
 //! the estimated carbohydrate enters the MPC's process model, so a pram-aware MPC knows the
 //! meal will linger.
 
-pub mod dosing;
 pub mod features;
 pub mod network;
 
-use dosing::DosingSettings;
 use network::Network;
 use std::sync::Arc;
 
@@ -24,51 +23,25 @@ pub struct Detection {
     pub bolus_u: f64,
 }
 
-/// Which model the dosing twin replays candidate boluses on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TwinModel {
-    /// The MPC's process model without pramlintide: the meal detection and dosing
-    /// component as a separate algorithm that knows nothing of pramlintide, as the seed's
-    /// evidence suggests (its MDD doses nearly the same units per day in the pram-aware and
-    /// pram-unaware arms, 4.75 and 4.92).
-    InsulinOnly,
-    /// The controller's own process model (pram-aware in aware arms): the twin then sees
-    /// the slowed gut and doses for a slower meal.
-    Controller,
-}
-
-/// Does a detection come with a bolus?
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DetectionDose {
-    /// The twin chooses a meal bolus (the seed's MDD).
-    Twin,
-    /// No bolus: the detected carbohydrate only informs the MPC's model.
-    None,
-}
-
+/// The detector's settings: its weights, when it fires, what it may estimate.
 #[derive(Clone, Debug, PartialEq)]
-pub struct MddSettings {
+pub struct DetectorSettings {
     pub network: Arc<Network>,
     pub threshold: f64,
     pub lockout_min: u32,
     /// Detected carbohydrate is clamped to this range, g.
     pub carbs_range_g: (f64, f64),
-    pub dosing: DosingSettings,
-    pub twin_model: TwinModel,
-    pub dose: DetectionDose,
 }
 
-impl MddSettings {
-    /// The detector with these weights and every default (README "Calibration").
+impl DetectorSettings {
+    /// The detector with these weights and every default; the threshold is protocol A's best
+    /// setting (calibration/results/protocol_a/best.toml).
     pub fn new(network: Arc<Network>) -> Self {
-        MddSettings {
+        DetectorSettings {
             network,
-            threshold: 0.65,
+            threshold: 0.6299,
             lockout_min: 120,
             carbs_range_g: (5.0, 150.0),
-            dosing: DosingSettings::default(),
-            twin_model: TwinModel::InsulinOnly,
-            dose: DetectionDose::Twin,
         }
     }
 }
@@ -76,13 +49,13 @@ impl MddSettings {
 /// The stateful detector of one patient.
 #[derive(Clone, Debug)]
 pub struct MealDetector {
-    settings: MddSettings,
+    settings: DetectorSettings,
     next_allowed_min: u32,
     pub log: Vec<Detection>,
 }
 
 impl MealDetector {
-    pub fn new(settings: MddSettings) -> Self {
+    pub fn new(settings: DetectorSettings) -> Self {
         MealDetector {
             settings,
             next_allowed_min: 0,
@@ -90,7 +63,7 @@ impl MealDetector {
         }
     }
 
-    pub fn settings(&self) -> &MddSettings {
+    pub fn settings(&self) -> &DetectorSettings {
         &self.settings
     }
 

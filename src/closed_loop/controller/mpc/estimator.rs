@@ -9,7 +9,7 @@
 //! follow the known doses exactly.
 
 use super::model::{N, ProcessModel, ix};
-use crate::closed_loop::plant::integrator::rk4_step;
+use crate::plant::integrator::rk4_step;
 use nalgebra::{SMatrix, SVector};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -159,9 +159,9 @@ mod tests {
     use super::super::linearize::{Linearization, continuous, discretize};
     use super::super::model::u_per_h_to_model;
     use super::*;
-    use crate::closed_loop::plant::steady_state::steady_state;
-    use crate::closed_loop::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
     use crate::cohort::{Physiology, therapy};
+    use crate::plant::steady_state::steady_state;
+    use crate::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
 
     #[test]
     fn converges_to_the_plants_glucose_on_a_basal_day() {

@@ -239,7 +239,7 @@ pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min:
 mod tests {
     use super::super::model::{ix, u_per_h_to_model};
     use super::*;
-    use crate::closed_loop::plant::integrator::rk4_step;
+    use crate::plant::integrator::rk4_step;
 
     const AUG: usize = N + 3;
 

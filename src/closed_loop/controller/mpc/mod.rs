@@ -3,7 +3,7 @@
 //! (FOH or ZOH), predict glucose over 300 min, and choose insulin (and, for the independent
 //! dual-hormone arm, pramlintide) by a condensed QP solved with clarabel; then a safety layer.
 //!
-//! Choices where the seed is open (model.md section 5), each a scenario setting:
+//! Choices where the seed is open (docs/model.md, "The MPC"), each a scenario setting:
 //! - reference: from the current estimate, a straight line to the 110 mg/dL target across the
 //!   horizon when above it, an exponential approach with `reference_tau_min` (30) when below;
 //! - control horizon: moves held over blocks of 1, 1, 2, 4 and 52 periods (5 variables per
@@ -23,25 +23,43 @@
 //! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted.
 //!
 //! With meal detection on (`mdd`), a detection adds the estimated meal to the model's gut and
-//! a twin-chosen bolus (`crate::closed_loop::meal_detector::dosing`) to this period's insulin;
+//! a twin-chosen bolus ([`dosing`]) to this period's insulin;
 //! the QP then plans knowing that bolus, and the IOB limit applies to the MPC's own share.
 
 pub mod box_qp;
+pub mod dosing;
 pub mod estimator;
 pub mod linearize;
 pub mod model;
 pub mod qp;
 
 use super::{Command, Controller, Observation};
-use crate::closed_loop::meal_detector::dosing::Twin;
-use crate::closed_loop::meal_detector::{
-    Detection, DetectionDose, MddSettings, MealDetector, TwinModel, features,
-};
+use crate::closed_loop::meal_detector::network::Network;
+use crate::closed_loop::meal_detector::{Detection, DetectorSettings, MealDetector, features};
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
+use dosing::{DetectionDose, DosingSettings, Twin, TwinModel};
 use estimator::{Estimator, EstimatorSettings};
 use linearize::{Discrete, Linearization, continuous, discretize};
 use model::{N, ProcessModel, u_per_h_to_model};
 use nalgebra::{DMatrix, DVector, SMatrix};
+use std::sync::Arc;
+
+/// Meal detection and dosing: the detector, and how the MPC doses what it detects.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MddSettings {
+    pub detector: DetectorSettings,
+    pub dosing: DosingSettings,
+}
+
+impl MddSettings {
+    /// Detection with these weights, every setting at its default.
+    pub fn new(network: Arc<Network>) -> Self {
+        MddSettings {
+            detector: DetectorSettings::new(network),
+            dosing: DosingSettings::default(),
+        }
+    }
+}
 
 /// Which solver the MPC's QP goes to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -85,6 +103,20 @@ pub enum PramlintidePlan {
     Independent,
 }
 
+impl PramlintidePlan {
+    /// Pramlintide to deliver over one period of `period_min` minutes, mcg: the one rule every
+    /// arm follows, given the insulin delivered in the period and what the controller chose
+    /// (used by the independent arm only).
+    pub fn mcg(self, insulin_u: f64, controller_mcg: f64, period_min: u32) -> f64 {
+        match self {
+            PramlintidePlan::None => 0.0,
+            PramlintidePlan::FixedRatio { mcg_per_u } => mcg_per_u * insulin_u,
+            PramlintidePlan::Basal { mcg_per_h } => mcg_per_h * f64::from(period_min) / 60.0,
+            PramlintidePlan::Independent => controller_mcg,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct MpcSettings {
     pub pram_aware: bool,
@@ -125,15 +157,20 @@ impl Default for MpcSettings {
             target_mg_dl: 110.0,
             horizon_steps: 60,
             blocks: vec![1, 1, 2, 4, 52],
-            reference_tau_min: 30.0,
-            insulin_weight: 3000.0,
+            // The four values marked "protocol A" are that calibration's best setting
+            // (calibration/results/protocol_a/best.toml; a test checks they agree).
+            reference_tau_min: 70.66, // protocol A
+            insulin_weight: 13280.0,  // protocol A
             pramlintide_weight: 1.0,
             max_basal_multiple: 10.0,
             max_pramlintide_mcg_per_step: 60.0,
             pramlintide_budget_mcg_per_u_tdi: Some(CO_FORMULATION_MCG_PER_U),
-            max_iob_fraction_tdi: Some(0.025),
+            max_iob_fraction_tdi: Some(0.05), // protocol A
             disturbance_tau_min: 10000.0,
-            estimator: EstimatorSettings::default(),
+            estimator: EstimatorSettings {
+                disturbance_sd: 0.2565, // protocol A
+                ..EstimatorSettings::default()
+            },
             pramlintide: PramlintidePlan::None,
             mdd: None,
             fault_unsolvable_qp: false,
@@ -183,7 +220,7 @@ impl Mpc {
             settings.pram_aware,
             settings.disturbance_tau_min,
         );
-        let twin_model = match settings.mdd.as_ref().map(|m| m.twin_model) {
+        let twin_model = match settings.mdd.as_ref().map(|m| m.dosing.twin_model) {
             Some(TwinModel::InsulinOnly) if settings.pram_aware => Some(ProcessModel {
                 pram_aware: false,
                 ..model.clone()
@@ -194,7 +231,10 @@ impl Mpc {
             twin_model,
             per_u: u_per_h_to_model(60.0 / PERIOD, weight_kg),
             per_mcg: PG_PER_MCG / weight_kg / PERIOD,
-            detector: settings.mdd.clone().map(MealDetector::new),
+            detector: settings
+                .mdd
+                .as_ref()
+                .map(|m| MealDetector::new(m.detector.clone())),
             settings,
             model,
             estimator: None,
@@ -309,7 +349,8 @@ impl Mpc {
         };
         let est = self.estimator.as_mut().expect("estimated before detection");
         est.add_detected_meal(carbs_g);
-        if detector.settings().dose == DetectionDose::None {
+        let dosing = self.settings.mdd.as_ref().expect("a detector").dosing;
+        if dosing.dose == DetectionDose::None {
             detector.log.push(Detection {
                 time_min: obs.time_min,
                 carbs_g,
@@ -324,7 +365,6 @@ impl Mpc {
             basal_step_u,
             pram: self.settings.pramlintide,
         };
-        let dosing = detector.settings().dosing;
         let choice = twin.choose(&est.x, carbs_g, obs.therapy.icr_g_per_u, &dosing);
         detector.log.push(Detection {
             time_min: obs.time_min,

@@ -12,10 +12,8 @@
 //! patient's programmed basal rate holds glucose at 115 mg/dL at steady state (the glucose at
 //! which the OHSU rules set that basal). Never from plant parameters.
 
-use crate::closed_loop::plant::pramlintide::{
-    K_P2_P1, K_P3_P2, KE2_P2, KE3_P3, SF_P1, SF_P2, VP_ML_PER_KG,
-};
 use crate::cohort::therapy::BASAL_GLUCOSE_MG_DL;
+use crate::plant::pramlintide::{K_P2_P1, K_P3_P2, KE2_P2, KE3_P3, SF_P1, SF_P2, VP_ML_PER_KG};
 use crate::units::MU_PER_U;
 
 pub const N: usize = 11;
@@ -287,9 +285,7 @@ mod tests {
             let up = 30.0 * 1e6 / 70.0 / 5.0;
             for minute in 0..70 {
                 let u_p = if minute < 5 { up } else { 0.0 };
-                crate::closed_loop::plant::integrator::rk4_step(&mut x, 1.0, |s| {
-                    m.derivatives(s, ub, u_p)
-                });
+                crate::plant::integrator::rk4_step(&mut x, 1.0, |s| m.derivatives(s, ub, u_p));
             }
             ProcessModel::glucose_mg_dl(&x) - 115.0
         };

@@ -36,7 +36,7 @@ pub fn concentration_pg_per_ml(qp2_pg_per_kg: f64, qp3_pg_per_kg: f64) -> f64 {
 }
 
 /// Which pramlintide sensitivity slows which gut transfer. The seed's Eqs 1-2 put SfP1 on
-/// gut -> second compartment and SfP2 on second compartment -> plasma; model.md leaves the
+/// gut -> second compartment and SfP2 on second compartment -> plasma; the sources leave the
 /// reading open, so the alternatives are a scenario setting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -64,7 +64,7 @@ impl GutSlowing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::closed_loop::plant::integrator::rk4_step;
+    use crate::plant::integrator::rk4_step;
 
     /// Exact solution of the linear PK after a bolus `q0` into QP1 at t = 0.
     fn exact(q0: f64, t: f64) -> [f64; 3] {
@@ -109,7 +109,7 @@ mod tests {
 
     #[test]
     fn steady_state_concentration_per_infusion_rate() {
-        // model.md: P = 0.0401 * UP at steady state.
+        // Derived: P = 0.0401 * UP at steady state.
         let qp1 = 1.0 / K_P2_P1;
         let qp2 = K_P2_P1 * qp1 / (KE2_P2 + K_P3_P2);
         let qp3 = K_P3_P2 * qp2 / KE3_P3;

@@ -1,9 +1,11 @@
 //! The virtual patient's body: a [`Plant`] takes delivered doses and eaten carbohydrate and
-//! returns plasma glucose. It knows nothing of controllers, sensors or pumps.
+//! returns plasma glucose. It knows nothing of controllers, sensors or pumps; cohorts use its
+//! steady state to derive therapy settings, the closed loop simulates it.
 //!
 //! Doses cross this boundary in device units (U of insulin, mcg of pramlintide, g of
 //! carbohydrate); each plant converts them to its own per-kg units internally.
 
+pub mod exercise;
 pub mod integrator;
 pub mod ohsu;
 pub mod pramlintide;
@@ -35,6 +37,8 @@ pub enum PlantError {
 pub trait Plant: Send {
     /// Plasma glucose now, mg/dL.
     fn glucose_mg_dl(&self) -> f64;
+    /// Exercise's effect from now on, until changed (held across periods).
+    fn exercise(&mut self, m: exercise::Multipliers);
     /// Carbohydrate eaten now (an impulse into the chosen gut), grams.
     fn eat(&mut self, carbs_g: f64, route: CarbRoute);
     /// Advances `period_min` minutes, with `insulin_u` and `pramlintide_mcg` delivered at a

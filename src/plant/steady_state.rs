@@ -1,5 +1,5 @@
 //! Closed-form steady state of the OHSU plant for a target glucose, and the basal insulin
-//! that holds it (model.md section 1, "Steady state and therapy settings").
+//! that holds it (docs/model.md, "Steady state and therapy").
 //!
 //! With glucose fixed, dQ2 = 0 gives Q2 = x1 Q1 / (k12 + x2); dxi = 0 gives xi = Sfi I; and
 //! dQ1 = 0 becomes a quadratic in plasma insulin I:
@@ -69,8 +69,8 @@ pub fn steady_state(p: &OhsuParams, glucose_mg_dl: f64) -> Result<SteadyState, S
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::closed_loop::plant::{OhsuPlant, PlantSettings};
     use crate::cohort::Physiology;
+    use crate::plant::{OhsuPlant, PlantSettings};
 
     fn params() -> OhsuParams {
         OhsuParams::from_physiology(&Physiology {

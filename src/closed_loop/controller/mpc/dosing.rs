@@ -4,14 +4,36 @@
 //! board are accounted for), 4 h ahead, with basal insulin after the bolus and the arm's
 //! pramlintide. The chosen dose minimises
 //!   J = sum over 5-min steps of max(0, g - high)^2 + 10 max(0, 90 - g)^2,
-//! with `high` = `target_high_mg_dl` (calibrated on the insulin-only arm, README),
+//! with `high` = `target_high_mg_dl` (protocol A's best setting, calibration/README.md),
 //! the smaller dose winning ties; the safety layer drops every candidate whose predicted
 //! glucose goes below 70 mg/dL (0 U is always allowed).
 
-use crate::closed_loop::controller::PramlintidePlan;
-use crate::closed_loop::controller::mpc::model::{N, ProcessModel};
-use crate::closed_loop::plant::integrator::rk4_step;
+use super::PramlintidePlan;
+use super::model::{N, ProcessModel};
+use crate::plant::integrator::rk4_step;
 use crate::units::CONTROL_PERIOD_MIN;
+
+/// Which model the dosing twin replays candidate boluses on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TwinModel {
+    /// The MPC's process model without pramlintide: the meal detection and dosing
+    /// component as a separate algorithm that knows nothing of pramlintide, as the seed's
+    /// evidence suggests (its MDD doses nearly the same units per day in the pram-aware and
+    /// pram-unaware arms, 4.75 and 4.92).
+    InsulinOnly,
+    /// The controller's own process model (pram-aware in aware arms): the twin then sees
+    /// the slowed gut and doses for a slower meal.
+    Controller,
+}
+
+/// Does a detection come with a bolus?
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DetectionDose {
+    /// The twin chooses a meal bolus (the seed's MDD).
+    Twin,
+    /// No bolus: the detected carbohydrate only informs the MPC's model.
+    None,
+}
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DosingSettings {
@@ -21,6 +43,8 @@ pub struct DosingSettings {
     pub floor_mg_dl: f64,
     /// Predicted glucose above this costs (mg/dL).
     pub target_high_mg_dl: f64,
+    pub twin_model: TwinModel,
+    pub dose: DetectionDose,
 }
 
 impl Default for DosingSettings {
@@ -29,7 +53,9 @@ impl Default for DosingSettings {
             grid_steps: 10,
             horizon_min: 240,
             floor_mg_dl: 70.0,
-            target_high_mg_dl: 290.0,
+            target_high_mg_dl: 261.1, // protocol A (calibration/results/protocol_a/best.toml)
+            twin_model: TwinModel::InsulinOnly,
+            dose: DetectionDose::Twin,
         }
     }
 }
@@ -59,15 +85,11 @@ impl Twin<'_> {
     pub fn replay(&self, x0: &[f64; N], bolus_u: f64, horizon_min: u32) -> Vec<f64> {
         let mut x = *x0;
         let steps = horizon_min / CONTROL_PERIOD_MIN;
-        let period = f64::from(CONTROL_PERIOD_MIN);
         (0..steps)
             .map(|k| {
                 let ins_u = self.basal_step_u + if k == 0 { bolus_u } else { 0.0 };
-                let pram_mcg = match self.pram {
-                    PramlintidePlan::FixedRatio { mcg_per_u } => mcg_per_u * ins_u,
-                    PramlintidePlan::Basal { mcg_per_h } => mcg_per_h * period / 60.0,
-                    PramlintidePlan::None | PramlintidePlan::Independent => 0.0,
-                };
+                // The twin plans no independent pramlintide of its own.
+                let pram_mcg = self.pram.mcg(ins_u, 0.0, CONTROL_PERIOD_MIN);
                 let (ui, up) = (ins_u * self.per_u, pram_mcg * self.per_mcg);
                 for _ in 0..CONTROL_PERIOD_MIN {
                     rk4_step(&mut x, 1.0, |s| self.model.derivatives(s, ui, up));
@@ -117,8 +139,8 @@ impl Twin<'_> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::model::{ix, u_per_h_to_model};
     use super::*;
-    use crate::closed_loop::controller::mpc::model::{ix, u_per_h_to_model};
     use proptest::prelude::*;
 
     fn twin(model: &ProcessModel, basal: f64) -> Twin<'_> {

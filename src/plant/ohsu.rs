@@ -1,11 +1,12 @@
 //! The OHSU single-hormone virtual patient (Resalat et al. 2019): a Hovorka 2004
 //! glucoregulatory model per kg of body weight, with the gut written as two ODE compartments,
 //! a separate rescue-carbohydrate gut, and the pramlintide PK of Jacobs et al. 2025 slowing
-//! both guts. Equations and numbers: ../shared/docs/model.md section 1.
+//! both guts. Equations and numbers: docs/model.md, "The virtual patient".
 //!
 //! Units: glucose masses mmol/kg, subcutaneous insulin mU/kg, plasma insulin mU/L, insulin
 //! actions 1/min (x1, x2) and unitless (x3), gut contents mmol/kg of glucose, pramlintide pg/kg.
 
+use super::exercise::Multipliers;
 use super::pramlintide::{self, GutSlowing};
 use super::{CarbRoute, Plant, PlantError, integrator};
 use crate::cohort::Physiology;
@@ -14,7 +15,7 @@ use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U, PG_PER_MCG};
 /// Number of plant states.
 pub const N_STATES: usize = 15;
 
-/// Indices into the state vector, named as in model.md.
+/// Indices into the state vector, named as in docs/model.md.
 pub mod idx {
     pub const Q1: usize = 0;
     pub const Q2: usize = 1;
@@ -40,7 +41,10 @@ pub mod idx {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum IntegratorKind {
-    /// Forward Euler with h = 5 min, as in the OHSU code (for comparison with their numbers).
+    /// The OHSU code's scheme (for comparison with their numbers): forward Euler with h = 5
+    /// min on the glucose, insulin and pramlintide states, the meal and rescue guts advanced
+    /// exactly over each step (their rates frozen at its start), so that the appearance
+    /// entering glucose is the closed form sampled every 5 min, as the authors compute it.
     Euler5,
     /// Classical RK4 on substeps of `rk4_substep_min` (default 1 min): the accurate default.
     Rk4,
@@ -166,6 +170,10 @@ struct Rhs {
     sfp_first: f64,
     sfp_second: f64,
     clip_egp: bool,
+    /// The sensitivities in use: the patient's, scaled by exercise ([`Rhs::exercise`]).
+    sf1: f64,
+    sf2: f64,
+    sf3: f64,
 }
 
 impl Rhs {
@@ -180,8 +188,38 @@ impl Rhs {
             sfp_first,
             sfp_second,
             clip_egp: s.clip_egp,
+            sf1: p.sf1,
+            sf2: p.sf2,
+            sf3: p.sf3,
             p,
         }
+    }
+
+    /// Scales the sensitivities by exercise's multipliers (1 = the patient's own, exactly).
+    fn exercise(&mut self, m: Multipliers) {
+        let transport = m.transport_and_disposal();
+        self.sf1 = self.p.sf1 * transport;
+        self.sf2 = self.p.sf2 * transport;
+        self.sf3 = self.p.sf3 * m.hgp;
+    }
+
+    /// The gut transfer rates (k1, k2) of the meal and of the rescue gut at `x`, 1/min.
+    #[inline(always)]
+    fn gut_rates(&self, x: &[f64; N_STATES]) -> [(f64, f64); 2] {
+        use idx::*;
+        let conc = pramlintide::concentration_pg_per_ml(x[QP2], x[QP3]);
+        let (slow1, slow2) = if conc != 0.0 {
+            (
+                1.0 / (1.0 + self.sfp_first * conc),
+                1.0 / (1.0 + self.sfp_second * conc),
+            )
+        } else {
+            (1.0, 1.0)
+        };
+        [
+            (self.inv_tmax_g * slow1, self.inv_tmax_g * slow2),
+            (self.inv_tmax_r * slow1, self.inv_tmax_r * slow2),
+        ]
     }
 
     /// dx/dt for insulin input `u` (mU/kg/min) and pramlintide input `up` (pg/kg/min).
@@ -192,19 +230,7 @@ impl Rhs {
         let g = x[Q1] * self.inv_vg;
 
         // Pramlintide slows both gut transfers: k = 1 / (tmax (1 + Sf P)).
-        let conc = pramlintide::concentration_pg_per_ml(x[QP2], x[QP3]);
-        let (slow1, slow2) = if conc != 0.0 {
-            (
-                1.0 / (1.0 + self.sfp_first * conc),
-                1.0 / (1.0 + self.sfp_second * conc),
-            )
-        } else {
-            (1.0, 1.0)
-        };
-        let k1 = self.inv_tmax_g * slow1;
-        let k2 = self.inv_tmax_g * slow2;
-        let kr1 = self.inv_tmax_r * slow1;
-        let kr2 = self.inv_tmax_r * slow2;
+        let [(k1, k2), (kr1, kr2)] = self.gut_rates(x);
         let ug = k2 * x[D2];
         let ur = kr2 * x[R2];
 
@@ -220,9 +246,9 @@ impl Rhs {
             u - x[S1] * self.inv_tmax_i,
             (x[S1] - x[S2]) * self.inv_tmax_i,
             x[S2] * self.inv_tmax_i_vi - p.ke * x[I],
-            p.ka1 * (p.sf1 * x[I] - x[X1]),
-            p.ka2 * (p.sf2 * x[I] - x[X2]),
-            p.ka3 * (p.sf3 * x[I] - x[X3]),
+            p.ka1 * (self.sf1 * x[I] - x[X1]),
+            p.ka2 * (self.sf2 * x[I] - x[X2]),
+            p.ka3 * (self.sf3 * x[I] - x[X3]),
             -k1 * x[D1],
             k1 * x[D1] - k2 * x[D2],
             -kr1 * x[R1],
@@ -232,6 +258,18 @@ impl Rhs {
             pk[2],
         ]
     }
+}
+
+/// The exact solution after `h` minutes of dx1 = -k1 x1, dx2 = k1 x1 - k2 x2 from (x1, x2),
+/// the equal-rates case included.
+pub fn two_compartments(x1: f64, x2: f64, k1: f64, k2: f64, h: f64) -> (f64, f64) {
+    let (e1, e2) = ((-k1 * h).exp(), (-k2 * h).exp());
+    let transfer = if (k2 - k1).abs() > 1e-9 * k1.max(k2) {
+        k1 * x1 * (e1 - e2) / (k2 - k1)
+    } else {
+        k1 * x1 * h * e1
+    };
+    (x1 * e1, x2 * e2 + transfer)
 }
 
 /// One OHSU virtual patient, simulated.
@@ -281,7 +319,17 @@ impl OhsuPlant {
                 let mut left = minutes;
                 while left > 1e-9 {
                     let h = left.min(5.0);
+                    let start = self.state;
                     integrator::euler_step(&mut self.state, h, f);
+                    // The guts exactly, with the rates of the step's start: the appearance
+                    // the Euler step just used, k2 D2, is then the closed form at each sample.
+                    let [meal, rescue] = rhs.gut_rates(&start);
+                    use idx::*;
+                    for ((a, b), (k1, k2)) in [((D1, D2), meal), ((R1, R2), rescue)] {
+                        let (x1, x2) = two_compartments(start[a], start[b], k1, k2, h);
+                        self.state[a] = x1;
+                        self.state[b] = x2;
+                    }
                     left -= h;
                 }
             }
@@ -315,6 +363,10 @@ impl Plant for OhsuPlant {
         self.state[idx::Q1] * self.rhs.inv_vg * MG_DL_PER_MMOL_L
     }
 
+    fn exercise(&mut self, m: Multipliers) {
+        self.rhs.exercise(m);
+    }
+
     fn eat(&mut self, carbs_g: f64, route: CarbRoute) {
         let dose = carbs_g * self.rhs.p.gut_mmol_per_kg_per_g();
         match route {
@@ -342,7 +394,7 @@ impl Plant for OhsuPlant {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::closed_loop::plant::steady_state::steady_state;
+    use crate::plant::steady_state::steady_state;
 
     pub(crate) fn nominal() -> Physiology {
         Physiology {
@@ -360,6 +412,69 @@ mod tests {
             OhsuPlant::new(params, settings, ss.state),
             ss.insulin_mu_per_kg_min,
         )
+    }
+
+    /// Glucose every 5 min for 24 h from the 115 mg/dL steady state on its basal, with the
+    /// given exercise sessions applied as the closed loop applies them.
+    fn day_with_exercise(sessions: &[crate::plant::exercise::Session]) -> Vec<f64> {
+        use crate::plant::exercise::multipliers_at;
+        let (mut plant, u) = plant_at(115.0, PlantSettings::default());
+        let mut g = Vec::new();
+        for k in 0..288u32 {
+            plant.exercise(multipliers_at(sessions, 5 * k));
+            g.push(plant.glucose_mg_dl());
+            plant.advance_rates(5.0, u, 0.0);
+        }
+        g
+    }
+
+    #[test]
+    fn exercise_lowers_glucose_plausibly_and_wears_off() {
+        // 45 min at 60% VO2max with half the muscle mass, from minute 60, at the basal rate
+        // and no meal. Moderate aerobic exercise on an unchanged basal lowers glucose in type
+        // 1 diabetes by a few tens of mg/dL (the band asserted, 20-100, is deliberately
+        // wide); the model gives 23 at the end and a largest gap of 38 mg/dL an hour later.
+        let bout = crate::plant::exercise::Session {
+            onset_min: 60,
+            duration_min: 45,
+            intensity_pct_vo2max: 60.0,
+            active_muscle_fraction: 0.5,
+        };
+        let (rest, ex) = (day_with_exercise(&[]), day_with_exercise(&[bout]));
+        let at = |m: u32| (m / 5) as usize;
+        assert!(
+            (rest[at(110)] - 115.0).abs() < 1e-6,
+            "the control stays at 115"
+        );
+        let gap = |m: u32| rest[at(m)] - ex[at(m)];
+        let (widest_min, widest) = (0..1440)
+            .step_by(5)
+            .map(|m| (m, gap(m)))
+            .fold((0, f64::MIN), |b, x| if x.1 > b.1 { x } else { b });
+        eprintln!(
+            "gap at the end {:.1} mg/dL, widest {widest:.1} mg/dL at minute {widest_min}, \
+             at minute 405 {:.1}",
+            gap(110),
+            gap(405)
+        );
+        assert!(gap(55).abs() < 1e-9, "no effect before the onset");
+        assert!((20.0..100.0).contains(&widest), "largest fall {widest}");
+        assert!(
+            (105..405).contains(&widest_min),
+            "widest gap at {widest_min}"
+        );
+        // From 5 h after the end every multiplier is 1: the plant is the patient's own again
+        // and the gap (about 28 mg/dL then) closes at the pace of the patient's own
+        // dynamics on a fixed basal, shrinking every hour (to about 7 by the day's end).
+        assert!(gap(405) > 0.0);
+        for m in (465..1440).step_by(60) {
+            assert!(gap(m).abs() < gap(m - 60).abs() + 1e-9, "gap grows at {m}");
+        }
+        assert!(
+            gap(1435) < gap(405) / 2.0,
+            "gap at the end of the day {}",
+            gap(1435)
+        );
     }
 
     #[test]
@@ -382,20 +497,73 @@ mod tests {
     }
 
     #[test]
-    fn euler5_gut_is_the_ohsu_recursion() {
-        // Forward Euler with h = 5 is a known recursion: D1 decays by (1 - h/tmax) per step.
+    fn euler5_appearance_is_the_closed_form_at_every_sample() {
+        // The authors' scheme: the meal's rate of appearance entering glucose at each 5-min
+        // sample is UG(t) = D AG t exp(-t/tmaxG) / tmaxG^2 exactly (zero in the meal's own
+        // step), for the meal and for the 20-min rescue gut.
         let settings = PlantSettings {
             integrator: IntegratorKind::Euler5,
             ..Default::default()
         };
-        let (mut plant, u) = plant_at(115.0, settings);
-        plant.eat(50.0, CarbRoute::Meal);
-        let d0 = plant.state()[idx::D1];
-        for _ in 0..10 {
-            plant.advance_rates(5.0, u, 0.0);
+        for (route, tmax) in [(CarbRoute::Meal, 40.0), (CarbRoute::Rescue, 20.0)] {
+            let (mut plant, u) = plant_at(115.0, settings);
+            plant.eat(50.0, route);
+            let d = 50.0 * plant.params().gut_mmol_per_kg_per_g();
+            for k in 0..60 {
+                let t = 5.0 * f64::from(k);
+                let b = match route {
+                    CarbRoute::Meal => idx::D2,
+                    CarbRoute::Rescue => idx::R2,
+                };
+                let ug = plant.state()[b] / tmax;
+                let exact = d * t * (-t / tmax).exp() / (tmax * tmax);
+                assert!(
+                    (ug - exact).abs() < 1e-12 * d,
+                    "{route:?} at {t}: {ug} vs {exact}"
+                );
+                plant.advance_rates(5.0, u, 0.0);
+            }
         }
-        let expected = d0 * (1.0f64 - 5.0 / 40.0).powi(10);
-        assert!((plant.state()[idx::D1] - expected).abs() < 1e-12 * d0);
+    }
+
+    #[test]
+    fn euler5_gut_is_still_slowed_by_pramlintide() {
+        let settings = PlantSettings {
+            integrator: IntegratorKind::Euler5,
+            ..Default::default()
+        };
+        let (mut plain, u) = plant_at(115.0, settings);
+        let (mut slowed, _) = plant_at(115.0, settings);
+        plain.eat(50.0, CarbRoute::Meal);
+        slowed.eat(50.0, CarbRoute::Meal);
+        let up = 45.0 * PG_PER_MCG / 70.0 / 5.0;
+        slowed.advance_rates(5.0, u, up);
+        plain.advance_rates(5.0, u, 0.0);
+        for _ in 0..6 {
+            slowed.advance_rates(5.0, u, 0.0);
+            plain.advance_rates(5.0, u, 0.0);
+        }
+        assert!(slowed.state()[idx::D1] > 1.2 * plain.state()[idx::D1]);
+    }
+
+    #[test]
+    fn two_compartments_is_exact_for_equal_and_unequal_rates() {
+        for (k1, k2) in [(0.025, 0.025), (0.025, 0.05), (0.05, 0.0125)] {
+            let (mut x1, mut x2) = (3.0, 0.5);
+            for _ in 0..100_000 {
+                let h = 1e-4;
+                let (d1, d2) = (-k1 * x1, k1 * x1 - k2 * x2);
+                // Midpoint steps: second order, far below the tolerance at this h.
+                let (m1, m2) = (x1 + 0.5 * h * d1, x2 + 0.5 * h * d2);
+                x1 += h * (-k1 * m1);
+                x2 += h * (k1 * m1 - k2 * m2);
+            }
+            let (e1, e2) = two_compartments(3.0, 0.5, k1, k2, 10.0);
+            assert!(
+                (e1 - x1).abs() < 1e-9 && (e2 - x2).abs() < 1e-9,
+                "{k1} {k2}"
+            );
+        }
     }
 
     #[test]
@@ -422,7 +590,7 @@ mod tests {
 
     #[test]
     fn pramlintide_bolus_matches_sanity_figures() {
-        // model.md: 45 mcg in 70 kg peaks near P = 388 pg/mL about 7 min after the bolus.
+        // Derived check (docs/model.md, "Pramlintide"): 45 mcg in 70 kg peaks near P = 388 pg/mL about 7 min after the bolus.
         let (mut plant, u) = plant_at(115.0, PlantSettings::default());
         let up = 45.0 * PG_PER_MCG / 70.0; // the whole bolus in the first minute
         plant.advance_rates(1.0, u, up);
@@ -441,7 +609,7 @@ mod tests {
 
     #[test]
     fn pramlintide_delays_meal_appearance_peak() {
-        // model.md: with 45 mcg at the meal, the appearance peak moves from 40 to about 178 min.
+        // Derived check: with 45 mcg at the meal, the appearance peak moves from 40 to about 178 min.
         let peak_time = |mcg: f64| {
             let (mut plant, u) = plant_at(115.0, PlantSettings::default());
             plant.eat(88.0, CarbRoute::Meal);

@@ -1,0 +1,335 @@
+//! A run of a scenario into its output directory, as `trial run` does it, as a library call:
+//! the output lock, the journal of part files (resume, shards), the parallel simulation, the
+//! tables and `run.json`. The command line parses arguments and prints; everything that
+//! decides what is computed and written is here.
+
+use crate::engine::{self, PatientResult, RunOptions, Status};
+use crate::error::InputError;
+use crate::out_lock::{LockError, OutLock};
+use crate::parts;
+use crate::scenario::{self, Scenario};
+use crate::shard::{self, ShardSpec};
+use crate::table::{atomic, run_dir};
+use anyhow::Context;
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// How a run failed: bad input (exit 2) or the machine (I/O, exit 3).
+#[derive(Debug)]
+pub enum RunError {
+    Input(InputError),
+    Io(anyhow::Error),
+}
+
+impl From<InputError> for RunError {
+    fn from(e: InputError) -> Self {
+        RunError::Input(e)
+    }
+}
+
+impl From<anyhow::Error> for RunError {
+    fn from(e: anyhow::Error) -> Self {
+        RunError::Io(e)
+    }
+}
+
+impl From<std::io::Error> for RunError {
+    fn from(e: std::io::Error) -> Self {
+        RunError::Io(e.into())
+    }
+}
+
+/// Takes the lock of an output directory, checking the path first.
+pub fn lock(out: &Path) -> Result<OutLock, RunError> {
+    crate::out_lock::check_out_dir("--out", out)?;
+    OutLock::acquire(out).map_err(|e| match e {
+        LockError::Held(e) => RunError::Input(e),
+        LockError::Io(e) => RunError::Io(anyhow::anyhow!("locking {}: {e}", out.display())),
+    })
+}
+
+/// What the command line changes in a scenario. Shared by `run`, `bench` and `mdd dataset`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Overrides<'a> {
+    /// A settings fragment applied to every arm each setting acts on (`--settings`).
+    pub settings: Option<&'a Path>,
+    /// Another trial seed (`--seed`).
+    pub seed: Option<u64>,
+    /// Only these patients (`--patients`).
+    pub patients: Option<&'a [String]>,
+    /// Another cohort CSV (`--cohort`).
+    pub cohort: Option<&'a Path>,
+}
+
+/// A scenario with the command line's additions.
+pub fn load_scenario(path: &Path, o: Overrides<'_>) -> Result<Scenario, InputError> {
+    let (settings, seed, patients) = (o.settings, o.seed, o.patients);
+    let mut s = scenario::load_with_cohort(path, o.cohort)?;
+    if let Some(f) = settings {
+        scenario::arms::apply_settings_file(&mut s, f)?;
+    }
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+    if let Some(ids) = patients {
+        if let Some(unknown) = ids
+            .iter()
+            .find(|id| !s.patients.iter().any(|p| &p.id == *id))
+        {
+            return Err(InputError::arg(
+                "--patients",
+                format!("patient `{unknown}` is not in the cohort"),
+            ));
+        }
+        s.patients.retain(|p| ids.contains(&p.id));
+    }
+    Ok(s)
+}
+
+/// What to do with the scenario.
+#[derive(Clone, Debug)]
+pub struct RunRequest {
+    pub out: PathBuf,
+    pub traces: bool,
+    pub shard: Option<ShardSpec>,
+    pub resume: bool,
+    pub restart: bool,
+    pub keep_parts: bool,
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug)]
+pub struct RunReport {
+    pub results: Vec<PatientResult>,
+    /// The shard's manifest when the run was one shard (then no tables were written).
+    pub manifest: Option<shard::Manifest>,
+    pub written: Vec<String>,
+    pub markdown: String,
+    pub resumed: usize,
+    pub threads: usize,
+    pub simulate_s: f64,
+    pub failed: usize,
+    pub patient_days: u64,
+    pub parts_dir: PathBuf,
+    /// A journal that could not be written (the tables are unaffected; no resume).
+    pub journal_warning: Option<String>,
+}
+
+/// Runs `scenario` into `req.out` on `pool`; `t0` is when the command started (run.json).
+pub fn execute(
+    mut scenario: Scenario,
+    req: &RunRequest,
+    pool: &rayon::ThreadPool,
+    t0: Instant,
+) -> Result<RunReport, RunError> {
+    let out = &req.out;
+    let _lock = lock(out)?;
+    let fingerprint = parts::fingerprint(&scenario);
+    let parts_dir = out.join(shard::PARTS_DIR);
+    let cohort_ids: Vec<String> = scenario.patients.iter().map(|p| p.id.clone()).collect();
+    let manifest = req.shard.map(|spec| {
+        shard::Manifest::new(
+            &scenario.name,
+            &fingerprint,
+            spec,
+            scenario.arms.iter().map(|a| a.name.clone()).collect(),
+            &cohort_ids,
+            req.traces,
+            &scenario.inputs,
+        )
+    });
+    if let Some(m) = &manifest {
+        let mine: HashSet<&String> = m.patients.iter().collect();
+        scenario.patients.retain(|p| mine.contains(&p.id));
+    }
+    let kept = previous_results(
+        req,
+        out,
+        &parts_dir,
+        &fingerprint,
+        manifest.as_ref(),
+        &scenario,
+    )?;
+    let load_s = t0.elapsed().as_secs_f64();
+
+    let threads = pool.current_num_threads();
+    let options = RunOptions {
+        keep_traces: req.traces,
+        progress: req.progress,
+    };
+    std::fs::create_dir_all(&parts_dir)
+        .with_context(|| format!("creating {}", parts_dir.display()))?;
+    if let Some(m) = &manifest {
+        let json = serde_json::to_vec_pretty(m).context("encoding shard.json")?;
+        atomic::write(&out.join(shard::MANIFEST), &json).context("writing shard.json")?;
+    }
+    let done: HashSet<(usize, &str)> = kept
+        .iter()
+        .map(|r| (r.arm_index, r.patient_id.as_str()))
+        .collect();
+    let jobs: Vec<(usize, usize)> = engine::all_jobs(&scenario)
+        .into_iter()
+        .filter(|&(a, p)| !done.contains(&(a, scenario.patients[p].id.as_str())))
+        .collect();
+    drop(done);
+    let journal_error: Mutex<Option<String>> = Mutex::new(None);
+    let journal = |r: &PatientResult| {
+        if let Err(e) = parts::write(&parts_dir, r, &fingerprint, &scenario.name) {
+            let mut slot = journal_error.lock().expect("not poisoned");
+            slot.get_or_insert_with(|| {
+                format!("writing a part file in {}: {e}", parts_dir.display())
+            });
+        }
+    };
+    let t1 = Instant::now();
+    let mut results = pool.install(|| engine::run_jobs(&scenario, &jobs, &options, &journal));
+    let simulate_s = t1.elapsed().as_secs_f64();
+    let resumed = kept.len();
+    results.extend(kept);
+    engine::sort(&mut results);
+    let journal_warning = journal_error.into_inner().expect("not poisoned");
+    if let (Some(e), Some(_)) = (&journal_warning, &manifest) {
+        // A shard is nothing but its journal.
+        return Err(RunError::Io(anyhow::anyhow!("{e}")));
+    }
+
+    let t2 = Instant::now();
+    let (written, markdown) = match &manifest {
+        Some(_) => (Vec::new(), String::new()),
+        None => run_dir::write_tables(out, &scenario.name, &results, req.traces)?,
+    };
+    let write_s = t2.elapsed().as_secs_f64();
+
+    let failed = results.iter().filter(|r| r.status != Status::Ok).count();
+    let patient_days: u64 = results.iter().map(|r| u64::from(r.days)).sum();
+    let run_json = serde_json::json!({
+        "trial_version": env!("CARGO_PKG_VERSION"),
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "fingerprint": fingerprint,
+        "shard": manifest.as_ref().map(|m| format!("{}/{}", m.shard, m.shards)),
+        "threads": threads,
+        "arms": scenario.arms.iter().map(|a| a.name.clone()).collect::<Vec<_>>(),
+        "patients": scenario.patients.len(),
+        "patient_days": patient_days,
+        "failed": failed,
+        "resumed_results": resumed,
+        "inputs": scenario.inputs,
+        "warnings": scenario.warnings,
+        "outputs": written,
+        "timings_s": {
+            "load": load_s,
+            "simulate": simulate_s,
+            "write": write_s,
+            "total": t0.elapsed().as_secs_f64(),
+        },
+    });
+    let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
+    atomic::write(&out.join("run.json"), &json).context("writing run.json")?;
+    if manifest.is_none() && !req.keep_parts {
+        std::fs::remove_dir_all(&parts_dir)
+            .with_context(|| format!("removing {}", parts_dir.display()))?;
+    }
+    Ok(RunReport {
+        results,
+        manifest,
+        written,
+        markdown,
+        resumed,
+        threads,
+        simulate_s,
+        failed,
+        patient_days,
+        parts_dir,
+        journal_warning,
+    })
+}
+
+/// The results an interrupted run left in `parts_dir` that this run keeps (with --resume),
+/// after checking they belong to the same inputs. Without --resume, leftover parts are an
+/// error unless --restart discards them.
+fn previous_results(
+    req: &RunRequest,
+    out: &Path,
+    parts_dir: &Path,
+    fingerprint: &str,
+    manifest: Option<&shard::Manifest>,
+    scenario: &Scenario,
+) -> Result<Vec<PatientResult>, RunError> {
+    let found = parts::list(parts_dir).context("listing the part files")?;
+    if req.restart {
+        if parts_dir.exists() {
+            std::fs::remove_dir_all(parts_dir)
+                .with_context(|| format!("removing {}", parts_dir.display()))?;
+        }
+        return Ok(Vec::new());
+    }
+    if !req.resume {
+        if !found.is_empty() {
+            return Err(InputError::new(
+                parts_dir,
+                "(directory)",
+                format!(
+                    "holds {} results of an unfinished run; pass --resume to keep them or \
+                     --restart to discard them",
+                    found.len()
+                ),
+            )
+            .into());
+        }
+        return Ok(Vec::new());
+    }
+    if let (Some(m), Ok(old)) = (manifest, shard::read_manifest(out))
+        && (old.shard, old.shards) != (m.shard, m.shards)
+    {
+        return Err(InputError::new(
+            &out.join(shard::MANIFEST),
+            "shard",
+            format!(
+                "this directory holds shard {}/{}, not {}/{}",
+                old.shard, old.shards, m.shard, m.shards
+            ),
+        )
+        .into());
+    }
+    parts::remove_temporaries(parts_dir).context("removing temporary part files")?;
+    let patients: HashSet<&String> = scenario.patients.iter().map(|p| &p.id).collect();
+    let mut kept = Vec::new();
+    for path in found {
+        let part = match parts::read(&path) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("warning: {e}; recomputing it");
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("removing {}", path.display()))?;
+                continue;
+            }
+        };
+        if part.fingerprint != fingerprint {
+            return Err(InputError::new(
+                &path,
+                "fingerprint",
+                "was written by a run with other inputs, seed or trial version; \
+                 use --restart to discard the old results",
+            )
+            .into());
+        }
+        let mut r = part.result;
+        let wanted = scenario
+            .arms
+            .get(r.arm_index)
+            .is_some_and(|a| a.name == r.arm)
+            && patients.contains(&r.patient_id)
+            && (!req.traces || r.trace.is_some());
+        if wanted {
+            if !req.traces {
+                r.trace = None;
+            }
+            kept.push(r);
+        }
+    }
+    Ok(kept)
+}
