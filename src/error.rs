@@ -1,8 +1,36 @@
 //! Input errors: everything wrong with what the user gave us, located by file, line, column
-//! and field. The CLI maps these to exit code 2 and writes nothing.
+//! and field. The CLI maps these to exit code 2 and writes nothing. [`Failure`] is how any
+//! command ends badly: bad input (exit 2) or the machine (I/O, environment: exit 3).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
+
+/// How a command or a library run failed.
+#[derive(Debug)]
+pub enum Failure {
+    /// Bad input or usage: exit 2, nothing written.
+    Input(InputError),
+    /// An I/O or environment failure (writing outputs, locking, starting threads): exit 3.
+    Io(anyhow::Error),
+}
+
+impl From<InputError> for Failure {
+    fn from(e: InputError) -> Self {
+        Failure::Input(e)
+    }
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(e: anyhow::Error) -> Self {
+        Failure::Io(e)
+    }
+}
+
+impl From<std::io::Error> for Failure {
+    fn from(e: std::io::Error) -> Self {
+        Failure::Io(e.into())
+    }
+}
 
 /// A problem in a user-supplied file or argument.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -4,7 +4,7 @@
 //! decides what is computed and written is here.
 
 use crate::engine::{self, PatientResult, RunOptions, Status};
-use crate::error::InputError;
+use crate::error::{Failure, InputError};
 use crate::out_lock::{LockError, OutLock};
 use crate::parts;
 use crate::scenario::{self, Scenario};
@@ -16,37 +16,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
-/// How a run failed: bad input (exit 2) or the machine (I/O, exit 3).
-#[derive(Debug)]
-pub enum RunError {
-    Input(InputError),
-    Io(anyhow::Error),
-}
-
-impl From<InputError> for RunError {
-    fn from(e: InputError) -> Self {
-        RunError::Input(e)
-    }
-}
-
-impl From<anyhow::Error> for RunError {
-    fn from(e: anyhow::Error) -> Self {
-        RunError::Io(e)
-    }
-}
-
-impl From<std::io::Error> for RunError {
-    fn from(e: std::io::Error) -> Self {
-        RunError::Io(e.into())
-    }
-}
-
 /// Takes the lock of an output directory, checking the path first.
-pub fn lock(out: &Path) -> Result<OutLock, RunError> {
+pub fn lock(out: &Path) -> Result<OutLock, Failure> {
     crate::out_lock::check_out_dir("--out", out)?;
     OutLock::acquire(out).map_err(|e| match e {
-        LockError::Held(e) => RunError::Input(e),
-        LockError::Io(e) => RunError::Io(anyhow::anyhow!("locking {}: {e}", out.display())),
+        LockError::Held(e) => Failure::Input(e),
+        LockError::Io(e) => Failure::Io(anyhow::anyhow!("locking {}: {e}", out.display())),
     })
 }
 
@@ -124,7 +99,7 @@ pub fn execute(
     req: &RunRequest,
     pool: &rayon::ThreadPool,
     t0: Instant,
-) -> Result<RunReport, RunError> {
+) -> Result<RunReport, Failure> {
     let out = &req.out;
     let _lock = lock(out)?;
     let fingerprint = parts::fingerprint(&scenario);
@@ -193,7 +168,7 @@ pub fn execute(
     let journal_warning = journal_error.into_inner().expect("not poisoned");
     if let (Some(e), Some(_)) = (&journal_warning, &manifest) {
         // A shard is nothing but its journal.
-        return Err(RunError::Io(anyhow::anyhow!("{e}")));
+        return Err(Failure::Io(anyhow::anyhow!("{e}")));
     }
 
     let t2 = Instant::now();
@@ -258,7 +233,7 @@ fn previous_results(
     fingerprint: &str,
     manifest: Option<&shard::Manifest>,
     scenario: &Scenario,
-) -> Result<Vec<PatientResult>, RunError> {
+) -> Result<Vec<PatientResult>, Failure> {
     let found = parts::list(parts_dir).context("listing the part files")?;
     if req.restart {
         if parts_dir.exists() {

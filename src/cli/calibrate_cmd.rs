@@ -59,7 +59,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs/calibration").join(&protocol.name));
-    let _lock = super::lock_out(&out)?;
+    let _lock = crate::run::lock(&out)?;
     let parts_dir = out.join("parts");
     if args.restart && parts_dir.exists() {
         std::fs::remove_dir_all(&parts_dir)
@@ -97,24 +97,21 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         written.push(name.to_string());
         Ok(())
     };
-    let evaluations = report::evaluations(&protocol, &outcome);
-    write("evaluations.csv", csv_out::to_bytes(&evaluations))?;
-    write(
-        "evaluations.parquet",
-        parquet::to_bytes(&evaluations).context("encoding evaluations.parquet")?,
-    )?;
+    // A table as CSV and Parquet, under one stem.
+    let mut write_table = |stem: &str, table: &crate::table::Table| -> anyhow::Result<()> {
+        write(&format!("{stem}.csv"), csv_out::to_bytes(table))?;
+        let parquet_bytes =
+            parquet::to_bytes(table).with_context(|| format!("encoding {stem}.parquet"))?;
+        write(&format!("{stem}.parquet"), parquet_bytes)
+    };
+    write_table("evaluations", &report::evaluations(&protocol, &outcome))?;
+    if protocol.predict.is_some() {
+        write_table("predictions", &report::predictions(&outcome))?;
+    }
     write(
         "ensemble.csv",
         csv_out::to_bytes(&report::ensemble(&protocol, &outcome)),
     )?;
-    if protocol.predict.is_some() {
-        let predictions = report::predictions(&outcome);
-        write("predictions.csv", csv_out::to_bytes(&predictions))?;
-        write(
-            "predictions.parquet",
-            parquet::to_bytes(&predictions).context("encoding predictions.parquet")?,
-        )?;
-    }
     write(
         "best.toml",
         report::best_toml(&protocol, &outcome).into_bytes(),

@@ -47,7 +47,7 @@ pub fn run(cmd: CohortCommand) -> Result<ExitCode, Failure> {
                 return Err(InputError::arg("--n", "must be at least 1").into());
             }
             check_output_file("--out", &out)?;
-            let g = generate::generate(n, seed).map_err(|e| Failure::Other(anyhow::anyhow!(e)))?;
+            let g = generate::generate(n, seed).map_err(|e| Failure::Io(anyhow::anyhow!(e)))?;
             cohort::write_csv(&g.patients, &out)
                 .with_context(|| format!("writing {}", out.display()))?;
             eprintln!(

@@ -26,7 +26,7 @@ pub struct MergeArgs {
 pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
     crate::out_lock::check_out_dir("--out", &args.out)?;
     let merged = shard::merge(&args.parts)?;
-    let _lock = super::lock_out(&args.out)?;
+    let _lock = crate::run::lock(&args.out)?;
     let m = &merged.manifest;
     let (written, markdown) =
         run_dir::write_tables(&args.out, &m.scenario, &merged.results, m.traces)?;

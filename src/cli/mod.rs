@@ -15,6 +15,7 @@ mod plot_cmd;
 mod run_cmd;
 mod settings_cmd;
 
+pub use crate::error::Failure;
 use crate::error::InputError;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -67,35 +68,6 @@ pub enum Command {
     Mdd(mdd_cmd::MddCommand),
 }
 
-/// How a command ended, mapped to the exit code.
-pub enum Failure {
-    /// Bad input or usage: exit 2, nothing written.
-    Input(InputError),
-    /// An I/O or environment failure (writing outputs, starting threads): exit 3.
-    Other(anyhow::Error),
-}
-
-impl From<InputError> for Failure {
-    fn from(e: InputError) -> Self {
-        Failure::Input(e)
-    }
-}
-
-impl From<anyhow::Error> for Failure {
-    fn from(e: anyhow::Error) -> Self {
-        Failure::Other(e)
-    }
-}
-
-impl From<crate::run::RunError> for Failure {
-    fn from(e: crate::run::RunError) -> Self {
-        match e {
-            crate::run::RunError::Input(e) => Failure::Input(e),
-            crate::run::RunError::Io(e) => Failure::Other(e),
-        }
-    }
-}
-
 /// Parses the arguments, runs the command and returns the exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -119,7 +91,7 @@ pub fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::from(2)
         }
-        Err(Failure::Other(e)) => {
+        Err(Failure::Io(e)) => {
             eprintln!("error: {e:#}");
             ExitCode::from(3)
         }
@@ -149,12 +121,7 @@ pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, F
         b = b.num_threads(n);
     }
     b.build()
-        .map_err(|e| Failure::Other(anyhow::anyhow!("starting the worker threads: {e}")))
-}
-
-/// Takes the lock of an output directory (`crate::out_lock`), checking the path first.
-pub(crate) fn lock_out(out: &std::path::Path) -> Result<crate::out_lock::OutLock, Failure> {
-    Ok(crate::run::lock(out)?)
+        .map_err(|e| Failure::Io(anyhow::anyhow!("starting the worker threads: {e}")))
 }
 
 /// Makes sure an output file can be written, before any work is done.
