@@ -3,7 +3,7 @@
 # (in ./target, or in $CARGO_TARGET_DIR when it is set, as .ci/run does).
 TRIAL := cargo run --release --quiet --
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures calibrate-a calibrate-b calibrate-smoke slurm-smoke fuzz-quick fuzz
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures uva-padova calibrate-a calibrate-b calibrate-smoke slurm-smoke fuzz-quick fuzz
 
 build:
 	cargo build --release
@@ -31,6 +31,13 @@ run: build
 cohorts: build
 	$(TRIAL) cohort generate --n 99 --seed 2019 --out cohorts/ohsu99.csv
 	$(TRIAL) cohort generate --n 6 --seed 7 --out cohorts/smoke.csv
+
+# Every arm on simglucose's 30 UVA/Padova patients (runs/uva_padova_arms), and the parity day
+# (runs/simglucose_parity; `python3 contrib/simglucose/parity.py` sets it beside simglucose).
+uva-padova: build
+	$(TRIAL) run scenarios/uva_padova_arms.toml --quiet --restart
+	$(TRIAL) run scenarios/uva_padova/simglucose_parity.toml --traces --out runs/simglucose_parity --quiet --restart
+	@echo "wrote runs/uva_padova_arms and runs/simglucose_parity"
 
 # Accept a deliberate change of the smoke scenario's results.
 golden:

@@ -13,22 +13,24 @@ fn columns(ps: &[VirtualPatient]) -> [(&'static str, Vec<f64>); 4] {
         (
             "sf1",
             ps.iter()
-                .map(|p| p.physiology.sf1_per_min_per_mu_l)
+                .map(|p| p.physiology.ohsu().unwrap().sf1_per_min_per_mu_l)
                 .collect(),
         ),
         (
             "sf2",
             ps.iter()
-                .map(|p| p.physiology.sf2_per_min_per_mu_l)
+                .map(|p| p.physiology.ohsu().unwrap().sf2_per_min_per_mu_l)
                 .collect(),
         ),
         (
             "sf3",
-            ps.iter().map(|p| p.physiology.sf3_per_mu_l).collect(),
+            ps.iter()
+                .map(|p| p.physiology.ohsu().unwrap().sf3_per_mu_l)
+                .collect(),
         ),
         (
             "weight_kg",
-            ps.iter().map(|p| p.physiology.weight_kg).collect(),
+            ps.iter().map(|p| p.physiology.weight_kg()).collect(),
         ),
     ]
 }

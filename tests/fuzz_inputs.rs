@@ -162,7 +162,8 @@ fn fuzz_scenario_reader() {
 
 #[test]
 fn fuzz_cohort_and_meal_csv_readers() {
-    fuzz("cohort", vec![read("cohorts/smoke.csv")], "c.csv", |p| {
+    let cohorts = vec![read("cohorts/smoke.csv"), read("cohorts/uva_padova_30.csv")];
+    fuzz("cohort", cohorts, "c.csv", |p| {
         trial::cohort::load(p).map(|_| ())
     });
     let meals = b"patient_id,minutes,carbs_g,kind\nvp001,480,45,meal\nvp001,750,20.5,snack\nvp002,1200,80,\n";

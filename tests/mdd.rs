@@ -14,16 +14,29 @@ fn json(path: &std::path::Path) -> serde_json::Value {
 #[test]
 fn committed_weights_are_reproduced_from_scratch() {
     let tmp = tempfile::tempdir().unwrap();
-    for (model, arm) in [
-        ("mdd_insulin_only", "insulin_only"),
-        ("mdd_fixed_ratio", "fixed_ratio_6_aware"),
+    for (model, scenario, arm) in [
+        (
+            "mdd_insulin_only",
+            "scenarios/mdd/dataset.toml",
+            "insulin_only",
+        ),
+        (
+            "mdd_fixed_ratio",
+            "scenarios/mdd/dataset.toml",
+            "fixed_ratio_6_aware",
+        ),
+        (
+            "mdd_uva_padova",
+            "scenarios/uva_padova/mdd_dataset.toml",
+            "insulin_only",
+        ),
     ] {
         let data = tmp.path().join(format!("{model}.parquet"));
         let out = tmp.path().join(format!("{model}.json"));
         let o = trial(&[
             "mdd",
             "dataset",
-            "scenarios/mdd/dataset.toml",
+            scenario,
             "--arm",
             arm,
             "--out",

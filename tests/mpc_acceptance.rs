@@ -53,7 +53,7 @@ fn run(
             pramlintide: plan,
             ..mpc
         },
-        p.physiology.weight_kg,
+        p.physiology.weight_kg(),
         p.therapy.basal_u_per_h,
     );
     run_patient(
@@ -186,7 +186,7 @@ proptest::proptest! {
         let mut s = settings();
         s.sensor = SensorSettings { kind: SensorKind::DexcomG6, clip_mg_dl: Some((40.0, 400.0)), lag_min: 0.0 };
         let mpc = MpcSettings { pram_aware: aware, pramlintide: plan, ..MpcSettings::default() };
-        let mut c = Mpc::new(mpc.clone(), p.physiology.weight_kg, p.therapy.basal_u_per_h);
+        let mut c = Mpc::new(mpc.clone(), p.physiology.weight_kg(), p.therapy.basal_u_per_h);
         let r = run_patient(p, &schedule, &s, NONE, plan, &mut c as &mut dyn Controller, seed).unwrap();
         let basal_step = p.therapy.basal_u_per_h / 12.0;
         let cap = (mpc.max_basal_multiple * basal_step).min(s.insulin_pump.max_per_period);
@@ -247,7 +247,7 @@ fn active_set_qp_matches_clarabel_on_every_step_of_the_smoke_scenarios() {
                             check_qp: true,
                             ..settings.clone()
                         },
-                        p.physiology.weight_kg,
+                        p.physiology.weight_kg(),
                         p.therapy.basal_u_per_h,
                     ),
                     checks: Vec::new(),

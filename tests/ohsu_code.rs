@@ -16,14 +16,14 @@ fn authors_file() -> Option<PathBuf> {
 /// min of forward Euler; glucose of every sample (minute 0 = the initial state, minute
 /// 5(k+1) = the state after step k).
 fn meal_test(patient: &trial::cohort::VirtualPatient) -> Vec<f64> {
-    let params = OhsuParams::from_physiology(&patient.physiology);
+    let params = OhsuParams::from_physiology(patient.physiology.ohsu().unwrap());
     let ss = steady_state(&params, 115.0).unwrap();
     let settings = PlantSettings {
         integrator: IntegratorKind::Euler5,
         ..PlantSettings::default()
     };
     let mut plant = OhsuPlant::new(params, settings, ss.state);
-    let basal_u = ss.insulin_mu_per_kg_min * patient.physiology.weight_kg / 1000.0 * 5.0;
+    let basal_u = ss.insulin_mu_per_kg_min * patient.physiology.weight_kg() / 1000.0 * 5.0;
     let mut g = vec![plant.glucose_mg_dl()];
     for k in 0..120u32 {
         let mut dose = basal_u;

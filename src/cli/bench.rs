@@ -2,7 +2,7 @@
 //! scenario (default `scenarios/bench.toml`: ohsu99, 12 days of generated meals, standard
 //! therapy). Reports the median of `--repeat` runs:
 //! - plant only, one thread: the OHSU plant driven by basal insulin and the meals, for each
-//!   integrator, per patient-day;
+//!   integrator, and the UVA/Padova plant (`scenarios/bench_uva_padova.toml`), per patient-day;
 //! - closed loop: the whole engine (sensor, rescue, controller, pumps, outcomes) over every
 //!   arm x patient on `--threads` threads: wall time and cost per patient-day;
 //! - the MPC (default `scenarios/bench_mpc.toml`: ohsu99, 2 days, every MPC arm): the cost of
@@ -12,12 +12,11 @@
 
 use super::Failure;
 use crate::closed_loop::controller::{Command, Controller, Mpc, Observation};
-use crate::closed_loop::run_patient;
+use crate::closed_loop::{build_plant, run_patient};
 use crate::engine::{self, RunOptions};
 use crate::error::InputError;
 use crate::parts;
-use crate::plant::steady_state::steady_state;
-use crate::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant, Plant};
+use crate::plant::{CarbRoute, IntegratorKind};
 use crate::rng::patient_seed;
 use crate::scenario::ControllerConfig;
 use crate::scenario::{self, Scenario};
@@ -31,6 +30,9 @@ use std::time::Instant;
 pub struct BenchArgs {
     #[arg(long, default_value = "scenarios/bench.toml")]
     pub scenario: PathBuf,
+    /// Scenario on the UVA/Padova cohort for that plant's cost.
+    #[arg(long, default_value = "scenarios/bench_uva_padova.toml")]
+    pub uva_padova_scenario: PathBuf,
     /// Scenario of MPC arms for the controller-step measurement.
     #[arg(long, default_value = "scenarios/bench_mpc.toml")]
     pub mpc_scenario: PathBuf,
@@ -151,7 +153,7 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
                     pramlintide: plan,
                     ..settings.clone()
                 },
-                p.physiology.weight_kg,
+                p.physiology.weight_kg(),
                 p.therapy.basal_u_per_h,
             ),
             step_seconds: Vec::new(),
@@ -204,8 +206,8 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
 
 /// Seconds to run every patient's plant alone through its meal schedule on constant basal.
 fn plant_only_seconds(s: &Scenario, integrator: IntegratorKind) -> (f64, u64, f64) {
-    let mut settings = s.settings.plant;
-    settings.integrator = integrator;
+    let mut settings = s.settings.clone();
+    settings.plant.integrator = integrator;
     let schedules: Vec<_> = s
         .patients
         .iter()
@@ -215,11 +217,9 @@ fn plant_only_seconds(s: &Scenario, integrator: IntegratorKind) -> (f64, u64, f6
     let mut days = 0u64;
     let t = Instant::now();
     for (p, sched) in s.patients.iter().zip(&schedules) {
-        let params = OhsuParams::from_physiology(&p.physiology);
-        let Ok(start) = steady_state(&params, s.settings.start_glucose_mg_dl) else {
+        let Ok(mut plant) = build_plant(p, &settings) else {
             continue;
         };
-        let mut plant = OhsuPlant::new(params, settings, start.state);
         let basal = p.therapy.basal_u_per_h * f64::from(CONTROL_PERIOD_MIN) / 60.0;
         let mut next = 0;
         let steps = sched.duration_min() / CONTROL_PERIOD_MIN;
@@ -293,14 +293,16 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
     report.insert("scenario".into(), s.name.clone().into());
     report.insert("patients".into(), s.patients.len().into());
 
-    for (label, integrator) in [
-        ("rk4", IntegratorKind::Rk4),
-        ("euler5", IntegratorKind::Euler5),
+    let uva = crate::run::load_scenario(&args.uva_padova_scenario, Default::default())?;
+    for (label, scenario, integrator) in [
+        ("rk4", &s, IntegratorKind::Rk4),
+        ("euler5", &s, IntegratorKind::Euler5),
+        ("uva_padova", &uva, IntegratorKind::Rk4),
     ] {
         let mut times = Vec::new();
         let mut days = 0;
         for _ in 0..args.repeat {
-            let (secs, d, checksum) = plant_only_seconds(&s, integrator);
+            let (secs, d, checksum) = plant_only_seconds(scenario, integrator);
             std::hint::black_box(checksum);
             times.push(secs);
             days = d;
@@ -312,7 +314,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
         );
         if !args.json {
             println!(
-                "plant only, {label:<6} 1 thread: {per_day_ms:.4} ms per patient-day ({days} patient-days)"
+                "plant only, {label:<10} 1 thread: {per_day_ms:.4} ms per patient-day ({days} patient-days)"
             );
         }
     }

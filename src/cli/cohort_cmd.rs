@@ -22,10 +22,14 @@ pub enum CohortCommand {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Convert the authors' population (.mat v5 or their CSV) to a cohort CSV.
+    /// Convert the authors' population (.mat v5 or their CSV), or simglucose's UVA/Padova
+    /// patients (vpatient_params.csv with --quest Quest.csv), to a cohort CSV.
     Import {
         /// The population file.
         file: PathBuf,
+        /// simglucose's Quest.csv (CR, CF, TDI): FILE is then its vpatient_params.csv.
+        #[arg(long, value_name = "CSV")]
+        quest: Option<PathBuf>,
         /// Output cohort CSV.
         #[arg(long)]
         out: PathBuf,
@@ -71,11 +75,15 @@ pub fn run(cmd: CohortCommand) -> Result<ExitCode, Failure> {
         }
         CohortCommand::Import {
             file,
+            quest,
             out,
             id_prefix,
         } => {
             check_output_file("--out", &out)?;
-            let patients = import::import(&file, &id_prefix)?;
+            let patients = match &quest {
+                Some(q) => cohort::uva_padova::import_simglucose(&file, q)?,
+                None => import::import(&file, &id_prefix)?,
+            };
             cohort::write_csv(&patients, &out)
                 .with_context(|| format!("writing {}", out.display()))?;
             eprintln!(

@@ -8,10 +8,11 @@ pub mod meal_detector;
 pub mod pump;
 pub mod rescue;
 
-use crate::cohort::VirtualPatient;
+use crate::cohort::{Physiology, VirtualPatient};
 use crate::meals::MealSchedule;
 use crate::plant::exercise::{self, Multipliers, Session};
 use crate::plant::steady_state::{SteadyStateError, steady_state};
+use crate::plant::uva_padova::UvaPadovaPlant;
 use crate::plant::{CarbRoute, OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
 use crate::rng::{Rng, Stream};
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
@@ -138,6 +139,26 @@ pub fn announcements(
     out
 }
 
+/// The patient's body at its starting state: an OHSU patient at its steady state for
+/// `start_glucose_mg_dl`, a UVA/Padova patient at its own basal steady state.
+pub fn build_plant(
+    patient: &VirtualPatient,
+    settings: &LoopSettings,
+) -> Result<Box<dyn Plant>, LoopError> {
+    Ok(match &patient.physiology {
+        Physiology::Ohsu(p) => {
+            let params = OhsuParams::from_physiology(p);
+            let start = steady_state(&params, settings.start_glucose_mg_dl)?;
+            Box::new(OhsuPlant::new(params, settings.plant, start.state))
+        }
+        Physiology::UvaPadova(p) => Box::new(UvaPadovaPlant::new(
+            (**p).clone(),
+            settings.plant.gut_slowing,
+            settings.plant.rk4_substep_min,
+        )),
+    })
+}
+
 /// Simulates one patient under one controller for the schedule's days.
 ///
 /// Carbohydrate eaten at any minute of a period is given at the period's start (the control
@@ -151,9 +172,7 @@ pub fn run_patient(
     controller: &mut dyn Controller,
     patient_seed: u64,
 ) -> Result<LoopResult, LoopError> {
-    let params = OhsuParams::from_physiology(&patient.physiology);
-    let start = steady_state(&params, settings.start_glucose_mg_dl)?;
-    let mut plant = OhsuPlant::new(params, settings.plant, start.state);
+    let mut plant = build_plant(patient, settings)?;
     let mut sensor = cgm::build(&settings.sensor, patient_seed);
     let mut insulin_pump = Pump::new(settings.insulin_pump);
     let mut pram_pump = Pump::new(settings.pramlintide_pump);
@@ -184,7 +203,7 @@ pub fn run_patient(
         let now = k as u32 * period;
         let end = now + period;
         let plasma = plant.glucose_mg_dl();
-        let cgm = sensor.read(now, plasma);
+        let cgm = sensor.read(now, plant.sensed_glucose_mg_dl());
         if !sessions.is_empty() {
             let m = exercise::multipliers_at(&sessions, now);
             if m != effect {
@@ -218,7 +237,7 @@ pub fn run_patient(
             cgm_mg_dl: cgm,
             history: &history,
             therapy: &patient.therapy,
-            weight_kg: patient.physiology.weight_kg,
+            weight_kg: patient.physiology.weight_kg(),
             announced: &due,
         });
         let insulin = insulin_pump.deliver(command.insulin_u);

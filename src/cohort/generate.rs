@@ -15,7 +15,7 @@
 //!    (h x1 ~ 2) is unstable and its end value is meaningless (it blows up to +1e129 for the
 //!    nominal patient here).
 
-use super::{Physiology, VirtualPatient, therapy};
+use super::{OhsuPhysiology, Physiology, VirtualPatient, therapy};
 use crate::plant::steady_state::steady_state;
 use crate::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
 use crate::rng::{Rng, Stream};
@@ -48,7 +48,7 @@ pub struct GeneratedCohort {
 
 /// TDIR of a patient with nominal sensitivities times `scale` at the reference weight.
 fn reference_tdir(scale: f64) -> Option<f64> {
-    therapy::tdir_u_per_day(&Physiology {
+    therapy::tdir_u_per_day(&OhsuPhysiology {
         weight_kg: REFERENCE_WEIGHT_KG,
         sf1_per_min_per_mu_l: scale * NOMINAL_SF[0],
         sf2_per_min_per_mu_l: scale * NOMINAL_SF[1],
@@ -68,11 +68,11 @@ pub fn population_scale() -> f64 {
 }
 
 /// Step 2: one candidate's physiology from the generator's random draws.
-pub fn candidate(scale: f64, rng: &mut Rng) -> Physiology {
+pub fn candidate(scale: f64, rng: &mut Rng) -> OhsuPhysiology {
     let z = rng.normal();
     let v = rng.uniform();
     let weight = rng.normal_with(REFERENCE_WEIGHT_KG, WEIGHT_SD_KG);
-    Physiology {
+    OhsuPhysiology {
         weight_kg: weight,
         sf1_per_min_per_mu_l: scale * (0.00512 + 0.00144 * (z - 0.25 + 0.5 * v)),
         sf2_per_min_per_mu_l: scale * (0.00082 + 0.00032 * z),
@@ -96,7 +96,7 @@ fn glucose_course(params: &OhsuParams, insulin_u_per_h: f64) -> Option<(f64, f64
 }
 
 /// Step 3: the pruning tests; a rejection is counted by reason.
-pub fn prune(p: &Physiology, rejections: &mut Rejections) -> bool {
+pub fn prune(p: &OhsuPhysiology, rejections: &mut Rejections) -> bool {
     let params = OhsuParams::from_physiology(p);
     if steady_state(&params, PRUNE_START_MG_DL).is_err() {
         rejections.no_steady_state += 1;
@@ -151,7 +151,7 @@ pub fn generate(n: usize, seed: u64) -> Result<GeneratedCohort, String> {
         };
         patients.push(VirtualPatient {
             id: format!("vp{:03}", patients.len() + 1),
-            physiology: p,
+            physiology: Physiology::Ohsu(p),
             therapy,
         });
     }
@@ -185,7 +185,7 @@ mod tests {
         (m, v.sqrt())
     }
 
-    fn columns(ps: &[Physiology]) -> [Vec<f64>; 4] {
+    fn columns(ps: &[OhsuPhysiology]) -> [Vec<f64>; 4] {
         [
             ps.iter().map(|p| p.sf1_per_min_per_mu_l).collect(),
             ps.iter().map(|p| p.sf2_per_min_per_mu_l).collect(),
@@ -203,7 +203,7 @@ mod tests {
     fn candidate_draws_follow_the_published_distributions() {
         // 20 000 raw candidates: sample moments within 4 standard errors of the formulas.
         let mut rng = Rng::from_seed(11);
-        let ps: Vec<Physiology> = (0..20_000).map(|_| candidate(0.4, &mut rng)).collect();
+        let ps: Vec<OhsuPhysiology> = (0..20_000).map(|_| candidate(0.4, &mut rng)).collect();
         let n = ps.len() as f64;
         for (col, (mu, sd)) in columns(&ps).iter().zip(theoretical_moments(0.4)) {
             let (m, s) = moments(col);
@@ -218,7 +218,7 @@ mod tests {
     #[test]
     fn pruning_rejects_non_diabetic_and_insulin_resistant_candidates() {
         let mut r = Rejections::default();
-        let nominal = Physiology {
+        let nominal = OhsuPhysiology {
             weight_kg: 76.3,
             sf1_per_min_per_mu_l: 0.4 * NOMINAL_SF[0],
             sf2_per_min_per_mu_l: 0.4 * NOMINAL_SF[1],
@@ -226,7 +226,7 @@ mod tests {
         };
         assert!(prune(&nominal, &mut r));
         // Barely any insulin action: 15 U/h cannot bring glucose to 100.
-        let resistant = Physiology {
+        let resistant = OhsuPhysiology {
             sf1_per_min_per_mu_l: 1e-7,
             sf2_per_min_per_mu_l: 1e-8,
             sf3_per_mu_l: 1e-6,

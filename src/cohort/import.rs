@@ -2,7 +2,7 @@
 //! their CSV extract) into our cohort layout. The fixed Hovorka constants in the file must
 //! equal the plant's, since our plant does not let them vary per patient.
 
-use super::{Physiology, VirtualPatient, mat, therapy};
+use super::{OhsuPhysiology, Physiology, VirtualPatient, mat, therapy};
 use crate::csv_input::CsvFile;
 use crate::error::InputError;
 use crate::plant::OhsuParams;
@@ -46,7 +46,7 @@ pub fn import(path: &Path, prefix: &str) -> Result<Vec<VirtualPatient>, InputErr
 
 /// The plant's fixed constants in `YmSbjt` order.
 fn fixed_constants() -> [f64; 12] {
-    let p = OhsuParams::from_physiology(&Physiology {
+    let p = OhsuParams::from_physiology(&OhsuPhysiology {
         weight_kg: 1.0,
         sf1_per_min_per_mu_l: 1.0,
         sf2_per_min_per_mu_l: 1.0,
@@ -85,7 +85,7 @@ fn patient(
             ));
         }
     }
-    let physiology = Physiology {
+    let physiology = OhsuPhysiology {
         weight_kg,
         sf1_per_min_per_mu_l: params[12],
         sf2_per_min_per_mu_l: params[13],
@@ -107,7 +107,7 @@ fn patient(
         .map_err(|e| ("Sf1".to_string(), format!("patient {id}: {e}")))?;
     Ok(VirtualPatient {
         id,
-        physiology,
+        physiology: Physiology::Ohsu(physiology),
         therapy,
     })
 }
@@ -230,8 +230,8 @@ mod tests {
         let pts = import(&path, "x").unwrap();
         assert_eq!(pts.len(), 2);
         assert_eq!(pts[1].id, "x002");
-        assert_eq!(pts[1].physiology.weight_kg, 80.0);
-        let tdir = therapy::tdir_u_per_day(&pts[0].physiology).unwrap();
+        assert_eq!(pts[1].physiology.weight_kg(), 80.0);
+        let tdir = therapy::tdir_u_per_day(pts[0].physiology.ohsu().unwrap()).unwrap();
         assert_eq!(pts[0].therapy.tdir_u_per_day, tdir);
     }
 
@@ -265,7 +265,9 @@ mod tests {
         let worst = pts
             .iter()
             .map(|p| {
-                (therapy::tdir_u_per_day(&p.physiology).unwrap() - p.therapy.tdir_u_per_day).abs()
+                (therapy::tdir_u_per_day(p.physiology.ohsu().unwrap()).unwrap()
+                    - p.therapy.tdir_u_per_day)
+                    .abs()
             })
             .fold(0.0, f64::max);
         assert!(worst < 0.01, "worst TDIR difference {worst} U/day");
@@ -287,10 +289,12 @@ mod tests {
         for (a, b) in mat.iter().zip(&csv) {
             assert_eq!(a.id, b.id);
             assert!(
-                (a.physiology.sf1_per_min_per_mu_l - b.physiology.sf1_per_min_per_mu_l).abs()
+                (a.physiology.ohsu().unwrap().sf1_per_min_per_mu_l
+                    - b.physiology.ohsu().unwrap().sf1_per_min_per_mu_l)
+                    .abs()
                     < 1e-15
             );
-            assert!((a.physiology.weight_kg - b.physiology.weight_kg).abs() < 1e-9);
+            assert!((a.physiology.weight_kg() - b.physiology.weight_kg()).abs() < 1e-9);
             assert!((a.therapy.tdir_u_per_day - b.therapy.tdir_u_per_day).abs() < 1e-9);
         }
     }

@@ -11,14 +11,50 @@ pub mod import;
 pub mod mat;
 pub mod summary;
 pub mod therapy;
+pub mod uva_padova;
 
 use crate::csv_input::CsvFile;
 use crate::error::InputError;
+use crate::plant::uva_padova::UvaPadovaParams;
 use std::path::Path;
 
 /// What the plant knows of a patient. Never shown to a controller.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Physiology {
+pub enum Physiology {
+    /// The OHSU (Hovorka) patient: four numbers, the rest shared by everyone.
+    Ohsu(OhsuPhysiology),
+    /// A UVA/Padova 2008 patient: the whole parameter set ([`uva_padova`]).
+    UvaPadova(Box<UvaPadovaParams>),
+}
+
+impl Physiology {
+    pub fn weight_kg(&self) -> f64 {
+        match self {
+            Physiology::Ohsu(p) => p.weight_kg,
+            Physiology::UvaPadova(p) => p.bw_kg,
+        }
+    }
+
+    /// The OHSU parameters, if this is an OHSU patient.
+    pub fn ohsu(&self) -> Option<&OhsuPhysiology> {
+        match self {
+            Physiology::Ohsu(p) => Some(p),
+            Physiology::UvaPadova(_) => None,
+        }
+    }
+
+    /// The model's name, as scenarios and reports give it.
+    pub fn model(&self) -> &'static str {
+        match self {
+            Physiology::Ohsu(_) => "ohsu",
+            Physiology::UvaPadova(_) => "uva_padova",
+        }
+    }
+}
+
+/// An OHSU patient's own parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OhsuPhysiology {
     pub weight_kg: f64,
     pub sf1_per_min_per_mu_l: f64,
     pub sf2_per_min_per_mu_l: f64,
@@ -66,6 +102,9 @@ pub const MAX_WEIGHT_KG: f64 = 400.0;
 
 pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
     let csv = CsvFile::read(path)?;
+    if csv.column(uva_padova::MARKER_COLUMN).is_some() {
+        return uva_padova::load(path, &csv);
+    }
     let mut known = vec![ID_COLUMN];
     known.extend(PHYSIOLOGY_COLUMNS);
     known.extend(THERAPY_COLUMNS);
@@ -76,13 +115,6 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
         .map(|c| csv.require(c))
         .collect::<Result<Vec<_>, _>>()?;
     let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
-    if csv.rows.is_empty() {
-        return Err(InputError::new(
-            path,
-            "(records)",
-            "the cohort has no patients",
-        ));
-    }
     let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
     for row in &csv.rows {
         let id = row.fields[id_col].clone();
@@ -107,7 +139,7 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
                 ),
             ));
         }
-        let physiology = Physiology {
+        let physiology = OhsuPhysiology {
             weight_kg,
             sf1_per_min_per_mu_l: csv.positive_at(row, phys_cols[1])?,
             sf2_per_min_per_mu_l: csv.positive_at(row, phys_cols[2])?,
@@ -129,15 +161,36 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
         })?;
         patients.push(VirtualPatient {
             id,
-            physiology,
+            physiology: Physiology::Ohsu(physiology),
             therapy,
         });
     }
+    check_not_empty(path, &patients)?;
     Ok(patients)
 }
 
-/// Writes a cohort CSV with every column (therapy included), rows in the given order.
+/// A cohort must have patients.
+fn check_not_empty(path: &Path, patients: &[VirtualPatient]) -> Result<(), InputError> {
+    if patients.is_empty() {
+        return Err(InputError::new(
+            path,
+            "(records)",
+            "the cohort has no patients",
+        ));
+    }
+    Ok(())
+}
+
+/// Writes a cohort CSV with every column (therapy included), rows in the given order. The
+/// OHSU layout; a UVA/Padova cohort is written in its own ([`uva_padova::write_csv`]).
 pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()> {
+    if patients
+        .iter()
+        .all(|p| matches!(p.physiology, Physiology::UvaPadova(_)))
+        && !patients.is_empty()
+    {
+        return uva_padova::write_csv(patients, out);
+    }
     let mut text = String::new();
     let mut header = vec![ID_COLUMN];
     header.extend(PHYSIOLOGY_COLUMNS);
@@ -145,7 +198,12 @@ pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()>
     text.push_str(&header.join(","));
     text.push('\n');
     for p in patients {
-        let ph = &p.physiology;
+        let Physiology::Ohsu(ph) = &p.physiology else {
+            return Err(std::io::Error::other(format!(
+                "patient {} is not an OHSU patient: one cohort has one model",
+                p.id
+            )));
+        };
         let th = &p.therapy;
         let values = [
             ph.weight_kg,

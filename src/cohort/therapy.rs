@@ -3,7 +3,7 @@
 //! the "1700 rule", CF = 1700 / TDIR (the source leaves CF open; this is the common clinical
 //! rule of thumb and our documented choice).
 
-use super::{Physiology, Therapy};
+use super::{OhsuPhysiology, Therapy};
 use crate::plant::OhsuParams;
 use crate::plant::steady_state::{SteadyStateError, steady_state};
 
@@ -15,13 +15,13 @@ pub const TDIR_PER_BASAL_DAY: f64 = 1.78;
 pub const RULE_1700: f64 = 1700.0;
 
 /// TDIR (U/day) from physiology: 24 x 1.78 x the steady-state basal at 115 mg/dL.
-pub fn tdir_u_per_day(p: &Physiology) -> Result<f64, SteadyStateError> {
+pub fn tdir_u_per_day(p: &OhsuPhysiology) -> Result<f64, SteadyStateError> {
     let ss = steady_state(&OhsuParams::from_physiology(p), BASAL_GLUCOSE_MG_DL)?;
     Ok(24.0 * TDIR_PER_BASAL_DAY * ss.basal_u_per_h)
 }
 
 /// Fills in the settings not `given` (order: TDIR, basal, ICR, CF), each derived from TDIR.
-pub fn complete(p: &Physiology, given: [Option<f64>; 4]) -> Result<Therapy, SteadyStateError> {
+pub fn complete(p: &OhsuPhysiology, given: [Option<f64>; 4]) -> Result<Therapy, SteadyStateError> {
     let tdir = match given[0] {
         Some(t) => t,
         None => tdir_u_per_day(p)?,
@@ -35,7 +35,7 @@ pub fn complete(p: &Physiology, given: [Option<f64>; 4]) -> Result<Therapy, Stea
 }
 
 /// All four settings derived from physiology.
-pub fn derive(p: &Physiology) -> Result<Therapy, SteadyStateError> {
+pub fn derive(p: &OhsuPhysiology) -> Result<Therapy, SteadyStateError> {
     complete(p, [None; 4])
 }
 
@@ -45,7 +45,7 @@ mod tests {
 
     #[test]
     fn rules_are_consistent() {
-        let p = Physiology {
+        let p = OhsuPhysiology {
             weight_kg: 76.3,
             sf1_per_min_per_mu_l: 0.4 * 51.2e-4,
             sf2_per_min_per_mu_l: 0.4 * 8.2e-4,

@@ -10,6 +10,7 @@ pub mod integrator;
 pub mod ohsu;
 pub mod pramlintide;
 pub mod steady_state;
+pub mod uva_padova;
 
 pub use ohsu::{IntegratorKind, OhsuParams, OhsuPlant, PlantSettings};
 
@@ -37,6 +38,11 @@ pub enum PlantError {
 pub trait Plant: Send {
     /// Plasma glucose now, mg/dL.
     fn glucose_mg_dl(&self) -> f64;
+    /// The glucose a sensor sees now, mg/dL: plasma glucose unless the model has an
+    /// interstitial compartment of its own.
+    fn sensed_glucose_mg_dl(&self) -> f64 {
+        self.glucose_mg_dl()
+    }
     /// Exercise's effect from now on, until changed (held across periods).
     fn exercise(&mut self, m: exercise::Multipliers);
     /// Carbohydrate eaten now (an impulse into the chosen gut), grams.

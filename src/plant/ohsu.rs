@@ -9,7 +9,7 @@
 use super::exercise::Multipliers;
 use super::pramlintide::{self, GutSlowing};
 use super::{CarbRoute, Plant, PlantError, integrator};
-use crate::cohort::Physiology;
+use crate::cohort::OhsuPhysiology;
 use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U, PG_PER_MCG};
 
 /// Number of plant states.
@@ -111,7 +111,7 @@ pub struct OhsuParams {
 
 impl OhsuParams {
     /// The fixed Hovorka constants with a patient's sensitivities and weight.
-    pub fn from_physiology(p: &Physiology) -> Self {
+    pub fn from_physiology(p: &OhsuPhysiology) -> Self {
         OhsuParams {
             f01: 0.0097,
             vg: 0.16,
@@ -396,8 +396,8 @@ mod tests {
     use super::*;
     use crate::plant::steady_state::steady_state;
 
-    pub(crate) fn nominal() -> Physiology {
-        Physiology {
+    pub(crate) fn nominal() -> OhsuPhysiology {
+        OhsuPhysiology {
             weight_kg: 70.0,
             sf1_per_min_per_mu_l: 0.4 * 51.2e-4,
             sf2_per_min_per_mu_l: 0.4 * 8.2e-4,

@@ -69,11 +69,11 @@ pub fn steady_state(p: &OhsuParams, glucose_mg_dl: f64) -> Result<SteadyState, S
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cohort::Physiology;
+    use crate::cohort::OhsuPhysiology;
     use crate::plant::{OhsuPlant, PlantSettings};
 
     fn params() -> OhsuParams {
-        OhsuParams::from_physiology(&Physiology {
+        OhsuParams::from_physiology(&OhsuPhysiology {
             weight_kg: 76.3,
             sf1_per_min_per_mu_l: 0.0021,
             sf2_per_min_per_mu_l: 0.00035,

@@ -107,7 +107,7 @@ impl ControllerConfig {
                 };
                 Box::new(Mpc::new(
                     settings,
-                    patient.physiology.weight_kg,
+                    patient.physiology.weight_kg(),
                     patient.therapy.basal_u_per_h,
                 ))
             }
@@ -501,16 +501,7 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
                     "exact pumps (pumps.exact or preset = \"ohsu_code\") have no increment \
                      and no limit: remove this key or set pumps.exact = false",
                 );
-                // The line of the key (the parsed value carries no position).
-                let line = text.lines().position(|l| {
-                    l.trim_start()
-                        .strip_prefix(key)
-                        .is_some_and(|r| r.trim_start().starts_with('='))
-                });
-                return Err(match line {
-                    Some(l) => e.at_line(l + 1),
-                    None => e,
-                });
+                return Err(at_key(e, &text, key));
             }
         }
     }
@@ -574,6 +565,8 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
         },
         exercise: exercise::plan(path, &text, &spec.exercise, &patients, meals.max_days())?,
     };
+
+    uva_padova_conventions(path, &text, &spec, &patients, &settings, &given)?;
 
     // Arms.
     if spec.arms.get_ref().is_empty() {
@@ -655,6 +648,75 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
         faults,
         warnings,
     })
+}
+
+/// `e` at the first line that sets `key` (`key = ...`) or is `key` (a table header), for
+/// values whose parse keeps no position.
+fn at_key(e: InputError, text: &str, key: &str) -> InputError {
+    let line = text.lines().position(|l| {
+        let l = l.trim_start();
+        l == key
+            || l.strip_prefix(key)
+                .is_some_and(|r| r.trim_start().starts_with('='))
+    });
+    match line {
+        Some(l) => e.at_line(l + 1),
+        None => e,
+    }
+}
+
+/// What a UVA/Padova cohort cannot take: the OHSU code's integrator, exercise (not part of the
+/// model) and a start glucose (each patient starts at its own published steady state).
+fn uva_padova_conventions(
+    path: &Path,
+    text: &str,
+    spec: &ScenarioSpec,
+    patients: &[VirtualPatient],
+    settings: &LoopSettings,
+    given: &dyn Fn(&str, &str) -> bool,
+) -> Result<(), InputError> {
+    if !matches!(
+        patients.first().map(|p| &p.physiology),
+        Some(cohort::Physiology::UvaPadova(_))
+    ) {
+        return Ok(());
+    }
+    // Each refusal names the line of the key at fault.
+    let refuse = |field: &str, key: &str, why: &str| {
+        at_key(
+            InputError::new(path, field, format!("a UVA/Padova cohort: {why}")),
+            text,
+            key,
+        )
+    };
+    if settings.plant.integrator == IntegratorKind::Euler5 {
+        let key = if given("simulation", "integrator") {
+            "integrator"
+        } else {
+            "preset"
+        };
+        return Err(refuse(
+            "simulation.integrator",
+            key,
+            "its plant integrates by RK4 on (at most) 1-min substeps; euler5 (and the \
+             ohsu_code preset) are the OHSU code's scheme",
+        ));
+    }
+    if !spec.exercise.is_empty() {
+        return Err(refuse(
+            "exercise",
+            "[[exercise]]",
+            "the UVA/Padova 2008 model has no exercise; [[exercise]] needs the OHSU plant",
+        ));
+    }
+    if given("simulation", "start_glucose_mg_dl") {
+        return Err(refuse(
+            "simulation.start_glucose_mg_dl",
+            "start_glucose_mg_dl",
+            "every patient starts at its own basal steady state (its Gb); remove the key",
+        ));
+    }
+    Ok(())
 }
 
 /// Checks the `[[faults]]` against the arms and the cohort.

@@ -159,14 +159,14 @@ mod tests {
     use super::super::linearize::{Linearization, continuous, discretize};
     use super::super::model::u_per_h_to_model;
     use super::*;
-    use crate::cohort::{Physiology, therapy};
+    use crate::cohort::{OhsuPhysiology, therapy};
     use crate::plant::steady_state::steady_state;
     use crate::plant::{OhsuParams, OhsuPlant, Plant, PlantSettings};
 
     #[test]
     fn converges_to_the_plants_glucose_on_a_basal_day() {
         // The plant at 160 mg/dL on its programmed basal; the estimator starts 40 mg/dL off.
-        let phys = Physiology {
+        let phys = OhsuPhysiology {
             weight_kg: 80.0,
             sf1_per_min_per_mu_l: 0.0019,
             sf2_per_min_per_mu_l: 0.0003,

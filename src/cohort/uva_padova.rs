@@ -1,0 +1,271 @@
+//! UVA/Padova cohorts: a CSV with one row per patient, the model's parameters under the
+//! names simglucose uses (docs/model.md, "The UVA/Padova patient"; `cohorts/README.md`), and
+//! the therapy a clinic knows. `trial cohort import` converts simglucose's own
+//! `vpatient_params.csv` and `Quest.csv` to it.
+
+use super::{ID_COLUMN, Physiology, THERAPY_COLUMNS, Therapy, VirtualPatient};
+use crate::csv_input::CsvFile;
+use crate::error::InputError;
+use crate::plant::uva_padova::UvaPadovaParams;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A cohort CSV with this column is a UVA/Padova cohort.
+pub const MARKER_COLUMN: &str = "kabs";
+
+/// The model's parameters in file order (simglucose's names), then the 13 steady-state values.
+pub const PARAMETER_COLUMNS: [&str; 34] = [
+    "BW", "EGPb", "Gb", "Ib", "kabs", "kmax", "kmin", "b", "d", "Vg", "Vi", "Vmx", "Km0", "k1",
+    "k2", "p2u", "m1", "m2", "m4", "m30", "ki", "kp1", "kp2", "kp3", "f", "ke1", "ke2", "Fsnc",
+    "Vm0", "kd", "ksc", "ka1", "ka2", "u2ss",
+];
+
+fn state_columns() -> Vec<String> {
+    (1..=13).map(|i| format!("x0_{i}")).collect()
+}
+
+/// Reads a UVA/Padova cohort (`csv` is the file already read).
+pub fn load(path: &Path, csv: &CsvFile) -> Result<Vec<VirtualPatient>, InputError> {
+    let states = state_columns();
+    let mut known: Vec<&str> = vec![ID_COLUMN];
+    known.extend(PARAMETER_COLUMNS);
+    known.extend(states.iter().map(String::as_str));
+    known.extend(THERAPY_COLUMNS);
+    csv.deny_unknown_columns(&known)?;
+    let id_col = csv.require(ID_COLUMN)?;
+    let params = PARAMETER_COLUMNS
+        .iter()
+        .map(|c| csv.require(c))
+        .collect::<Result<Vec<_>, _>>()?;
+    let x0 = states
+        .iter()
+        .map(|c| csv.require(c))
+        .collect::<Result<Vec<_>, _>>()?;
+    let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
+    let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
+    for row in &csv.rows {
+        let id = row.fields[id_col].clone();
+        if id.is_empty() || id.contains(',') || id.chars().any(char::is_whitespace) {
+            return Err(csv.error(
+                row,
+                id_col,
+                format!("`{id}` is not a valid patient id (non-empty, no spaces or commas)"),
+            ));
+        }
+        if patients.iter().any(|p| p.id == id) {
+            return Err(csv.error(row, id_col, format!("patient id `{id}` appears twice")));
+        }
+        let mut v = [0.0; 34];
+        for (k, &c) in params.iter().enumerate() {
+            v[k] = csv.f64_at(row, c)?;
+            if !v[k].is_finite() || v[k] < 0.0 {
+                return Err(csv.error(row, c, format!("must be finite and >= 0, got {}", v[k])));
+            }
+        }
+        let mut x = [0.0; 13];
+        for (k, &c) in x0.iter().enumerate() {
+            x[k] = csv.f64_at(row, c)?;
+            if !x[k].is_finite() || x[k] < 0.0 {
+                return Err(csv.error(row, c, format!("must be finite and >= 0, got {}", x[k])));
+            }
+        }
+        let p = params_from(&v, x);
+        if !(super::MIN_WEIGHT_KG..=super::MAX_WEIGHT_KG).contains(&p.bw_kg) {
+            return Err(csv.error(
+                row,
+                params[0],
+                format!("{} kg is outside the weight of a person", p.bw_kg),
+            ));
+        }
+        let mut given = [None; 4];
+        for (k, col) in therapy_cols.iter().enumerate() {
+            if let Some(c) = *col {
+                given[k] = csv.optional_f64_at(row, c)?;
+                if let Some(g) = given[k]
+                    && g <= 0.0
+                {
+                    return Err(csv.error(row, c, format!("must be > 0, got {g}")));
+                }
+            }
+        }
+        // The basal is what holds the published steady state; the clinical settings have no
+        // rule to derive them from here, so they must be given (simglucose's Quest.csv).
+        let need = |k: usize| {
+            given[k].ok_or_else(|| {
+                InputError::new(
+                    path,
+                    THERAPY_COLUMNS[k],
+                    "a UVA/Padova cohort must give it (Quest.csv's TDI, CR or CF)",
+                )
+                .at_line(row.line)
+            })
+        };
+        let therapy = Therapy {
+            tdir_u_per_day: need(0)?,
+            basal_u_per_h: given[1].unwrap_or_else(|| p.basal_u_per_h()),
+            icr_g_per_u: need(2)?,
+            cf_mg_dl_per_u: need(3)?,
+        };
+        patients.push(VirtualPatient {
+            id,
+            physiology: Physiology::UvaPadova(Box::new(p)),
+            therapy,
+        });
+    }
+    super::check_not_empty(path, &patients)?;
+    Ok(patients)
+}
+
+/// Parameters from the values of [`PARAMETER_COLUMNS`] and the steady state.
+fn params_from(v: &[f64; 34], x0: [f64; 13]) -> UvaPadovaParams {
+    UvaPadovaParams {
+        bw_kg: v[0],
+        egpb: v[1],
+        gb: v[2],
+        ib: v[3],
+        kabs: v[4],
+        kmax: v[5],
+        kmin: v[6],
+        b: v[7],
+        d: v[8],
+        vg: v[9],
+        vi: v[10],
+        vmx: v[11],
+        km0: v[12],
+        k1: v[13],
+        k2: v[14],
+        p2u: v[15],
+        m1: v[16],
+        m2: v[17],
+        m4: v[18],
+        m30: v[19],
+        ki: v[20],
+        kp1: v[21],
+        kp2: v[22],
+        kp3: v[23],
+        f: v[24],
+        ke1: v[25],
+        ke2: v[26],
+        fsnc: v[27],
+        vm0: v[28],
+        kd: v[29],
+        ksc: v[30],
+        ka1: v[31],
+        ka2: v[32],
+        u2ss: v[33],
+        x0,
+    }
+}
+
+/// The values of [`PARAMETER_COLUMNS`] of `p`.
+fn values_of(p: &UvaPadovaParams) -> [f64; 34] {
+    [
+        p.bw_kg, p.egpb, p.gb, p.ib, p.kabs, p.kmax, p.kmin, p.b, p.d, p.vg, p.vi, p.vmx, p.km0,
+        p.k1, p.k2, p.p2u, p.m1, p.m2, p.m4, p.m30, p.ki, p.kp1, p.kp2, p.kp3, p.f, p.ke1, p.ke2,
+        p.fsnc, p.vm0, p.kd, p.ksc, p.ka1, p.ka2, p.u2ss,
+    ]
+}
+
+/// Writes a UVA/Padova cohort CSV, therapy included.
+pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()> {
+    let states = state_columns();
+    let mut header: Vec<&str> = vec![ID_COLUMN];
+    header.extend(PARAMETER_COLUMNS);
+    header.extend(states.iter().map(String::as_str));
+    header.extend(THERAPY_COLUMNS);
+    let mut text = header.join(",");
+    text.push('\n');
+    for patient in patients {
+        let Physiology::UvaPadova(p) = &patient.physiology else {
+            return Err(std::io::Error::other(format!(
+                "patient {} is not a UVA/Padova patient: one cohort has one model",
+                patient.id
+            )));
+        };
+        let t = &patient.therapy;
+        text.push_str(&patient.id);
+        let therapy = [
+            t.tdir_u_per_day,
+            t.basal_u_per_h,
+            t.icr_g_per_u,
+            t.cf_mg_dl_per_u,
+        ];
+        for v in values_of(p).iter().chain(&p.x0).chain(&therapy) {
+            text.push(',');
+            text.push_str(&v.to_string());
+        }
+        text.push('\n');
+    }
+    crate::table::atomic::write(out, text.as_bytes())
+}
+
+/// Converts simglucose's `vpatient_params.csv` (one row per patient, `Name` and the model's
+/// parameters, `x0_ 1`..`x0_13`) and `Quest.csv` (`Name`, `CR`, `CF`, `Age`, `TDI`) to
+/// patients, in the file's order.
+pub fn import_simglucose(params: &Path, quest: &Path) -> Result<Vec<VirtualPatient>, InputError> {
+    let q = CsvFile::read(quest)?;
+    let (qn, cr, cf, tdi) = (
+        q.require("Name")?,
+        q.require("CR")?,
+        q.require("CF")?,
+        q.require("TDI")?,
+    );
+    let mut clinic: BTreeMap<String, [f64; 3]> = BTreeMap::new();
+    for row in &q.rows {
+        let values = [
+            q.positive_at(row, tdi)?,
+            q.positive_at(row, cr)?,
+            q.positive_at(row, cf)?,
+        ];
+        clinic.insert(row.fields[qn].clone(), values);
+    }
+    let csv = CsvFile::read(params)?;
+    let name = csv.require("Name")?;
+    // simglucose pads the first nine state names: `x0_ 1`.
+    let x0_cols = (1..=13)
+        .map(|i| {
+            let padded = format!("x0_{i:>2}");
+            csv.column(&padded)
+                .map_or_else(|| csv.require(&format!("x0_{i}")), Ok)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let cols = PARAMETER_COLUMNS
+        .iter()
+        .map(|c| csv.require(c))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut out = Vec::new();
+    for row in &csv.rows {
+        let id = row.fields[name].clone();
+        let Some(&[tdir, icr, cf]) = clinic.get(&id) else {
+            return Err(InputError::new(
+                quest,
+                "Name",
+                format!("patient `{id}` of {} has no row", params.display()),
+            ));
+        };
+        let mut v = [0.0; 34];
+        for (k, &c) in cols.iter().enumerate() {
+            v[k] = csv.f64_at(row, c)?;
+        }
+        let mut x = [0.0; 13];
+        for (k, &c) in x0_cols.iter().enumerate() {
+            x[k] = csv.f64_at(row, c)?;
+        }
+        let p = params_from(&v, x);
+        let therapy = Therapy {
+            tdir_u_per_day: tdir,
+            basal_u_per_h: p.basal_u_per_h(),
+            icr_g_per_u: icr,
+            cf_mg_dl_per_u: cf,
+        };
+        out.push(VirtualPatient {
+            id,
+            physiology: Physiology::UvaPadova(Box::new(p)),
+            therapy,
+        });
+    }
+    if out.is_empty() {
+        return Err(InputError::new(params, "(records)", "no patients"));
+    }
+    Ok(out)
+}
