@@ -13,7 +13,7 @@ pub mod summary;
 pub mod therapy;
 pub mod uva_padova;
 
-use crate::csv_input::CsvFile;
+use crate::csv_input::{CsvFile, CsvRow};
 use crate::error::InputError;
 use crate::plant::uva_padova::UvaPadovaParams;
 use std::path::Path;
@@ -117,45 +117,15 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
     let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
     let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
     for row in &csv.rows {
-        let id = row.fields[id_col].clone();
-        if id.is_empty() || id.contains(',') || id.chars().any(char::is_whitespace) {
-            return Err(csv.error(
-                row,
-                id_col,
-                format!("`{id}` is not a valid patient id (non-empty, no spaces or commas)"),
-            ));
-        }
-        if patients.iter().any(|p| p.id == id) {
-            return Err(csv.error(row, id_col, format!("patient id `{id}` appears twice")));
-        }
-        let weight_kg = csv.positive_at(row, phys_cols[0])?;
-        if !(MIN_WEIGHT_KG..=MAX_WEIGHT_KG).contains(&weight_kg) {
-            return Err(csv.error(
-                row,
-                phys_cols[0],
-                format!(
-                    "{weight_kg} kg is outside the [{MIN_WEIGHT_KG}, {MAX_WEIGHT_KG}] kg of a \
-                     person (the model is per kg: an implausible weight gives implausible doses)"
-                ),
-            ));
-        }
+        let id = row_id(&csv, row, id_col, &patients)?;
+        let weight_kg = row_weight_kg(&csv, row, phys_cols[0])?;
         let physiology = OhsuPhysiology {
             weight_kg,
             sf1_per_min_per_mu_l: csv.positive_at(row, phys_cols[1])?,
             sf2_per_min_per_mu_l: csv.positive_at(row, phys_cols[2])?,
             sf3_per_mu_l: csv.positive_at(row, phys_cols[3])?,
         };
-        let mut given = [None; 4];
-        for (k, col) in therapy_cols.iter().enumerate() {
-            if let Some(c) = *col {
-                given[k] = csv.optional_f64_at(row, c)?;
-                if let Some(v) = given[k]
-                    && v <= 0.0
-                {
-                    return Err(csv.error(row, c, format!("must be > 0, got {v}")));
-                }
-            }
-        }
+        let given = row_therapy(&csv, row, &therapy_cols)?;
         let therapy = therapy::complete(&physiology, given).map_err(|e| {
             InputError::new(path, "sf1_per_min_per_mu_l", e.to_string()).at_line(row.line)
         })?;
@@ -167,6 +137,63 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
     }
     check_not_empty(path, &patients)?;
     Ok(patients)
+}
+
+/// A row's patient id: non-empty, no spaces or commas, not seen before.
+fn row_id(
+    csv: &CsvFile,
+    row: &CsvRow,
+    col: usize,
+    before: &[VirtualPatient],
+) -> Result<String, InputError> {
+    let id = row.fields[col].clone();
+    if id.is_empty() || id.contains(',') || id.chars().any(char::is_whitespace) {
+        return Err(csv.error(
+            row,
+            col,
+            format!("`{id}` is not a valid patient id (non-empty, no spaces or commas)"),
+        ));
+    }
+    if before.iter().any(|p| p.id == id) {
+        return Err(csv.error(row, col, format!("patient id `{id}` appears twice")));
+    }
+    Ok(id)
+}
+
+/// A row's body weight, within [`MIN_WEIGHT_KG`, `MAX_WEIGHT_KG`].
+fn row_weight_kg(csv: &CsvFile, row: &CsvRow, col: usize) -> Result<f64, InputError> {
+    let weight_kg = csv.positive_at(row, col)?;
+    if !(MIN_WEIGHT_KG..=MAX_WEIGHT_KG).contains(&weight_kg) {
+        return Err(csv.error(
+            row,
+            col,
+            format!(
+                "{weight_kg} kg is outside the [{MIN_WEIGHT_KG}, {MAX_WEIGHT_KG}] kg of a \
+                 person (the model is per kg: an implausible weight gives implausible doses)"
+            ),
+        ));
+    }
+    Ok(weight_kg)
+}
+
+/// The therapy settings a row gives (columns in [`THERAPY_COLUMNS`] order; each > 0).
+fn row_therapy(
+    csv: &CsvFile,
+    row: &CsvRow,
+    cols: &[Option<usize>],
+) -> Result<[Option<f64>; 4], InputError> {
+    let mut given = [None; 4];
+    for (k, col) in cols.iter().enumerate() {
+        if let Some(c) = *col {
+            given[k] = csv.optional_f64_at(row, c)?;
+            if let Some(v) = given[k]
+                && v <= 0.0
+            {
+                return Err(csv.error(row, c, format!("must be > 0, got {v}")));
+            }
+        }
+    }
+    Ok(given)
 }
 
 /// A cohort must have patients.

@@ -44,50 +44,24 @@ pub fn load(path: &Path, csv: &CsvFile) -> Result<Vec<VirtualPatient>, InputErro
     let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
     let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
     for row in &csv.rows {
-        let id = row.fields[id_col].clone();
-        if id.is_empty() || id.contains(',') || id.chars().any(char::is_whitespace) {
-            return Err(csv.error(
-                row,
-                id_col,
-                format!("`{id}` is not a valid patient id (non-empty, no spaces or commas)"),
-            ));
-        }
-        if patients.iter().any(|p| p.id == id) {
-            return Err(csv.error(row, id_col, format!("patient id `{id}` appears twice")));
-        }
-        let mut v = [0.0; 34];
-        for (k, &c) in params.iter().enumerate() {
-            v[k] = csv.f64_at(row, c)?;
-            if !v[k].is_finite() || v[k] < 0.0 {
-                return Err(csv.error(row, c, format!("must be finite and >= 0, got {}", v[k])));
-            }
-        }
-        let mut x = [0.0; 13];
-        for (k, &c) in x0.iter().enumerate() {
-            x[k] = csv.f64_at(row, c)?;
-            if !x[k].is_finite() || x[k] < 0.0 {
-                return Err(csv.error(row, c, format!("must be finite and >= 0, got {}", x[k])));
-            }
-        }
-        let p = params_from(&v, x);
-        if !(super::MIN_WEIGHT_KG..=super::MAX_WEIGHT_KG).contains(&p.bw_kg) {
-            return Err(csv.error(
-                row,
-                params[0],
-                format!("{} kg is outside the weight of a person", p.bw_kg),
-            ));
-        }
-        let mut given = [None; 4];
-        for (k, col) in therapy_cols.iter().enumerate() {
-            if let Some(c) = *col {
-                given[k] = csv.optional_f64_at(row, c)?;
-                if let Some(g) = given[k]
-                    && g <= 0.0
-                {
-                    return Err(csv.error(row, c, format!("must be > 0, got {g}")));
+        let id = super::row_id(csv, row, id_col, &patients)?;
+        super::row_weight_kg(csv, row, params[0])?;
+        // Every parameter and steady-state value is a finite number >= 0.
+        let read = |cols: &[usize], out: &mut [f64]| -> Result<(), InputError> {
+            for (slot, &c) in out.iter_mut().zip(cols) {
+                let v = csv.f64_at(row, c)?;
+                if !v.is_finite() || v < 0.0 {
+                    return Err(csv.error(row, c, format!("must be finite and >= 0, got {v}")));
                 }
+                *slot = v;
             }
-        }
+            Ok(())
+        };
+        let (mut v, mut x) = ([0.0; 34], [0.0; 13]);
+        read(&params, &mut v)?;
+        read(&x0, &mut x)?;
+        let p = params_from(&v, x);
+        let given = super::row_therapy(csv, row, &therapy_cols)?;
         // The basal is what holds the published steady state; the clinical settings have no
         // rule to derive them from here, so they must be given (simglucose's Quest.csv).
         let need = |k: usize| {
