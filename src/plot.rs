@@ -326,9 +326,9 @@ pub fn meal_figure(
         &ticks(0.0, max_pram * 1.1, nice_step(max_pram, 3.0)),
         &xt,
     );
-    if let Some((s, idx)) = series.first() {
-        exercise_spans(&mut svg, &cgm_panel, s, idx);
-    }
+    let exercised = series
+        .first()
+        .is_some_and(|(s, idx)| exercise_spans(&mut svg, &cgm_panel, s, idx));
     let x = panels[0].x(meal_min);
     let _ = write!(
         svg,
@@ -371,16 +371,25 @@ pub fn meal_figure(
     legend(&mut svg, 705.0, 60.0, &names);
     let _ = write!(
         svg,
-        r#"<text x="705" y="{}" font-size="11">circles: detector boluses</text><text x="705" y="{}" font-size="11">shaded: exercise</text></svg>"#,
-        60.0 + 16.0 * names.len() as f64 + 8.0,
-        60.0 + 16.0 * names.len() as f64 + 24.0
+        r#"<text x="705" y="{}" font-size="11">circles: detector boluses</text>"#,
+        60.0 + 16.0 * names.len() as f64 + 8.0
     );
+    if exercised {
+        let _ = write!(
+            svg,
+            r#"<text x="705" y="{}" font-size="11">shaded: exercise</text>"#,
+            60.0 + 16.0 * names.len() as f64 + 24.0
+        );
+    }
+    svg.push_str("</svg>");
     Ok(svg)
 }
 
-/// Shades the periods of `idx` in which the patient exercised (the same in every arm).
-fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) {
+/// Shades the periods of `idx` in which the patient exercised (the same in every arm);
+/// whether there were any.
+fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) -> bool {
     let period = f64::from(crate::units::CONTROL_PERIOD_MIN);
+    let mut any = false;
     let mut k = 0;
     while k < idx.len() {
         let intensity = s.exercise[idx[k]];
@@ -388,6 +397,7 @@ fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) 
             k += 1;
             continue;
         }
+        any = true;
         let start = s.minutes[idx[k]];
         while k < idx.len() && s.exercise[idx[k]] == intensity {
             k += 1;
@@ -402,6 +412,7 @@ fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) 
             panel.h
         );
     }
+    any
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {

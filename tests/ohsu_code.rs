@@ -150,3 +150,50 @@ fn the_preset_sets_the_authors_conventions_and_explicit_keys_win() {
     assert_eq!(s.settings.insulin_pump, PumpLimits::EXACT);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The authors' 4-day test runs; its exercise session is in the traces and drawn in the
+/// meal figure (and a figure without exercise says nothing of it).
+#[test]
+fn the_four_day_test_runs_and_its_exercise_is_drawn() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let bin = env!("CARGO_BIN_EXE_trial");
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let o = std::process::Command::new(bin)
+        .current_dir(&root)
+        .args([
+            "run",
+            "scenarios/ohsu/test_population.toml",
+            "--patients",
+            "vp001,vp002",
+        ])
+        .args(["--traces", "-q", "--out", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plot = |meal_min: &str| {
+        let svg = tmp.path().join(format!("meal_{meal_min}.svg"));
+        let o = std::process::Command::new(bin)
+            .args([
+                "plot",
+                run.to_str().unwrap(),
+                "--figure",
+                "meal",
+                "--patient",
+                "vp001",
+            ])
+            .args(["--meal-min", meal_min, "--out", svg.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(svg).unwrap()
+    };
+    // The session (minutes 60-110) is inside the window of the meal at minute 40.
+    let with = plot("40");
+    assert!(with.contains("exercise at 60% VO2max"), "no session drawn");
+    assert!(with.contains("shaded: exercise"));
+    // The meal on day 3 (minute 2830) has no exercise within its window.
+    let without = plot("2830");
+    assert!(!without.contains("exercise at"));
+    assert!(!without.contains("shaded: exercise"));
+}
