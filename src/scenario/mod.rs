@@ -4,29 +4,27 @@
 //! column and field.
 
 pub mod arms;
+mod devices;
 mod exercise;
+mod meal_log;
 pub mod settings;
 pub mod spec;
 
 pub use arms::default_arms;
 
-use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::controller::{
     Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
 };
-use crate::closed_loop::pump::PumpLimits;
-use crate::closed_loop::rescue::RescueSettings;
 use crate::closed_loop::{AnnounceSettings, LoopSettings};
 use crate::cohort::{self, VirtualPatient};
 use crate::error::{InputError, line_column};
 use crate::meals::generator::{self, GeneratorSettings};
-use crate::meals::{MealEvent, MealSchedule, import};
-use crate::plant::{IntegratorKind, PlantSettings};
+use crate::meals::{MealEvent, MealSchedule};
 use crate::rng::{Rng, Stream};
 use crate::units::MIN_PER_DAY;
 use sha2::{Digest, Sha256};
 pub use spec::FaultKind;
-use spec::{FaultSpec, MealSource, Preset, ScenarioSpec};
+use spec::{FaultSpec, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -338,235 +336,19 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
     let patients = cohort::load(&cohort_path)?;
     inputs.push(hashed("cohort", &cohort_path)?);
 
-    // Meals.
-    let m = &spec.meals;
-    let meals = match m.source {
-        MealSource::Generate => {
-            if let Some(p) = &m.path {
-                return Err(at(
-                    path,
-                    &text,
-                    p,
-                    "meals.path",
-                    "only used with source = \"csv\"".into(),
-                ));
-            }
-            if let Some(d) = &m.days {
-                return Err(at(
-                    path,
-                    &text,
-                    d,
-                    "meals.days",
-                    "with source = \"generate\" use min_days and max_days".into(),
-                ));
-            }
-            let (lo, hi) = (m.min_days.get_ref().0, m.max_days.get_ref().0);
-            if lo > hi {
-                let culprit = if m.max_days.span().end > 0 {
-                    &m.max_days
-                } else {
-                    &m.min_days
-                };
-                return Err(at(
-                    path,
-                    &text,
-                    culprit,
-                    "meals.max_days",
-                    format!("max_days ({hi}) is below min_days ({lo})"),
-                ));
-            }
-            Meals::Generated(GeneratorSettings {
-                min_days: lo,
-                max_days: hi,
-            })
-        }
-        MealSource::Csv => {
-            let Some(p) = &m.path else {
-                return Err(InputError::new(
-                    path,
-                    "meals.path",
-                    "source = \"csv\" needs a path to the meal log",
-                ));
-            };
-            let meal_path = resolve(base, p.get_ref());
-            if !meal_path.is_file() {
-                return Err(at(
-                    path,
-                    &text,
-                    p,
-                    "meals.path",
-                    format!("meal log {} does not exist", meal_path.display()),
-                ));
-            }
-            let mut events = import::read_csv(&meal_path)?;
-            // Rows for patient `*` are every patient's meals.
-            if let Some(shared) = events.remove(import::EVERY_PATIENT) {
-                for p in &patients {
-                    let own = events.entry(p.id.clone()).or_default();
-                    own.extend_from_slice(&shared);
-                    own.sort_by(|a, b| a.minutes.cmp(&b.minutes).then(a.kind.cmp(&b.kind)));
-                }
-            }
-            if let Some(unknown) = events
-                .keys()
-                .find(|id| !patients.iter().any(|p| &p.id == *id))
-            {
-                return Err(InputError::new(
-                    &meal_path,
-                    "patient_id",
-                    format!(
-                        "patient `{unknown}` is not in the cohort {}",
-                        cohort_path.display()
-                    ),
-                ));
-            }
-            if let Some(missing) = patients.iter().find(|p| !events.contains_key(&p.id)) {
-                return Err(InputError::new(
-                    &meal_path,
-                    "patient_id",
-                    format!("cohort patient `{}` has no meals in the log", missing.id),
-                ));
-            }
-            inputs.push(hashed("meals", &meal_path)?);
-            let days = m.days.as_ref().map(|d| d.get_ref().0);
-            if let Some(d) = days {
-                let end = d * MIN_PER_DAY;
-                let after: usize = events
-                    .values()
-                    .map(|v| v.iter().filter(|e| e.minutes >= end).count())
-                    .sum();
-                if after > 0 {
-                    warnings.push(format!(
-                        "{}: {after} logged eating events fall after day {d} (meals.days = {d}) \
-                         and are not simulated",
-                        meal_path.display()
-                    ));
-                }
-            }
-            Meals::Logged { events, days }
-        }
-    };
-
-    // Devices and plant.
-    let sim = &spec.simulation;
-    let clip = match &spec.sensor.clip_mg_dl {
-        Some(c) => {
-            let [lo, hi] = *c.get_ref();
-            if !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi) {
-                return Err(at(
-                    path,
-                    &text,
-                    c,
-                    "sensor.clip_mg_dl",
-                    format!("[{lo}, {hi}] is not a range 0 < low < high"),
-                ));
-            }
-            Some((lo, hi))
-        }
-        None if spec.sensor.kind == SensorKind::Ideal => None,
-        None => Some((40.0, 400.0)),
-    };
-    let raw: toml::Table = toml::from_str(&text).unwrap_or_default();
-    let given = |table: &str, key: &str| {
-        raw.get(table)
-            .and_then(|t| t.as_table())
-            .is_some_and(|t| t.contains_key(key))
-    };
-    // A preset changes defaults only: keys the file gives keep their values.
-    let (mut integrator, mut exact, mut rescue_delay) =
-        (sim.integrator, spec.pumps.exact, spec.rescue.delay_min.0);
-    if spec.preset == Some(Preset::OhsuCode) {
-        if !given("simulation", "integrator") {
-            integrator = IntegratorKind::Euler5;
-        }
-        if !given("pumps", "exact") {
-            exact = true;
-        }
-        if !given("rescue", "delay_min") {
-            rescue_delay = 15;
-        }
-    }
-    let p = &spec.pumps;
-    if exact {
-        for key in [
-            "insulin_increment_u",
-            "insulin_max_per_step_u",
-            "pramlintide_increment_mcg",
-            "pramlintide_max_per_step_mcg",
-        ] {
-            if given("pumps", key) {
-                let e = InputError::new(
-                    path,
-                    format!("pumps.{key}"),
-                    "exact pumps (pumps.exact or preset = \"ohsu_code\") have no increment \
-                     and no limit: remove this key or set pumps.exact = false",
-                );
-                return Err(at_key(e, &text, key));
-            }
-        }
-    }
-    for (name, inc, max) in [
-        (
-            "pumps.insulin_increment_u",
-            p.insulin_increment_u.0,
-            p.insulin_max_per_step_u.0,
-        ),
-        (
-            "pumps.pramlintide_increment_mcg",
-            p.pramlintide_increment_mcg.0,
-            p.pramlintide_max_per_step_mcg.0,
-        ),
-    ] {
-        if inc > max {
-            return Err(InputError::new(
-                path,
-                name,
-                format!("increment {inc} exceeds the maximum per step {max}"),
-            ));
-        }
-    }
-    let r = &spec.rescue;
-    let settings = LoopSettings {
-        start_glucose_mg_dl: sim.start_glucose_mg_dl.0,
-        plant: PlantSettings {
-            integrator,
-            rk4_substep_min: sim.rk4_substep_min.0,
-            clip_egp: sim.clip_egp,
-            gut_slowing: sim.pramlintide_gut,
-            rescue_tmax_min: r.tmax_min.0,
+    let meals = meal_log::meals(
+        &meal_log::Context {
+            path,
+            text: &text,
+            base,
+            cohort_path: &cohort_path,
         },
-        sensor: SensorSettings {
-            kind: spec.sensor.kind,
-            clip_mg_dl: clip,
-            lag_min: spec.sensor.lag_min.0,
-        },
-        insulin_pump: if exact {
-            PumpLimits::EXACT
-        } else {
-            PumpLimits {
-                increment: p.insulin_increment_u.0,
-                max_per_period: p.insulin_max_per_step_u.0,
-            }
-        },
-        pramlintide_pump: if exact {
-            PumpLimits::EXACT
-        } else {
-            PumpLimits {
-                increment: p.pramlintide_increment_mcg.0,
-                max_per_period: p.pramlintide_max_per_step_mcg.0,
-            }
-        },
-        rescue: RescueSettings {
-            enabled: r.enabled,
-            threshold_mg_dl: r.threshold_mg_dl.0,
-            carbs_g: r.carbs_g.0,
-            delay_min: rescue_delay,
-            recheck_min: r.recheck_min.0,
-        },
-        exercise: exercise::plan(path, &text, &spec.exercise, &patients, meals.max_days())?,
-    };
-
-    uva_padova_conventions(path, &text, &spec, &patients, &settings, &given)?;
+        &spec.meals,
+        &patients,
+        &mut inputs,
+        &mut warnings,
+    )?;
+    let settings = devices::loop_settings(path, &text, &spec, &patients, meals.max_days())?;
 
     // Arms.
     if spec.arms.get_ref().is_empty() {
@@ -648,75 +430,6 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
         faults,
         warnings,
     })
-}
-
-/// `e` at the first line that sets `key` (`key = ...`) or is `key` (a table header), for
-/// values whose parse keeps no position.
-fn at_key(e: InputError, text: &str, key: &str) -> InputError {
-    let line = text.lines().position(|l| {
-        let l = l.trim_start();
-        l == key
-            || l.strip_prefix(key)
-                .is_some_and(|r| r.trim_start().starts_with('='))
-    });
-    match line {
-        Some(l) => e.at_line(l + 1),
-        None => e,
-    }
-}
-
-/// What a UVA/Padova cohort cannot take: the OHSU code's integrator, exercise (not part of the
-/// model) and a start glucose (each patient starts at its own published steady state).
-fn uva_padova_conventions(
-    path: &Path,
-    text: &str,
-    spec: &ScenarioSpec,
-    patients: &[VirtualPatient],
-    settings: &LoopSettings,
-    given: &dyn Fn(&str, &str) -> bool,
-) -> Result<(), InputError> {
-    if !matches!(
-        patients.first().map(|p| &p.physiology),
-        Some(cohort::Physiology::UvaPadova(_))
-    ) {
-        return Ok(());
-    }
-    // Each refusal names the line of the key at fault.
-    let refuse = |field: &str, key: &str, why: &str| {
-        at_key(
-            InputError::new(path, field, format!("a UVA/Padova cohort: {why}")),
-            text,
-            key,
-        )
-    };
-    if settings.plant.integrator == IntegratorKind::Euler5 {
-        let key = if given("simulation", "integrator") {
-            "integrator"
-        } else {
-            "preset"
-        };
-        return Err(refuse(
-            "simulation.integrator",
-            key,
-            "its plant integrates by RK4 on (at most) 1-min substeps; euler5 (and the \
-             ohsu_code preset) are the OHSU code's scheme",
-        ));
-    }
-    if !spec.exercise.is_empty() {
-        return Err(refuse(
-            "exercise",
-            "[[exercise]]",
-            "the UVA/Padova 2008 model has no exercise; [[exercise]] needs the OHSU plant",
-        ));
-    }
-    if given("simulation", "start_glucose_mg_dl") {
-        return Err(refuse(
-            "simulation.start_glucose_mg_dl",
-            "start_glucose_mg_dl",
-            "every patient starts at its own basal steady state (its Gb); remove the key",
-        ));
-    }
-    Ok(())
 }
 
 /// Checks the `[[faults]]` against the arms and the cohort.
