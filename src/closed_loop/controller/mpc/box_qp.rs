@@ -238,7 +238,8 @@ mod tests {
 
     proptest! {
         /// On random strictly convex problems the answer satisfies the KKT conditions and
-        /// agrees with clarabel.
+        /// agrees with clarabel (regression: the failing case of proptest-regressions/, where
+        /// clarabel stopped 1.6e-8 inside an active bound).
         #[test]
         fn matches_the_kkt_conditions_and_clarabel(
             entries in proptest::collection::vec(-1.0f64..1.0, 25),
@@ -263,11 +264,16 @@ mod tests {
                     Bound::Upper => prop_assert!(grad[i] <= 1e-9),
                 }
             }
-            let qp = super::super::qp::Accuracy::Reference;
-            let c = super::super::qp::solve_box_to(&h, &g, &lo, &hi, qp).unwrap();
-            for i in 0..5 {
-                prop_assert!((c.u[i] - s.u[i]).abs() < 1e-8, "{:?} vs {:?}", c.u, s.u);
+            // clarabel's raw answer is an interior point (a bound it reaches is missed by up
+            // to ~1e-8): compare as the scenario check does, on clarabel's own active set
+            // where it is decisive, its solution polished there; and no objective worse than
+            // clarabel's beyond what its ~1e-8 bound violations can gain (1e-9 relative).
+            let check = super::super::compare_with_clarabel(&h, &g, &lo, &hi);
+            if check.decisive {
+                prop_assert!(check.same_active_set, "{check:?}");
+                prop_assert!(check.max_abs_difference < 1e-8, "{check:?}");
             }
+            prop_assert!(check.objective_excess < 1e-9, "{check:?}");
         }
     }
 }

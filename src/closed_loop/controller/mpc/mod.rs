@@ -496,7 +496,12 @@ impl Mpc {
 /// dual exceeds its slack 1e4-fold, inactive when the slack exceeds the dual 1e4-fold.
 /// When every bound is so classified, clarabel's solution is polished to the exact
 /// minimiser on that active set, certified by the KKT conditions, and compared.
-fn compare_with_clarabel(h: &DMatrix<f64>, g: &DVector<f64>, lo: &[f64], hi: &[f64]) -> QpCheck {
+pub(super) fn compare_with_clarabel(
+    h: &DMatrix<f64>,
+    g: &DVector<f64>,
+    lo: &[f64],
+    hi: &[f64],
+) -> QpCheck {
     const DECISIVE: f64 = 1e4;
     let exact = box_qp::solve(h, g, lo, hi).expect("solved above");
     let objective = |u: &[f64]| {
