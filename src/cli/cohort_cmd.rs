@@ -27,8 +27,9 @@ pub enum CohortCommand {
     Import {
         /// The population file.
         file: PathBuf,
-        /// simglucose's Quest.csv (CR, CF, TDI): FILE is then its vpatient_params.csv.
-        #[arg(long, value_name = "CSV")]
+        /// simglucose's Quest.csv (CR, CF, TDI): FILE is then its vpatient_params.csv (ids are
+        /// simglucose's names).
+        #[arg(long, value_name = "CSV", conflicts_with = "id_prefix")]
         quest: Option<PathBuf>,
         /// Output cohort CSV.
         #[arg(long)]

@@ -243,3 +243,68 @@ pub fn import_simglucose(params: &Path, quest: &Path) -> Result<Vec<VirtualPatie
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A two-patient simglucose parameter file cut from the committed cohort's values.
+    fn simglucose_files(dir: &Path, quest_rows: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+        let cohort = Path::new(env!("CARGO_MANIFEST_DIR")).join("cohorts/uva_padova_30.csv");
+        let patients = super::super::load(&cohort).unwrap();
+        let mut header = vec!["Name".to_string()];
+        header.extend((1..=13).map(|i| format!("x0_{i:>2}")));
+        header.extend(PARAMETER_COLUMNS.iter().map(|c| c.to_string()));
+        let mut text = header.join(",") + "\n";
+        for p in &patients[..2] {
+            let Physiology::UvaPadova(u) = &p.physiology else {
+                unreachable!()
+            };
+            let values: Vec<String> =
+                u.x0.iter()
+                    .chain(values_of(u).iter())
+                    .map(f64::to_string)
+                    .collect();
+            text += &format!("{},{}\n", p.id, values.join(","));
+        }
+        let params = dir.join("vpatient_params.csv");
+        let quest = dir.join("Quest.csv");
+        std::fs::write(&params, text).unwrap();
+        std::fs::write(&quest, format!("Name,CR,CF,Age,TDI\n{quest_rows}")).unwrap();
+        (params, quest)
+    }
+
+    #[test]
+    fn simglucose_files_import_to_the_same_patients() {
+        let dir = tempfile::tempdir().unwrap();
+        let committed = super::super::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("cohorts/uva_padova_30.csv"),
+        )
+        .unwrap();
+        let (t0, t1) = (&committed[0].therapy, &committed[1].therapy);
+        let rows = format!(
+            "{},{},{},18,{}\n{},{},{},19,{}\n",
+            committed[0].id,
+            t0.icr_g_per_u,
+            t0.cf_mg_dl_per_u,
+            t0.tdir_u_per_day,
+            committed[1].id,
+            t1.icr_g_per_u,
+            t1.cf_mg_dl_per_u,
+            t1.tdir_u_per_day
+        );
+        let (params, quest) = simglucose_files(dir.path(), &rows);
+        let imported = import_simglucose(&params, &quest).unwrap();
+        assert_eq!(imported, committed[..2].to_vec());
+    }
+
+    #[test]
+    fn a_patient_without_clinical_settings_is_an_error_naming_quest() {
+        let dir = tempfile::tempdir().unwrap();
+        let (params, quest) = simglucose_files(dir.path(), "adolescent#001,12,15,18,36.7\n");
+        let e = import_simglucose(&params, &quest).unwrap_err();
+        assert_eq!(e.file.as_deref(), Some(quest.as_path()));
+        assert_eq!(e.field, "Name");
+        assert!(e.message.contains("adolescent#002"), "{e}");
+    }
+}
