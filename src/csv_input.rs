@@ -89,6 +89,11 @@ impl CsvFile {
         })
     }
 
+    /// The indices of columns that must all be present, in the order of `names`.
+    pub fn require_all<S: AsRef<str>>(&self, names: &[S]) -> Result<Vec<usize>, InputError> {
+        names.iter().map(|n| self.require(n.as_ref())).collect()
+    }
+
     /// Rejects header names outside `known` (catches typos such as `weigth_kg`).
     pub fn deny_unknown_columns(&self, known: &[&str]) -> Result<(), InputError> {
         if let Some(i) = self.headers.iter().position(String::is_empty) {

@@ -1,6 +1,9 @@
 //! The OHSU code's own numbers, reproduced with `simulation.integrator = "euler5"` on the
 //! authors' 2019 population file (read from ../shared when it is present, never committed).
 
+mod common;
+
+use common::{stderr, trial};
 use std::path::PathBuf;
 use trial::plant::steady_state::steady_state;
 use trial::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant, Plant, PlantSettings};
@@ -155,37 +158,34 @@ fn the_preset_sets_the_authors_conventions_and_explicit_keys_win() {
 /// meal figure (and a figure without exercise says nothing of it).
 #[test]
 fn the_four_day_test_runs_and_its_exercise_is_drawn() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let bin = env!("CARGO_BIN_EXE_trial");
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    let o = std::process::Command::new(bin)
-        .current_dir(&root)
-        .args([
-            "run",
-            "scenarios/ohsu/test_population.toml",
-            "--patients",
-            "vp001,vp002",
-        ])
-        .args(["--traces", "-q", "--out", run.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = trial(&[
+        "run",
+        "scenarios/ohsu/test_population.toml",
+        "--patients",
+        "vp001,vp002",
+        "--traces",
+        "-q",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let plot = |meal_min: &str| {
         let svg = tmp.path().join(format!("meal_{meal_min}.svg"));
-        let o = std::process::Command::new(bin)
-            .args([
-                "plot",
-                run.to_str().unwrap(),
-                "--figure",
-                "meal",
-                "--patient",
-                "vp001",
-            ])
-            .args(["--meal-min", meal_min, "--out", svg.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = trial(&[
+            "plot",
+            run.to_str().unwrap(),
+            "--figure",
+            "meal",
+            "--patient",
+            "vp001",
+            "--meal-min",
+            meal_min,
+            "--out",
+            svg.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
         std::fs::read_to_string(svg).unwrap()
     };
     // The session (minutes 60-110) is inside the window of the meal at minute 40.

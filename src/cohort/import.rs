@@ -173,10 +173,7 @@ fn import_csv(path: &Path, prefix: &str) -> Result<Vec<VirtualPatient>, InputErr
         // Already our layout.
         return super::load(path);
     }
-    let cols = AUTHOR_CSV_PARAMS
-        .iter()
-        .map(|c| csv.require(c))
-        .collect::<Result<Vec<_>, _>>()?;
+    let cols = csv.require_all(&AUTHOR_CSV_PARAMS)?;
     let weight_col = csv.require("weight_kg")?;
     let tdir_col = csv.column("TDIR_U_per_day");
     csv.rows

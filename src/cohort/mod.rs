@@ -110,10 +110,7 @@ pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
     known.extend(THERAPY_COLUMNS);
     csv.deny_unknown_columns(&known)?;
     let id_col = csv.require(ID_COLUMN)?;
-    let phys_cols = PHYSIOLOGY_COLUMNS
-        .iter()
-        .map(|c| csv.require(c))
-        .collect::<Result<Vec<_>, _>>()?;
+    let phys_cols = csv.require_all(&PHYSIOLOGY_COLUMNS)?;
     let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
     let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
     for row in &csv.rows {

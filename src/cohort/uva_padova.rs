@@ -33,14 +33,8 @@ pub fn load(path: &Path, csv: &CsvFile) -> Result<Vec<VirtualPatient>, InputErro
     known.extend(THERAPY_COLUMNS);
     csv.deny_unknown_columns(&known)?;
     let id_col = csv.require(ID_COLUMN)?;
-    let params = PARAMETER_COLUMNS
-        .iter()
-        .map(|c| csv.require(c))
-        .collect::<Result<Vec<_>, _>>()?;
-    let x0 = states
-        .iter()
-        .map(|c| csv.require(c))
-        .collect::<Result<Vec<_>, _>>()?;
+    let params = csv.require_all(&PARAMETER_COLUMNS)?;
+    let x0 = csv.require_all(&states)?;
     let therapy_cols: Vec<Option<usize>> = THERAPY_COLUMNS.iter().map(|c| csv.column(c)).collect();
     let mut patients: Vec<VirtualPatient> = Vec::with_capacity(csv.rows.len());
     for row in &csv.rows {
@@ -203,10 +197,7 @@ pub fn import_simglucose(params: &Path, quest: &Path) -> Result<Vec<VirtualPatie
                 .map_or_else(|| csv.require(&format!("x0_{i}")), Ok)
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let cols = PARAMETER_COLUMNS
-        .iter()
-        .map(|c| csv.require(c))
-        .collect::<Result<Vec<_>, _>>()?;
+    let cols = csv.require_all(&PARAMETER_COLUMNS)?;
     let mut out = Vec::new();
     for row in &csv.rows {
         let id = row.fields[name].clone();

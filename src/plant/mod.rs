@@ -34,6 +34,43 @@ pub enum PlantError {
     },
 }
 
+/// Doses delivered evenly over `minutes` as rates per kg of `weight_kg`: insulin in `per_u`
+/// of the model's units per U (mU, pmol) per kg per minute, pramlintide in pg/kg/min.
+pub(crate) fn rates_per_kg(
+    insulin_u: f64,
+    pramlintide_mcg: f64,
+    minutes: f64,
+    weight_kg: f64,
+    per_u: f64,
+) -> (f64, f64) {
+    (
+        insulin_u * per_u / weight_kg / minutes,
+        pramlintide_mcg * crate::units::PG_PER_MCG / weight_kg / minutes,
+    )
+}
+
+/// `Ok` when every state is finite and the first `positive` of them (masses that must stay
+/// above zero) are; otherwise the first offender, at `time_min`.
+pub(crate) fn check_state(
+    state: &[f64],
+    names: &[&'static str],
+    positive: usize,
+    time_min: u32,
+) -> Result<(), PlantError> {
+    match state
+        .iter()
+        .enumerate()
+        .find(|&(i, &v)| !v.is_finite() || (i < positive && v <= 0.0))
+    {
+        Some((i, &value)) => Err(PlantError::Diverged {
+            time_min,
+            state: names[i],
+            value,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// A body that can be dosed, fed and advanced in time.
 pub trait Plant: Send {
     /// Plasma glucose now, mg/dL.

@@ -10,7 +10,7 @@ use super::exercise::Multipliers;
 use super::pramlintide::{self, GutSlowing};
 use super::{CarbRoute, Plant, PlantError, integrator};
 use crate::cohort::OhsuPhysiology;
-use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U, PG_PER_MCG};
+use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U};
 
 /// Number of plant states.
 pub const N_STATES: usize = 15;
@@ -342,20 +342,6 @@ impl OhsuPlant {
             }
         }
     }
-
-    fn check(&self, now_min: u32) -> Result<(), PlantError> {
-        for (i, &v) in self.state.iter().enumerate() {
-            // Glucose masses must stay positive; any state must stay finite.
-            if !v.is_finite() || (i <= idx::Q2 && v <= 0.0) {
-                return Err(PlantError::Diverged {
-                    time_min: now_min,
-                    state: idx::NAMES[i],
-                    value: v,
-                });
-            }
-        }
-        Ok(())
-    }
 }
 
 impl Plant for OhsuPlant {
@@ -384,10 +370,10 @@ impl Plant for OhsuPlant {
     ) -> Result<(), PlantError> {
         let minutes = f64::from(period_min);
         let w = self.rhs.p.weight_kg;
-        let u = insulin_u * MU_PER_U / w / minutes;
-        let up = pramlintide_mcg * PG_PER_MCG / w / minutes;
+        let (u, up) = super::rates_per_kg(insulin_u, pramlintide_mcg, minutes, w, MU_PER_U);
         self.advance_rates(minutes, u, up);
-        self.check(now_min + period_min)
+        // Glucose masses must stay positive; any state must stay finite.
+        super::check_state(&self.state, &idx::NAMES, idx::Q2 + 1, now_min + period_min)
     }
 }
 
@@ -395,6 +381,7 @@ impl Plant for OhsuPlant {
 mod tests {
     use super::*;
     use crate::plant::steady_state::steady_state;
+    use crate::units::PG_PER_MCG;
 
     pub(crate) fn nominal() -> OhsuPhysiology {
         OhsuPhysiology {

@@ -12,7 +12,6 @@
 use super::exercise::Multipliers;
 use super::pramlintide::{self, GutSlowing};
 use super::{CarbRoute, Plant, PlantError, integrator};
-use crate::units::PG_PER_MCG;
 
 /// Number of plant states: the 13 of the model and 3 of pramlintide.
 pub const N_STATES: usize = 16;
@@ -296,19 +295,6 @@ impl UvaPadovaPlant {
             integrator::rk4_step(&mut self.state, h, |x| rhs.eval(x, eat_mg_min, u, up, dose));
         }
     }
-
-    fn check(&self, now_min: u32) -> Result<(), PlantError> {
-        for (i, &v) in self.state.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(PlantError::Diverged {
-                    time_min: now_min,
-                    state: idx::NAMES[i],
-                    value: v,
-                });
-            }
-        }
-        Ok(())
-    }
 }
 
 impl Plant for UvaPadovaPlant {
@@ -337,12 +323,11 @@ impl Plant for UvaPadovaPlant {
     ) -> Result<(), PlantError> {
         let minutes = f64::from(period_min);
         let bw = self.rhs.p.bw_kg;
-        let u = insulin_u * PMOL_PER_U / bw / minutes;
-        let up = pramlintide_mcg * PG_PER_MCG / bw / minutes;
+        let (u, up) = super::rates_per_kg(insulin_u, pramlintide_mcg, minutes, bw, PMOL_PER_U);
         for _ in 0..period_min {
             self.minute(u, up);
         }
-        self.check(now_min + period_min)
+        super::check_state(&self.state, &idx::NAMES, 0, now_min + period_min)
     }
 }
 

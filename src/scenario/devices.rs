@@ -2,16 +2,21 @@
 //! rescue rule and the exercise sessions, with the `ohsu_code` preset applied and the rules of
 //! a UVA/Padova cohort checked.
 
-use super::spec::{Preset, ScenarioSpec};
+use super::spec::{
+    DEFAULT_PUMPS, DEFAULT_RESCUE_DELAY_MIN, DEFAULT_START_GLUCOSE_MG_DL, Positive, Preset,
+    ScenarioSpec,
+};
 use super::{at, exercise};
 use crate::closed_loop::LoopSettings;
 use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
 use crate::cohort::{self, VirtualPatient};
-use crate::error::InputError;
+use crate::error::{InputError, line_column};
 use crate::plant::{IntegratorKind, PlantSettings};
+use std::ops::Range;
 use std::path::Path;
+use toml::Spanned;
 
 /// The loop settings of `spec`; `days` is the longest simulation of any patient.
 pub fn loop_settings(
@@ -39,68 +44,74 @@ pub fn loop_settings(
         None if spec.sensor.kind == SensorKind::Ideal => None,
         None => Some((40.0, 400.0)),
     };
-    let raw: toml::Table = toml::from_str(text).unwrap_or_default();
-    let given = |table: &str, key: &str| {
-        raw.get(table)
-            .and_then(|t| t.as_table())
-            .is_some_and(|t| t.contains_key(key))
-    };
     // A preset changes defaults only: keys the file gives keep their values.
-    let (mut integrator, mut exact, mut rescue_delay) =
-        (sim.integrator, spec.pumps.exact, spec.rescue.delay_min.0);
-    if spec.preset == Some(Preset::OhsuCode) {
-        if !given("simulation", "integrator") {
-            integrator = IntegratorKind::Euler5;
-        }
-        if !given("pumps", "exact") {
-            exact = true;
-        }
-        if !given("rescue", "delay_min") {
-            rescue_delay = 15;
-        }
-    }
+    let ohsu_code = spec
+        .preset
+        .as_ref()
+        .is_some_and(|p| *p.get_ref() == Preset::OhsuCode);
+    let integrator = match &sim.integrator {
+        Some(i) => *i.get_ref(),
+        None if ohsu_code => IntegratorKind::Euler5,
+        None => IntegratorKind::Rk4,
+    };
     let p = &spec.pumps;
-    if exact {
-        for key in [
-            "insulin_increment_u",
-            "insulin_max_per_step_u",
-            "pramlintide_increment_mcg",
-            "pramlintide_max_per_step_mcg",
-        ] {
-            if given("pumps", key) {
-                let e = InputError::new(
-                    path,
-                    format!("pumps.{key}"),
-                    "exact pumps (pumps.exact or preset = \"ohsu_code\") have no increment \
-                     and no limit: remove this key or set pumps.exact = false",
-                );
-                return Err(at_key(e, text, key));
-            }
-        }
-    }
-    for (name, inc, max) in [
+    let exact = p.exact.unwrap_or(ohsu_code);
+    let rescue_delay = match spec.rescue.delay_min {
+        Some(d) => d.0,
+        None if ohsu_code => 15,
+        None => DEFAULT_RESCUE_DELAY_MIN,
+    };
+    // Each pump key as (name, given value and where).
+    let pump_keys = [
+        ("pumps.insulin_increment_u", given(&p.insulin_increment_u)),
         (
-            "pumps.insulin_increment_u",
-            p.insulin_increment_u.0,
-            p.insulin_max_per_step_u.0,
+            "pumps.insulin_max_per_step_u",
+            given(&p.insulin_max_per_step_u),
         ),
         (
             "pumps.pramlintide_increment_mcg",
-            p.pramlintide_increment_mcg.0,
-            p.pramlintide_max_per_step_mcg.0,
+            given(&p.pramlintide_increment_mcg),
         ),
-    ] {
-        if inc > max {
+        (
+            "pumps.pramlintide_max_per_step_mcg",
+            given(&p.pramlintide_max_per_step_mcg),
+        ),
+    ];
+    if exact && let Some((key, Some((_, span)))) = pump_keys.iter().find(|(_, v)| v.is_some()) {
+        let (line, column) = line_column(text, span.start);
+        return Err(InputError::new(
+            path,
+            *key,
+            "exact pumps (pumps.exact or preset = \"ohsu_code\") have no increment and no \
+             limit: remove this key or set pumps.exact = false",
+        )
+        .at(line, column));
+    }
+    let pump = |k: usize| pump_keys[k].1.as_ref().map_or(DEFAULT_PUMPS[k], |v| v.0);
+    let limits = |increment: usize, max: usize| -> Result<PumpLimits, InputError> {
+        if exact {
+            return Ok(PumpLimits::EXACT);
+        }
+        let (inc, most) = (pump(increment), pump(max));
+        if inc > most {
             return Err(InputError::new(
                 path,
-                name,
-                format!("increment {inc} exceeds the maximum per step {max}"),
+                pump_keys[increment].0,
+                format!("increment {inc} exceeds the maximum per step {most}"),
             ));
         }
-    }
+        Ok(PumpLimits {
+            increment: inc,
+            max_per_period: most,
+        })
+    };
+    let (insulin_pump, pramlintide_pump) = (limits(0, 1)?, limits(2, 3)?);
     let r = &spec.rescue;
     let settings = LoopSettings {
-        start_glucose_mg_dl: sim.start_glucose_mg_dl.0,
+        start_glucose_mg_dl: sim
+            .start_glucose_mg_dl
+            .as_ref()
+            .map_or(DEFAULT_START_GLUCOSE_MG_DL, |g| g.get_ref().0),
         plant: PlantSettings {
             integrator,
             rk4_substep_min: sim.rk4_substep_min.0,
@@ -113,22 +124,8 @@ pub fn loop_settings(
             clip_mg_dl: clip,
             lag_min: spec.sensor.lag_min.0,
         },
-        insulin_pump: if exact {
-            PumpLimits::EXACT
-        } else {
-            PumpLimits {
-                increment: p.insulin_increment_u.0,
-                max_per_period: p.insulin_max_per_step_u.0,
-            }
-        },
-        pramlintide_pump: if exact {
-            PumpLimits::EXACT
-        } else {
-            PumpLimits {
-                increment: p.pramlintide_increment_mcg.0,
-                max_per_period: p.pramlintide_max_per_step_mcg.0,
-            }
-        },
+        insulin_pump,
+        pramlintide_pump,
         rescue: RescueSettings {
             enabled: r.enabled,
             threshold_mg_dl: r.threshold_mg_dl.0,
@@ -139,34 +136,19 @@ pub fn loop_settings(
         exercise: exercise::plan(path, text, &spec.exercise, patients, days)?,
     };
 
-    uva_padova_conventions(path, text, spec, patients, &settings, &given)?;
+    uva_padova_conventions(path, text, spec, patients, &settings)?;
     Ok(settings)
 }
 
-/// `e` at the first line that sets `key` (`key = ...`) or is `key` (a table header), for
-/// values whose parse keeps no position.
-fn at_key(e: InputError, text: &str, key: &str) -> InputError {
-    let line = text.lines().position(|l| {
-        let l = l.trim_start();
-        l == key
-            || l.strip_prefix(key)
-                .is_some_and(|r| r.trim_start().starts_with('='))
-    });
-    match line {
-        Some(l) => e.at_line(l + 1),
-        None => e,
-    }
-}
-
 /// What a UVA/Padova cohort cannot take: the OHSU code's integrator, exercise (not part of the
-/// model) and a start glucose (each patient starts at its own published steady state).
+/// model) and a start glucose (each patient starts at its own published steady state). Each
+/// refusal names the key at fault, or the `[[exercise]]` table.
 fn uva_padova_conventions(
     path: &Path,
     text: &str,
     spec: &ScenarioSpec,
     patients: &[VirtualPatient],
     settings: &LoopSettings,
-    given: &dyn Fn(&str, &str) -> bool,
 ) -> Result<(), InputError> {
     if !matches!(
         patients.first().map(|p| &p.physiology),
@@ -174,40 +156,41 @@ fn uva_padova_conventions(
     ) {
         return Ok(());
     }
-    // Each refusal names the line of the key at fault.
-    let refuse = |field: &str, key: &str, why: &str| {
-        at_key(
-            InputError::new(path, field, format!("a UVA/Padova cohort: {why}")),
-            text,
-            key,
-        )
+    let refuse = |field: &str, span: Range<usize>, why: &str| {
+        let e = InputError::new(path, field, format!("a UVA/Padova cohort: {why}"));
+        e.at_line(line_column(text, span.start).0)
     };
     if settings.plant.integrator == IntegratorKind::Euler5 {
-        let key = if given("simulation", "integrator") {
-            "integrator"
-        } else {
-            "preset"
+        let span = match (&spec.simulation.integrator, &spec.preset) {
+            (Some(i), _) => i.span(),
+            (None, Some(p)) => p.span(),
+            (None, None) => unreachable!("euler5 comes from the file or the preset"),
         };
         return Err(refuse(
             "simulation.integrator",
-            key,
+            span,
             "its plant integrates by RK4 on (at most) 1-min substeps; euler5 (and the \
              ohsu_code preset) are the OHSU code's scheme",
         ));
     }
-    if !spec.exercise.is_empty() {
+    if let Some(first) = spec.exercise.first() {
         return Err(refuse(
             "exercise",
-            "[[exercise]]",
+            first.span(),
             "the UVA/Padova 2008 model has no exercise; [[exercise]] needs the OHSU plant",
         ));
     }
-    if given("simulation", "start_glucose_mg_dl") {
+    if let Some(g) = &spec.simulation.start_glucose_mg_dl {
         return Err(refuse(
             "simulation.start_glucose_mg_dl",
-            "start_glucose_mg_dl",
+            g.span(),
             "every patient starts at its own basal steady state (its Gb); remove the key",
         ));
     }
     Ok(())
+}
+
+/// A pump key's value and its place in the file, if the file gives it.
+fn given<const HI: i64>(v: &Option<Spanned<Positive<HI>>>) -> Option<(f64, Range<usize>)> {
+    v.as_ref().map(|v| (v.get_ref().0, v.span()))
 }

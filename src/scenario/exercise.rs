@@ -10,6 +10,7 @@ use crate::error::InputError;
 use crate::plant::exercise::Session;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 use std::path::Path;
+use toml::Spanned;
 
 /// Longest session, minutes.
 const MAX_DURATION_MIN: u32 = 600;
@@ -18,13 +19,13 @@ const MAX_DURATION_MIN: u32 = 600;
 pub fn plan(
     path: &Path,
     text: &str,
-    specs: &[ExerciseSpec],
+    specs: &[Spanned<ExerciseSpec>],
     patients: &[VirtualPatient],
     days: u32,
 ) -> Result<ExercisePlan, InputError> {
     let horizon_min = days * MIN_PER_DAY;
     let mut out = ExercisePlan::default();
-    for (i, e) in specs.iter().enumerate() {
+    for (i, e) in specs.iter().map(Spanned::get_ref).enumerate() {
         let (start, duration) = (*e.start_min.get_ref(), *e.duration_min.get_ref());
         if start % CONTROL_PERIOD_MIN != 0 || start >= horizon_min {
             return Err(at(

@@ -53,14 +53,9 @@ impl Meals {
     pub fn max_days(&self) -> u32 {
         match self {
             Meals::Generated(settings) => settings.max_days,
-            Meals::Logged { events, days } => days.unwrap_or_else(|| {
-                events
-                    .values()
-                    .filter_map(|e| e.last())
-                    .map(|e| e.minutes / MIN_PER_DAY + 1)
-                    .max()
-                    .unwrap_or(1)
-            }),
+            Meals::Logged { events, days } => {
+                days.unwrap_or_else(|| events.values().map(|e| logged_days(e)).max().unwrap_or(1))
+            }
         }
     }
 
@@ -72,8 +67,7 @@ impl Meals {
             }
             Meals::Logged { events, days } => {
                 let events = events.get(patient_id).cloned().unwrap_or_default();
-                let days = days
-                    .unwrap_or_else(|| events.last().map_or(1, |e| e.minutes / MIN_PER_DAY + 1));
+                let days = days.unwrap_or_else(|| logged_days(&events));
                 let end = days * MIN_PER_DAY;
                 MealSchedule {
                     days,
@@ -82,6 +76,11 @@ impl Meals {
             }
         }
     }
+}
+
+/// Days through the last logged event (events sorted by time; at least 1).
+fn logged_days(events: &[MealEvent]) -> u32 {
+    events.last().map_or(1, |e| e.minutes / MIN_PER_DAY + 1)
 }
 
 /// A controller and its settings, ready to build one instance per patient.

@@ -19,7 +19,7 @@ pub struct ScenarioSpec {
     pub description: Option<String>,
     /// Sets several defaults at once to another group's conventions (`"ohsu_code"`: the
     /// OHSU code's integrator, exact pumps and rescue timing). Keys given explicitly win.
-    pub preset: Option<Preset>,
+    pub preset: Option<Spanned<Preset>>,
     /// Trial seed: the root of every random stream (default 1). `--seed` overrides it.
     #[serde(default = "default_seed")]
     pub seed: u64,
@@ -41,7 +41,7 @@ pub struct ScenarioSpec {
     pub sweeps: Vec<SweepSpec>,
     /// Exercise sessions (`[[exercise]]`), for every patient or for the listed ones.
     #[serde(default)]
-    pub exercise: Vec<ExerciseSpec>,
+    pub exercise: Vec<Spanned<ExerciseSpec>>,
     /// Injected failures (`[[faults]]`), for testing how a pipeline handles them.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
@@ -152,11 +152,11 @@ fn default_max_days() -> Spanned<Days> {
 #[serde(deny_unknown_fields)]
 pub struct SimulationSpec {
     /// Every patient starts at its steady state for this glucose, mg/dL (default 160, as OHSU).
-    #[serde(default = "default_start_glucose")]
-    pub start_glucose_mg_dl: Bounded<40, 400>,
+    /// Optional keys here and below are those a preset or a cohort's model has a say in: the
+    /// defaults are applied in `devices`, knowing whether the file gave the key, and where.
+    pub start_glucose_mg_dl: Option<Spanned<Bounded<40, 400>>>,
     /// `rk4` (default; accurate) or `euler5` (the OHSU code's forward Euler at 5 min).
-    #[serde(default = "default_integrator")]
-    pub integrator: IntegratorKind,
+    pub integrator: Option<Spanned<IntegratorKind>>,
     /// RK4 substep, minutes: 0.25, 0.5, 1, 2.5 or 5 (default 1).
     #[serde(default = "default_substep")]
     pub rk4_substep_min: Substep,
@@ -171,8 +171,8 @@ pub struct SimulationSpec {
 impl Default for SimulationSpec {
     fn default() -> Self {
         SimulationSpec {
-            start_glucose_mg_dl: default_start_glucose(),
-            integrator: default_integrator(),
+            start_glucose_mg_dl: None,
+            integrator: None,
             rk4_substep_min: default_substep(),
             clip_egp: false,
             pramlintide_gut: GutSlowing::Seed,
@@ -180,12 +180,8 @@ impl Default for SimulationSpec {
     }
 }
 
-fn default_start_glucose() -> Bounded<40, 400> {
-    Bounded(160.0)
-}
-fn default_integrator() -> IntegratorKind {
-    IntegratorKind::Rk4
-}
+/// Default of `simulation.start_glucose_mg_dl`, mg/dL.
+pub const DEFAULT_START_GLUCOSE_MG_DL: f64 = 160.0;
 fn default_substep() -> Substep {
     Substep(1.0)
 }
@@ -219,51 +215,26 @@ fn default_sensor() -> SensorKind {
 }
 
 /// `[pumps]`
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PumpsSpec {
     /// Insulin increment, U (default 0.05).
-    #[serde(default = "default_insulin_increment")]
-    pub insulin_increment_u: Positive<1>,
+    pub insulin_increment_u: Option<Spanned<Positive<1>>>,
     /// Most insulin in one 5-min period, U (default 25: a maximum bolus).
-    #[serde(default = "default_insulin_max")]
-    pub insulin_max_per_step_u: Positive<100>,
+    pub insulin_max_per_step_u: Option<Spanned<Positive<100>>>,
     /// Pramlintide increment, mcg (default 0.3: 0.05 U of a 6 mcg/U co-formulation).
-    #[serde(default = "default_pram_increment")]
-    pub pramlintide_increment_mcg: Positive<60>,
+    pub pramlintide_increment_mcg: Option<Spanned<Positive<60>>>,
     /// Most pramlintide in one 5-min period, mcg (default 150: 25 U x 6 mcg/U).
-    #[serde(default = "default_pram_max")]
-    pub pramlintide_max_per_step_mcg: Positive<1000>,
+    pub pramlintide_max_per_step_mcg: Option<Spanned<Positive<1000>>>,
     /// Deliver every dose exactly as commanded: no increments, no limit per period, as the
-    /// OHSU code does (default false). Excludes the four keys above.
-    #[serde(default)]
-    pub exact: bool,
+    /// OHSU code does (default false, true under the `ohsu_code` preset). Excludes the four
+    /// keys above.
+    pub exact: Option<bool>,
 }
 
-impl Default for PumpsSpec {
-    fn default() -> Self {
-        PumpsSpec {
-            insulin_increment_u: default_insulin_increment(),
-            insulin_max_per_step_u: default_insulin_max(),
-            pramlintide_increment_mcg: default_pram_increment(),
-            pramlintide_max_per_step_mcg: default_pram_max(),
-            exact: false,
-        }
-    }
-}
-
-fn default_insulin_increment() -> Positive<1> {
-    Positive(0.05)
-}
-fn default_insulin_max() -> Positive<100> {
-    Positive(25.0)
-}
-fn default_pram_increment() -> Positive<60> {
-    Positive(0.3)
-}
-fn default_pram_max() -> Positive<1000> {
-    Positive(150.0)
-}
+/// Defaults of the pump keys: insulin increment and most per period (U), pramlintide
+/// increment and most per period (mcg).
+pub const DEFAULT_PUMPS: [f64; 4] = [0.05, 25.0, 0.3, 150.0];
 
 /// `[rescue]` (the OHSU rule; on by default)
 #[derive(Debug, Deserialize)]
@@ -277,9 +248,8 @@ pub struct RescueSpec {
     /// Carbohydrate per rescue, g (default 20).
     #[serde(default = "default_rescue_carbs")]
     pub carbs_g: Bounded<1, 100>,
-    /// Minutes from the low reading to eating (default 20).
-    #[serde(default = "default_rescue_delay")]
-    pub delay_min: Minutes,
+    /// Minutes from the low reading to eating (default 20; 15 under the `ohsu_code` preset).
+    pub delay_min: Option<Minutes>,
     /// Minutes after a rescue is eaten before glucose is checked again (default 40).
     #[serde(default = "default_rescue_recheck")]
     pub recheck_min: Minutes,
@@ -294,7 +264,7 @@ impl Default for RescueSpec {
             enabled: true,
             threshold_mg_dl: default_rescue_threshold(),
             carbs_g: default_rescue_carbs(),
-            delay_min: default_rescue_delay(),
+            delay_min: None,
             recheck_min: default_rescue_recheck(),
             tmax_min: default_rescue_tmax(),
         }
@@ -310,9 +280,8 @@ fn default_rescue_threshold() -> Bounded<40, 120> {
 fn default_rescue_carbs() -> Bounded<1, 100> {
     Bounded(20.0)
 }
-fn default_rescue_delay() -> Minutes {
-    Minutes(20)
-}
+/// Default of `rescue.delay_min`, minutes.
+pub const DEFAULT_RESCUE_DELAY_MIN: u32 = 20;
 fn default_rescue_recheck() -> Minutes {
     Minutes(40)
 }
