@@ -3,7 +3,7 @@
 # (in ./target, or in $CARGO_TARGET_DIR when it is set, as .ci/run does).
 TRIAL := cargo run --release --quiet --
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures uva-padova calibrate-a calibrate-b calibrate-smoke slurm-smoke fuzz-quick fuzz
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures uva-padova calibrate-a calibrate-b calibrate-d calibrate-smoke slurm-smoke fuzz-quick fuzz
 
 build:
 	cargo build --release
@@ -62,6 +62,11 @@ calibrate-a: build
 	$(TRIAL) calibrate calibration/protocol_a.toml --out calibration/results/protocol_a --restart
 calibrate-b: build
 	$(TRIAL) calibrate calibration/protocol_b.toml --out calibration/results/protocol_b --restart
+# Protocol D (no anchors: the clinical objective), in today's world and in the OHSU
+# simulator's (its CGM and circadian cycle).
+calibrate-d: build
+	$(TRIAL) calibrate calibration/protocol_d.toml --out calibration/results/protocol_d --restart
+	$(TRIAL) calibrate calibration/protocol_d_ohsu_world.toml --out calibration/results/protocol_d_ohsu_world --restart
 calibrate-smoke: build
 	$(TRIAL) calibrate calibration/smoke.toml --out runs/calibration/smoke --restart
 

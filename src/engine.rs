@@ -151,7 +151,11 @@ fn run_one(
         ),
         Ok(Ok(result)) => (
             Status::Ok,
-            Some(metrics::from_loop(&result, &schedule.events)),
+            Some(metrics::from_loop(
+                &result,
+                &schedule.events,
+                scenario.settings.outcome_signal,
+            )),
             keep_trace.then_some(result.trace),
         ),
         Ok(Err(e)) => (Status::Failed(e.to_string()), None, None),

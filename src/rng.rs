@@ -20,6 +20,8 @@ pub enum Stream {
     Announcements = 3,
     /// Cohort generation (one stream for the whole population, keyed by the generator seed).
     CohortGenerator = 4,
+    /// The phase of a patient's circadian sensitivity cycle (rule `random`).
+    Circadian = 5,
 }
 
 /// SplitMix64 step: the standard 64-bit finaliser, used to expand and mix seeds.

@@ -105,8 +105,9 @@ pub fn execute(
     let fingerprint = parts::fingerprint(&scenario);
     let parts_dir = out.join(shard::PARTS_DIR);
     let cohort_ids: Vec<String> = scenario.patients.iter().map(|p| p.id.clone()).collect();
-    let manifest = req.shard.map(|spec| {
-        shard::Manifest::new(
+    let manifest = req.shard.map(|spec| shard::Manifest {
+        outcome_signal: scenario.settings.outcome_signal,
+        ..shard::Manifest::new(
             &scenario.name,
             &fingerprint,
             spec,
@@ -174,7 +175,13 @@ pub fn execute(
     let t2 = Instant::now();
     let (written, markdown) = match &manifest {
         Some(_) => (Vec::new(), String::new()),
-        None => run_dir::write_tables(out, &scenario.name, &results, req.traces)?,
+        None => run_dir::write_tables(
+            out,
+            &scenario.name,
+            &results,
+            req.traces,
+            scenario.settings.outcome_signal,
+        )?,
     };
     let write_s = t2.elapsed().as_secs_f64();
 
@@ -184,6 +191,7 @@ pub fn execute(
         "trial_version": env!("CARGO_PKG_VERSION"),
         "scenario": scenario.name,
         "seed": scenario.seed,
+        "outcome_signal": scenario.settings.outcome_signal.name(),
         "fingerprint": fingerprint,
         "shard": manifest.as_ref().map(|m| format!("{}/{}", m.shard, m.shards)),
         "threads": threads,

@@ -75,6 +75,9 @@ pub struct Manifest {
     /// This shard's patients, sorted.
     pub patients: Vec<String>,
     pub traces: bool,
+    /// The glucose the outcome rows are computed on (the merged summary says it).
+    #[serde(default)]
+    pub outcome_signal: crate::closed_loop::OutcomeSignal,
     pub inputs: Vec<ManifestInput>,
 }
 
@@ -109,6 +112,7 @@ impl Manifest {
             patients: spec.select(cohort),
             cohort: all,
             traces,
+            outcome_signal: Default::default(),
             inputs: inputs
                 .iter()
                 .map(|i| ManifestInput {

@@ -34,6 +34,8 @@ fn settings() -> LoopSettings {
         },
         rescue: RescueSettings::default(),
         exercise: Default::default(),
+        circadian: Default::default(),
+        outcome_signal: Default::default(),
     }
 }
 

@@ -10,6 +10,7 @@
 //! mistaken for another setting's.
 
 use super::search::Setting;
+use crate::closed_loop::LoopSettings;
 use crate::engine::{self, PatientResult, RunOptions, Status};
 use crate::error::InputError;
 use crate::parts;
@@ -31,12 +32,39 @@ pub fn apply(arm: &Arm, keys: &[String], setting: &Setting) -> Result<Arm, Strin
     Ok(a)
 }
 
+/// The scenario-wide settings with every scenario-wide parameter of `setting` applied.
+pub fn apply_world(
+    world: &LoopSettings,
+    keys: &[String],
+    setting: &Setting,
+) -> Result<LoopSettings, String> {
+    let mut w = world.clone();
+    for (key, value) in keys.iter().zip(setting) {
+        let s = settings::find(key).ok_or_else(|| format!("`{key}` is not a setting"))?;
+        if s.is_scenario_wide() {
+            s.set_scenario(&mut w, value)
+                .map_err(|e| format!("{key} = {value}: {e}"))?;
+        }
+    }
+    Ok(w)
+}
+
 /// The setting as text: one `key = value` per line (what its hash is taken of).
 pub fn canonical(keys: &[String], setting: &Setting) -> String {
     keys.iter()
         .zip(setting)
         .map(|(k, v)| format!("{k} = {}\n", v.toml()))
         .collect()
+}
+
+/// Jobs that share their scenario-wide settings: arms (one per (setting, arm)), where each
+/// came from, and the (arm, patient) pairs to simulate.
+struct JobGroup {
+    world: LoopSettings,
+    arms: Vec<Arm>,
+    /// Per arm: (setting index, arm index in the scenario).
+    origin: Vec<(usize, usize)>,
+    jobs: Vec<(usize, usize)>,
 }
 
 /// Results of one (scenario, setting, arm) over the requested patients, in id order.
@@ -132,12 +160,13 @@ impl Evaluator {
         for t in &texts {
             self.load(scenario_index, scenario, t)?;
         }
-        // The jobs still to do, as arms of one synthetic scenario.
-        let mut job_arms: Vec<Arm> = Vec::new();
-        let mut origin: Vec<(usize, usize)> = Vec::new(); // (setting, arm index)
-        let mut jobs: Vec<(usize, usize)> = Vec::new();
+        // The jobs still to do, as arms of one synthetic scenario per distinct set of
+        // scenario-wide settings (one in all when no parameter is scenario-wide).
+        let mut groups: Vec<JobGroup> = Vec::new();
         for (si, (setting, text)) in settings.iter().zip(&texts).enumerate() {
             let have = &self.cache[&(scenario_index, text.clone())];
+            let world = apply_world(&scenario.settings, &self.keys, setting)
+                .map_err(|e| anyhow::anyhow!("applying a setting: {e}"))?;
             for &a in arms {
                 let todo: Vec<usize> = patients
                     .iter()
@@ -149,57 +178,31 @@ impl Evaluator {
                 }
                 let arm = apply(&scenario.arms[a], &self.keys, setting)
                     .map_err(|e| anyhow::anyhow!("applying a setting: {e}"))?;
-                job_arms.push(arm);
-                origin.push((si, a));
-                let j = job_arms.len() - 1;
-                jobs.extend(todo.into_iter().map(|p| (j, p)));
+                let g = match groups.iter().position(|g| g.world == world) {
+                    Some(g) => g,
+                    None => {
+                        groups.push(JobGroup {
+                            world: world.clone(),
+                            arms: Vec::new(),
+                            origin: Vec::new(),
+                            jobs: Vec::new(),
+                        });
+                        groups.len() - 1
+                    }
+                };
+                let group = &mut groups[g];
+                group.arms.push(arm);
+                group.origin.push((si, a));
+                let j = group.arms.len() - 1;
+                group.jobs.extend(todo.into_iter().map(|p| (j, p)));
             }
         }
-        if !jobs.is_empty() {
-            let fingerprints: Vec<String> = texts
-                .iter()
-                .map(|t| self.fingerprint(scenario, t))
-                .collect();
-            for (si, _) in origin.iter().copied() {
-                let dir = self.dir(scenario_index, &fingerprints[si]);
-                std::fs::create_dir_all(&dir)?;
-            }
-            let synthetic = Scenario {
-                arms: job_arms,
-                ..scenario.clone()
-            };
-            let journal_error: Mutex<Option<String>> = Mutex::new(None);
-            let journal = |r: &PatientResult| {
-                let (si, a) = origin[r.arm_index];
-                let mut part = r.clone();
-                part.arm_index = a;
-                part.arm = scenario.arms[a].name.clone();
-                let dir = self.dir(scenario_index, &fingerprints[si]);
-                if let Err(e) = parts::write(&dir, &part, &fingerprints[si], &scenario.name) {
-                    journal_error
-                        .lock()
-                        .expect("not poisoned")
-                        .get_or_insert_with(|| format!("writing a part in {}: {e}", dir.display()));
-                }
-            };
-            let options = RunOptions {
-                keep_traces: false,
-                progress: self.progress,
-            };
-            let results = engine::run_jobs(&synthetic, &jobs, &options, &journal);
-            if let Some(e) = journal_error.into_inner().expect("not poisoned") {
-                anyhow::bail!(e);
-            }
-            self.computed += results.len();
-            for mut r in results {
-                let (si, a) = origin[r.arm_index];
-                r.arm_index = a;
-                r.arm = scenario.arms[a].name.clone();
-                self.cache
-                    .get_mut(&(scenario_index, texts[si].clone()))
-                    .expect("loaded above")
-                    .insert((a, r.patient_id.clone()), r);
-            }
+        let fingerprints: Vec<String> = texts
+            .iter()
+            .map(|t| self.fingerprint(scenario, t))
+            .collect();
+        for group in groups {
+            self.run_group(scenario_index, scenario, &texts, &fingerprints, group)?;
         }
         let mut ids: Vec<&String> = patients.iter().map(|&p| &scenario.patients[p].id).collect();
         ids.sort();
@@ -216,6 +219,66 @@ impl Evaluator {
                     .collect()
             })
             .collect())
+    }
+}
+
+impl Evaluator {
+    /// Simulates one group's jobs, journalling each result as it is done.
+    fn run_group(
+        &mut self,
+        scenario_index: usize,
+        scenario: &Scenario,
+        texts: &[String],
+        fingerprints: &[String],
+        group: JobGroup,
+    ) -> anyhow::Result<()> {
+        let JobGroup {
+            world,
+            arms,
+            origin,
+            jobs,
+        } = group;
+        for (si, _) in origin.iter().copied() {
+            std::fs::create_dir_all(self.dir(scenario_index, &fingerprints[si]))?;
+        }
+        let synthetic = Scenario {
+            arms,
+            settings: world,
+            ..scenario.clone()
+        };
+        let journal_error: Mutex<Option<String>> = Mutex::new(None);
+        let journal = |r: &PatientResult| {
+            let (si, a) = origin[r.arm_index];
+            let mut part = r.clone();
+            part.arm_index = a;
+            part.arm = scenario.arms[a].name.clone();
+            let dir = self.dir(scenario_index, &fingerprints[si]);
+            if let Err(e) = parts::write(&dir, &part, &fingerprints[si], &scenario.name) {
+                journal_error
+                    .lock()
+                    .expect("not poisoned")
+                    .get_or_insert_with(|| format!("writing a part in {}: {e}", dir.display()));
+            }
+        };
+        let options = RunOptions {
+            keep_traces: false,
+            progress: self.progress,
+        };
+        let results = engine::run_jobs(&synthetic, &jobs, &options, &journal);
+        if let Some(e) = journal_error.into_inner().expect("not poisoned") {
+            anyhow::bail!(e);
+        }
+        self.computed += results.len();
+        for mut r in results {
+            let (si, a) = origin[r.arm_index];
+            r.arm_index = a;
+            r.arm = scenario.arms[a].name.clone();
+            self.cache
+                .get_mut(&(scenario_index, texts[si].clone()))
+                .expect("loaded above")
+                .insert((a, r.patient_id.clone()), r);
+        }
+        Ok(())
     }
 }
 

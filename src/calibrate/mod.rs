@@ -16,6 +16,11 @@
 //!
 //! Loss = sum over anchors of ((ours - published) / tolerance)^2, ours being the cohort mean,
 //! as the published cells are. A setting with a failed patient has infinite loss.
+//!
+//! A protocol may instead declare a clinical `[objective]` and no anchors (protocol D): loss =
+//! -value of the maximised cell + [`LIMIT_PENALTY`] x the excess over each limit. A setting is
+//! *feasible* when every limit holds; the ensemble is every feasible confirmed setting whose
+//! value is within `objective.within` of the best feasible one.
 
 pub mod evaluate;
 pub mod protocol;
@@ -25,6 +30,11 @@ pub mod search;
 use evaluate::{Evaluator, cell_mean, failures, screen_patients};
 use protocol::Protocol;
 use search::Setting;
+
+/// Loss per unit by which a limit of an objective is exceeded (in the limit cell's unit,
+/// e.g. 1 percentage point of time below 70 mg/dL costs 100 points of TIR): large enough
+/// that no TIR gain pays for breaking a limit, finite so Nelder-Mead can walk back.
+pub const LIMIT_PENALTY: f64 = 100.0;
 
 /// Which phase produced an evaluation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -58,6 +68,8 @@ pub struct Evaluation {
     pub failed: usize,
     /// Per anchor, the cohort mean.
     pub cells: Vec<Option<f64>>,
+    /// With an objective: the maximised cell's cohort mean, then each limit's.
+    pub objective_cells: Vec<Option<f64>>,
     pub loss: f64,
     /// For a confirmation: the screening evaluation it confirms.
     pub confirms: Option<usize>,
@@ -67,6 +79,23 @@ impl Evaluation {
     /// Anchors within tolerance.
     pub fn met(&self, p: &Protocol) -> usize {
         self.within(p, 1.0)
+    }
+
+    /// Every limit of the objective holds (true without an objective).
+    pub fn feasible(&self, p: &Protocol) -> bool {
+        match &p.objective {
+            None => true,
+            Some(o) => o
+                .limits
+                .iter()
+                .zip(&self.objective_cells[1..])
+                .all(|((_, below), v)| v.is_some_and(|v| v < *below)),
+        }
+    }
+
+    /// The objective's value (the maximised cell's cohort mean), if any.
+    pub fn objective_value(&self) -> Option<f64> {
+        self.objective_cells.first().copied().flatten()
     }
 
     /// Anchors within `factor` x tolerance.
@@ -186,12 +215,24 @@ pub fn run(
     let by_loss = |v: &mut Vec<&Evaluation>| {
         v.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
     };
+    // With an objective: the best feasible value, which the ensemble must come within.
+    let best_value = confirmed
+        .iter()
+        .filter(|e| e.loss.is_finite() && e.feasible(protocol))
+        .filter_map(|e| e.objective_value())
+        .reduce(f64::max);
     let mut ensemble: Vec<&Evaluation> = confirmed
         .iter()
         .copied()
         .filter(|e| {
             e.loss.is_finite()
                 && e.within(protocol, protocol.search.ensemble_slack) == protocol.anchors.len()
+                && e.feasible(protocol)
+                && match (&protocol.objective, best_value, e.objective_value()) {
+                    (None, _, _) => true,
+                    (Some(o), Some(best), Some(v)) => v >= best - o.within,
+                    _ => false,
+                }
         })
         .collect();
     by_loss(&mut ensemble);
@@ -282,15 +323,45 @@ impl Calibration<'_> {
                 cell_mean(&results[k], &a.cell)
             })
             .collect();
+        let objective_cells: Vec<Option<f64>> = match &p.objective {
+            None => Vec::new(),
+            Some(o) => {
+                let k = self
+                    .anchor_arms
+                    .iter()
+                    .position(|&i| p.scenario.arms[i].name == o.arm)
+                    .expect("the objective's arm is in the scenario");
+                o.cells()
+                    .iter()
+                    .map(|c| cell_mean(&results[k], c))
+                    .collect()
+            }
+        };
         let failed = results.iter().map(|r| failures(r)).sum();
-        let loss = if failed > 0 || cells.iter().any(Option::is_none) {
+        let unknown = cells.iter().chain(&objective_cells).any(Option::is_none);
+        let loss = if failed > 0 || unknown {
             f64::INFINITY
         } else {
-            p.anchors
+            let fit: f64 = p
+                .anchors
                 .iter()
                 .zip(&cells)
                 .map(|(a, c)| ((c.expect("checked") - a.published) / a.tolerance).powi(2))
-                .sum()
+                .sum();
+            let clinical = p.objective.as_ref().map_or(0.0, |o| {
+                let v: Vec<f64> = objective_cells
+                    .iter()
+                    .map(|c| c.expect("checked"))
+                    .collect();
+                let excess: f64 = o
+                    .limits
+                    .iter()
+                    .zip(&v[1..])
+                    .map(|((_, below), x)| (x - below).max(0.0))
+                    .sum();
+                -v[0] + LIMIT_PENALTY * excess
+            });
+            fit + clinical
         };
         let id = self.evaluations.len() + 1;
         self.evaluations.push(Evaluation {
@@ -300,6 +371,7 @@ impl Calibration<'_> {
             patients: results.first().map_or(0, Vec::len),
             failed,
             cells,
+            objective_cells,
             loss,
             confirms,
         });
@@ -396,7 +468,9 @@ impl Calibration<'_> {
         self.ranked()
             .iter()
             .enumerate()
-            .filter(|(i, e)| *i < s.confirm_min || e.within(self.p, s.confirm_slack) == n)
+            .filter(|(i, e)| {
+                *i < s.confirm_min || (e.within(self.p, s.confirm_slack) == n && e.feasible(self.p))
+            })
             .take(s.confirm_max)
             .map(|(_, e)| e.id)
             .collect()

@@ -21,7 +21,10 @@ struct ProtocolSpec {
     /// The published cells (default: the scenario directory's `published/jacobs2025.toml`).
     published: Option<Spanned<PathBuf>>,
     parameters: Spanned<Vec<ParameterSpec>>,
+    #[serde(default = "no_anchors")]
     anchors: Spanned<Vec<AnchorSpec>>,
+    /// A clinical objective in place of anchors (protocol D).
+    objective: Option<ObjectiveSpec>,
     #[serde(default)]
     search: SearchSpec,
     predict: Option<PredictSpec>,
@@ -51,6 +54,29 @@ struct AnchorSpec {
     arm: Spanned<String>,
     cell: Spanned<String>,
     tolerance: Spanned<f64>,
+}
+
+fn no_anchors() -> Spanned<Vec<AnchorSpec>> {
+    Spanned::new(0..0, Vec::new())
+}
+
+/// `[objective]`: maximise one arm's cell subject to upper limits on others.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObjectiveSpec {
+    arm: Spanned<String>,
+    maximise: Spanned<String>,
+    /// The ensemble: feasible confirmed settings within this of the best value.
+    within: Spanned<f64>,
+    #[serde(default)]
+    limits: Vec<LimitSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LimitSpec {
+    cell: Spanned<String>,
+    below: Spanned<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -211,6 +237,27 @@ impl Anchor {
     }
 }
 
+/// A clinical objective: maximise `cell` of `arm` (cohort mean) while every limit's cell
+/// stays below its bound. No published cell enters it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Objective {
+    pub arm: String,
+    pub cell: String,
+    /// The ensemble admits feasible settings whose value is within this of the best.
+    pub within: f64,
+    /// (cell, upper bound), on the same arm.
+    pub limits: Vec<(String, f64)>,
+}
+
+impl Objective {
+    /// The cells an evaluation records for it: the objective's, then each limit's.
+    pub fn cells(&self) -> Vec<&str> {
+        std::iter::once(self.cell.as_str())
+            .chain(self.limits.iter().map(|(c, _)| c.as_str()))
+            .collect()
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Search {
     pub seed: u64,
@@ -243,6 +290,7 @@ pub struct Protocol {
     pub published: Published,
     pub parameters: Vec<Parameter>,
     pub anchors: Vec<Anchor>,
+    pub objective: Option<Objective>,
     pub search: Search,
     pub predict: Option<Predict>,
     /// SHA-256 of the protocol file.
@@ -253,12 +301,14 @@ impl Protocol {
     /// The arms of the base scenario that carry anchors, in scenario order.
     pub fn anchor_arms(&self) -> Vec<usize> {
         (0..self.scenario.arms.len())
-            .filter(|&i| {
-                self.anchors
-                    .iter()
-                    .any(|a| a.arm == self.scenario.arms[i].name)
-            })
+            .filter(|&i| self.is_anchored(&self.scenario.arms[i].name))
             .collect()
+    }
+
+    /// Does an anchor, or the objective, sit on this arm?
+    pub fn is_anchored(&self, arm: &str) -> bool {
+        self.anchors.iter().any(|a| a.arm == arm)
+            || self.objective.as_ref().is_some_and(|o| o.arm == arm)
     }
 }
 
@@ -284,6 +334,77 @@ fn positive_count(
         ));
     }
     Ok(n as usize)
+}
+
+/// The `[objective]`, checked: an arm of the scenario, outcome cells, a positive `within`
+/// and finite limits.
+fn objective(
+    path: &Path,
+    text: &str,
+    spec: Option<&ObjectiveSpec>,
+    scenario: &Scenario,
+) -> Result<Option<Objective>, InputError> {
+    let Some(o) = spec else { return Ok(None) };
+    let arm = o.arm.get_ref();
+    if !scenario.arms.iter().any(|a| &a.name == arm) {
+        return Err(located(
+            path,
+            text,
+            &o.arm,
+            "objective.arm",
+            format!(
+                "the scenario {} has no arm `{arm}`",
+                scenario.path.display()
+            ),
+        ));
+    }
+    let cell = |c: &Spanned<String>, field: &str| -> Result<String, InputError> {
+        if crate::metrics::COLUMNS.contains(&c.get_ref().as_str()) {
+            Ok(c.get_ref().clone())
+        } else {
+            Err(located(
+                path,
+                text,
+                c,
+                field,
+                format!(
+                    "`{}` is not an outcome column ({})",
+                    c.get_ref(),
+                    crate::metrics::COLUMNS.join(", ")
+                ),
+            ))
+        }
+    };
+    let within = *o.within.get_ref();
+    if !(within.is_finite() && within > 0.0) {
+        return Err(located(
+            path,
+            text,
+            &o.within,
+            "objective.within",
+            format!("{within} must be a positive number (in the cell's unit)"),
+        ));
+    }
+    let mut limits = Vec::new();
+    for l in &o.limits {
+        let below = *l.below.get_ref();
+        if !below.is_finite() {
+            return Err(located(
+                path,
+                text,
+                &l.below,
+                "objective.limits.below",
+                format!("{below} is not a number"),
+            ));
+        }
+        limits.push((cell(&l.cell, "objective.limits.cell")?, below));
+    }
+    Ok(Some(Objective {
+        arm: arm.clone(),
+        cell: cell(&o.maximise, "objective.maximise")?,
+        within,
+        limits,
+    }))
 }
 
 /// Reads and checks a protocol, loading its scenarios and the published table.
@@ -482,15 +603,28 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         });
     }
 
-    // Anchors.
-    if spec.anchors.get_ref().is_empty() {
-        return Err(located(
-            path,
-            &text,
-            &spec.anchors,
-            "anchors",
-            "a calibration needs at least one [[anchors]]".into(),
-        ));
+    // Anchors, or an objective (not both: an objective protocol is anchored on no cell).
+    let objective = objective(path, &text, spec.objective.as_ref(), &scenario)?;
+    match (spec.anchors.get_ref().is_empty(), &spec.objective) {
+        (true, None) => {
+            return Err(located(
+                path,
+                &text,
+                &spec.anchors,
+                "anchors",
+                "a calibration needs at least one [[anchors]] or an [objective]".into(),
+            ));
+        }
+        (false, Some(o)) => {
+            return Err(located(
+                path,
+                &text,
+                &o.arm,
+                "objective",
+                "give [[anchors]] or an [objective], not both".into(),
+            ));
+        }
+        _ => {}
     }
     let mut anchors: Vec<Anchor> = Vec::new();
     for a in spec.anchors.get_ref() {
@@ -583,8 +717,11 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         let acts = scenario
             .arms
             .iter()
-            .filter(|a| anchors.iter().any(|x| x.arm == a.name))
-            .any(|a| (setting.get)(a).is_some());
+            .filter(|a| {
+                anchors.iter().any(|x| x.arm == a.name)
+                    || objective.as_ref().is_some_and(|o| o.arm == a.name)
+            })
+            .any(|a| setting.acts_on(a));
         if !acts {
             return Err(located(
                 path,
@@ -762,6 +899,7 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         published,
         parameters,
         anchors,
+        objective,
         search,
         predict,
         sha256: scenario::sha256_hex(text.as_bytes()),

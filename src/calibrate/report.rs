@@ -68,10 +68,23 @@ fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
             ColumnData::Float(rows.iter().map(|e| e.cells[k]).collect()),
         );
     }
-    t.push(
-        "anchors_met",
-        ColumnData::Int(rows.iter().map(|e| e.met(p) as i64).collect()),
-    );
+    if let Some(o) = &p.objective {
+        for (k, cell) in o.cells().iter().enumerate() {
+            t.push(
+                &format!("objective.{}.{cell}", o.arm),
+                ColumnData::Float(rows.iter().map(|e| e.objective_cells[k]).collect()),
+            );
+        }
+        t.push(
+            "feasible",
+            ColumnData::Int(rows.iter().map(|e| i64::from(e.feasible(p))).collect()),
+        );
+    } else {
+        t.push(
+            "anchors_met",
+            ColumnData::Int(rows.iter().map(|e| e.met(p) as i64).collect()),
+        );
+    }
     t.push(
         "loss",
         ColumnData::Float(
@@ -158,7 +171,14 @@ pub fn best_toml(p: &Protocol, o: &Outcome) -> String {
         }
     );
     for (table, lines) in tables {
-        out.push_str(&format!("[arms.{table}]\n"));
+        let scenario_wide = settings::SETTINGS
+            .iter()
+            .any(|s| s.table() == table && s.is_scenario_wide());
+        out.push_str(&if scenario_wide {
+            format!("[{table}]\n")
+        } else {
+            format!("[arms.{table}]\n")
+        });
         for l in lines {
             out.push_str(&l);
             out.push('\n');
@@ -191,6 +211,79 @@ fn span_text(span: &Span) -> String {
     }
 }
 
+/// The objective, its limits, and the best setting's and the ensemble's values.
+fn objective_section(p: &Protocol, obj: &super::protocol::Objective, o: &Outcome) -> String {
+    let mut md = format!(
+        "\n## Objective\n\nNo published cell: maximise `{}` of `{}` (cohort mean) subject to the \
+         limits below; loss = -value + {} x the excess over each limit. The ensemble is every \
+         feasible confirmed setting within {} of the best feasible value.\n\n",
+        obj.cell,
+        obj.arm,
+        super::LIMIT_PENALTY,
+        obj.within
+    );
+    let best = o.best.map(|id| &o.evaluations[id - 1]);
+    let members: Vec<&Evaluation> = o
+        .ensemble
+        .iter()
+        .map(|&id| &o.evaluations[id - 1])
+        .collect();
+    let goals = std::iter::once(format!("maximise"))
+        .chain(obj.limits.iter().map(|(_, b)| format!("< {b}")));
+    let rows: Vec<Vec<String>> = obj
+        .cells()
+        .iter()
+        .zip(goals)
+        .enumerate()
+        .map(|(k, (cell, goal))| {
+            let vals: Vec<f64> = members
+                .iter()
+                .filter_map(|e| e.objective_cells[k])
+                .collect();
+            let band = if vals.is_empty() {
+                "-".into()
+            } else {
+                format!(
+                    "[{:.3}, {:.3}]",
+                    vals.iter().copied().fold(f64::INFINITY, f64::min),
+                    vals.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                )
+            };
+            vec![
+                format!("`{}.{cell}`", obj.arm),
+                goal,
+                best.and_then(|b| b.objective_cells[k])
+                    .map_or("-".into(), |v| format!("{v:.3}")),
+                band,
+            ]
+        })
+        .collect();
+    md.push_str(&markdown::table(
+        &[
+            "cell".into(),
+            "goal".into(),
+            "best".into(),
+            "ensemble [min, max]".into(),
+        ],
+        &rows,
+    ));
+    let feasible = o
+        .evaluations
+        .iter()
+        .filter(|e| e.phase == Phase::Confirm && e.loss.is_finite() && e.feasible(p))
+        .count();
+    md.push_str(&format!(
+        "\n{feasible} confirmed setting{} feasible on the whole cohort{}.\n",
+        if feasible == 1 { " is" } else { "s are" },
+        match best {
+            Some(b) if !b.feasible(p) =>
+                "; **the best setting breaks a limit** (no confirmed setting is feasible)",
+            _ => "",
+        }
+    ));
+    md
+}
+
 /// `calibration.md`.
 pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> String {
     let mut md = format!("# Calibration `{}`\n\n", p.name);
@@ -215,14 +308,14 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
 
     md.push_str("## Free parameters\n\nApplied to every arm they act on (anchored and predicted alike).\n\n");
     let defaults = crate::scenario::default_arms();
+    let world = settings::default_loop_settings();
     let rows: Vec<Vec<String>> = p
         .parameters
         .iter()
         .map(|q| {
             let setting = settings::find(&q.setting).expect("checked");
-            let default = defaults
-                .iter()
-                .find_map(|a| (setting.get)(a))
+            let default = setting
+                .value_in(&world, &defaults)
                 .map_or("-".into(), |v| format!("`{}`", v.toml()));
             vec![format!("`{}`", q.setting), span_text(&q.span), default]
         })
@@ -236,54 +329,59 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         &rows,
     ));
 
-    md.push_str("\n## Anchors\n\nThe only published cells any constant was fitted to; loss = sum of ((ours - published) / tolerance)^2.\n\n");
     let best = o.best.map(|id| &o.evaluations[id - 1]);
     let members: Vec<&Evaluation> = o
         .ensemble
         .iter()
         .map(|&id| &o.evaluations[id - 1])
         .collect();
-    let rows: Vec<Vec<String>> = p
-        .anchors
-        .iter()
-        .enumerate()
-        .map(|(k, a)| {
-            let vals: Vec<f64> = members.iter().filter_map(|e| e.cells[k]).collect();
-            let band = if vals.is_empty() {
-                "-".into()
-            } else {
-                format!(
-                    "[{:.2}, {:.2}]",
-                    vals.iter().copied().fold(f64::INFINITY, f64::min),
-                    vals.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                )
-            };
-            let bv = best.and_then(|b| b.cells[k]);
-            vec![
-                format!("`{}`", a.label()),
-                format!("{:.2}", a.published),
-                format!("±{}", a.tolerance),
-                fmt(bv),
-                band,
-                match bv {
-                    Some(v) if (v - a.published).abs() <= a.tolerance => "yes".into(),
-                    Some(_) => "no".into(),
-                    None => "-".into(),
-                },
-            ]
-        })
-        .collect();
-    md.push_str(&markdown::table(
-        &[
-            "anchor".into(),
-            "published".into(),
-            "tolerance".into(),
-            "best".into(),
-            "ensemble [min, max]".into(),
-            "best within tolerance".into(),
-        ],
-        &rows,
-    ));
+    if !p.anchors.is_empty() {
+        md.push_str("\n## Anchors\n\nThe only published cells any constant was fitted to; loss = sum of ((ours - published) / tolerance)^2.\n\n");
+        let rows: Vec<Vec<String>> = p
+            .anchors
+            .iter()
+            .enumerate()
+            .map(|(k, a)| {
+                let vals: Vec<f64> = members.iter().filter_map(|e| e.cells[k]).collect();
+                let band = if vals.is_empty() {
+                    "-".into()
+                } else {
+                    format!(
+                        "[{:.2}, {:.2}]",
+                        vals.iter().copied().fold(f64::INFINITY, f64::min),
+                        vals.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                    )
+                };
+                let bv = best.and_then(|b| b.cells[k]);
+                vec![
+                    format!("`{}`", a.label()),
+                    format!("{:.2}", a.published),
+                    format!("±{}", a.tolerance),
+                    fmt(bv),
+                    band,
+                    match bv {
+                        Some(v) if (v - a.published).abs() <= a.tolerance => "yes".into(),
+                        Some(_) => "no".into(),
+                        None => "-".into(),
+                    },
+                ]
+            })
+            .collect();
+        md.push_str(&markdown::table(
+            &[
+                "anchor".into(),
+                "published".into(),
+                "tolerance".into(),
+                "best".into(),
+                "ensemble [min, max]".into(),
+                "best within tolerance".into(),
+            ],
+            &rows,
+        ));
+    }
+    if let Some(obj) = &p.objective {
+        md.push_str(&objective_section(p, obj, o));
+    }
 
     let count = |ph: Phase| o.evaluations.iter().filter(|e| e.phase == ph).count();
     md.push_str(&format!(

@@ -28,8 +28,13 @@ pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
     let merged = shard::merge(&args.parts)?;
     let _lock = crate::run::lock(&args.out)?;
     let m = &merged.manifest;
-    let (written, markdown) =
-        run_dir::write_tables(&args.out, &m.scenario, &merged.results, m.traces)?;
+    let (written, markdown) = run_dir::write_tables(
+        &args.out,
+        &m.scenario,
+        &merged.results,
+        m.traces,
+        m.outcome_signal,
+    )?;
     let failed = merged
         .results
         .iter()
@@ -38,6 +43,7 @@ pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
     let run_json = serde_json::json!({
         "trial_version": env!("CARGO_PKG_VERSION"),
         "scenario": m.scenario,
+        "outcome_signal": m.outcome_signal.name(),
         "fingerprint": m.fingerprint,
         "merged_shards": args.parts,
         "arms": m.arms,

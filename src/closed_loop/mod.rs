@@ -10,6 +10,7 @@ pub mod rescue;
 
 use crate::cohort::{Physiology, VirtualPatient};
 use crate::meals::MealSchedule;
+use crate::plant::circadian::Circadian;
 use crate::plant::exercise::{self, Multipliers, Session};
 use crate::plant::steady_state::{SteadyStateError, steady_state};
 use crate::plant::uva_padova::UvaPadovaPlant;
@@ -31,6 +32,41 @@ pub struct LoopSettings {
     pub pramlintide_pump: PumpLimits,
     pub rescue: RescueSettings,
     pub exercise: ExercisePlan,
+    /// The circadian insulin-sensitivity cycle (off by default).
+    pub circadian: Circadian,
+    /// Which glucose the outcome metrics are computed on.
+    pub outcome_signal: OutcomeSignal,
+}
+
+/// The glucose signal behind the outcome metrics (TIR, LBGI, mean, ...; docs/model.md,
+/// "Outcomes"). The controller and the detector always see the CGM.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutcomeSignal {
+    /// The sensor's readings (the paper reports "Mean CGM"): the default.
+    #[default]
+    Cgm,
+    /// The plant's plasma glucose.
+    Plasma,
+}
+
+impl OutcomeSignal {
+    pub const ALL: [OutcomeSignal; 2] = [OutcomeSignal::Cgm, OutcomeSignal::Plasma];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            OutcomeSignal::Cgm => "cgm",
+            OutcomeSignal::Plasma => "plasma",
+        }
+    }
+
+    /// As a table header says it.
+    pub fn label(self) -> &'static str {
+        match self {
+            OutcomeSignal::Cgm => "CGM",
+            OutcomeSignal::Plasma => "plasma glucose",
+        }
+    }
 }
 
 /// A scenario's exercise sessions, each for every patient (`None`) or for the listed ids.
@@ -109,6 +145,8 @@ pub enum LoopError {
     Start(#[from] SteadyStateError),
     #[error(transparent)]
     Plant(#[from] PlantError),
+    #[error("{0}")]
+    Setting(String),
 }
 
 /// Meals the user will announce, in announcement order (drawn from the patient's own stream,
@@ -180,6 +218,15 @@ pub fn run_patient(
     let announced = announcements(schedule, announce, patient_seed);
     let sessions = settings.exercise.for_patient(&patient.id);
     let mut effect = Multipliers::NONE;
+    let circadian_phase = match settings.circadian.is_on() {
+        true => Some(
+            settings
+                .circadian
+                .phase_rad(&patient.id, patient_seed)
+                .map_err(LoopError::Setting)?,
+        ),
+        false => None,
+    };
 
     let period = CONTROL_PERIOD_MIN;
     let steps = (schedule.duration_min() / period) as usize;
@@ -210,6 +257,9 @@ pub fn run_patient(
                 plant.exercise(m);
                 effect = m;
             }
+        }
+        if let Some(phase) = circadian_phase {
+            plant.insulin_sensitivity(settings.circadian.factor(phase, now));
         }
 
         let mut carbs = 0.0;

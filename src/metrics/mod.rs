@@ -152,9 +152,17 @@ pub fn low_events(samples: &[Option<f64>], sample_min: f64) -> u32 {
     events
 }
 
-/// Outcomes of a simulated patient who ate `meals`.
-pub fn from_loop(result: &LoopResult, meals: &[crate::meals::MealEvent]) -> Outcome {
-    let samples: Vec<Option<f64>> = result.trace.cgm_mg_dl.iter().map(|&g| Some(g)).collect();
+/// Outcomes of a simulated patient who ate `meals`, the glucose rows on `signal`.
+pub fn from_loop(
+    result: &LoopResult,
+    meals: &[crate::meals::MealEvent],
+    signal: crate::closed_loop::OutcomeSignal,
+) -> Outcome {
+    let glucose = match signal {
+        crate::closed_loop::OutcomeSignal::Cgm => &result.trace.cgm_mg_dl,
+        crate::closed_loop::OutcomeSignal::Plasma => &result.trace.plasma_glucose_mg_dl,
+    };
+    let samples: Vec<Option<f64>> = glucose.iter().map(|&g| Some(g)).collect();
     let glucose = glucose_columns(&samples, f64::from(CONTROL_PERIOD_MIN));
     let days = f64::from(result.days);
     let mut values = [None; COLUMNS.len()];

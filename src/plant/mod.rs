@@ -5,6 +5,7 @@
 //! Doses cross this boundary in device units (U of insulin, mcg of pramlintide, g of
 //! carbohydrate); each plant converts them to its own per-kg units internally.
 
+pub mod circadian;
 pub mod exercise;
 pub mod integrator;
 pub mod ohsu;
@@ -82,6 +83,9 @@ pub trait Plant: Send {
     }
     /// Exercise's effect from now on, until changed (held across periods).
     fn exercise(&mut self, m: exercise::Multipliers);
+    /// Insulin sensitivity x `factor` from now on, until changed (the circadian cycle;
+    /// 1 = the patient's own). Which parameters it scales is the model's (docs/model.md).
+    fn insulin_sensitivity(&mut self, factor: f64);
     /// Carbohydrate eaten now (an impulse into the chosen gut), grams.
     fn eat(&mut self, carbs_g: f64, route: CarbRoute);
     /// Advances `period_min` minutes, with `insulin_u` and `pramlintide_mcg` delivered at a

@@ -170,10 +170,13 @@ struct Rhs {
     sfp_first: f64,
     sfp_second: f64,
     clip_egp: bool,
-    /// The sensitivities in use: the patient's, scaled by exercise ([`Rhs::exercise`]).
+    /// The sensitivities in use: the patient's, scaled by exercise and by the circadian
+    /// factor ([`Rhs::rescale`]).
     sf1: f64,
     sf2: f64,
     sf3: f64,
+    exercise: Multipliers,
+    circadian: f64,
 }
 
 impl Rhs {
@@ -191,16 +194,20 @@ impl Rhs {
             sf1: p.sf1,
             sf2: p.sf2,
             sf3: p.sf3,
+            exercise: Multipliers::NONE,
+            circadian: 1.0,
             p,
         }
     }
 
-    /// Scales the sensitivities by exercise's multipliers (1 = the patient's own, exactly).
-    fn exercise(&mut self, m: Multipliers) {
+    /// The sensitivities from the patient's own, exercise's multipliers and the circadian
+    /// factor, which scales Sf1, Sf2 and Sf3 alike (1 and no exercise: the patient's, exactly).
+    fn rescale(&mut self) {
+        let (m, c) = (self.exercise, self.circadian);
         let transport = m.transport_and_disposal();
-        self.sf1 = self.p.sf1 * transport;
-        self.sf2 = self.p.sf2 * transport;
-        self.sf3 = self.p.sf3 * m.hgp;
+        self.sf1 = self.p.sf1 * transport * c;
+        self.sf2 = self.p.sf2 * transport * c;
+        self.sf3 = self.p.sf3 * m.hgp * c;
     }
 
     /// The gut transfer rates (k1, k2) of the meal and of the rescue gut at `x`, 1/min.
@@ -350,7 +357,13 @@ impl Plant for OhsuPlant {
     }
 
     fn exercise(&mut self, m: Multipliers) {
-        self.rhs.exercise(m);
+        self.rhs.exercise = m;
+        self.rhs.rescale();
+    }
+
+    fn insulin_sensitivity(&mut self, factor: f64) {
+        self.rhs.circadian = factor;
+        self.rhs.rescale();
     }
 
     fn eat(&mut self, carbs_g: f64, route: CarbRoute) {

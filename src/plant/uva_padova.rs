@@ -229,6 +229,8 @@ pub struct UvaPadovaPlant {
     /// mg (the dose D of the gastric emptying); kept after the episode until the next.
     dose_mg: f64,
     eating: bool,
+    /// The patient's own Vmx and kp3, which the circadian factor scales.
+    own_vmx_kp3: (f64, f64),
 }
 
 impl UvaPadovaPlant {
@@ -237,7 +239,9 @@ impl UvaPadovaPlant {
     pub fn new(params: UvaPadovaParams, gut_slowing: GutSlowing, substep_min: f64) -> Self {
         let (sfp_stomach, sfp_gut) = gut_slowing.sensitivities();
         let state = params.initial_state();
+        let own_vmx_kp3 = (params.vmx, params.kp3);
         UvaPadovaPlant {
+            own_vmx_kp3,
             rhs: Rhs {
                 p: params,
                 sfp_stomach,
@@ -308,6 +312,14 @@ impl Plant for UvaPadovaPlant {
 
     /// Exercise is not part of this model: a scenario with sessions is refused for it.
     fn exercise(&mut self, _m: Multipliers) {}
+
+    /// Insulin sensitivity here is insulin-dependent utilisation (Vmx) and insulin's
+    /// suppression of endogenous production (kp3): the factor scales both.
+    fn insulin_sensitivity(&mut self, factor: f64) {
+        let (vmx, kp3) = self.own_vmx_kp3;
+        self.rhs.p.vmx = vmx * factor;
+        self.rhs.p.kp3 = kp3 * factor;
+    }
 
     /// Meals and rescue carbohydrate go through the one stomach, swallowed at 5 g/min.
     fn eat(&mut self, carbs_g: f64, _route: CarbRoute) {

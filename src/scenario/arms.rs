@@ -286,11 +286,17 @@ pub fn default_arms() -> Vec<Arm> {
     vec![standard, mpc]
 }
 
-/// A settings fragment (`best.toml` of a calibration): `[arms.<table>] key = value` lines.
+/// A settings fragment (`best.toml` of a calibration): `[arms.<table>] key = value` lines,
+/// and the scenario-wide tables a calibration may free (`[sensor]`, `[circadian]`,
+/// `[outcomes]`).
 #[derive(Debug, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SettingsFile {
+    #[serde(default)]
     arms: std::collections::BTreeMap<String, super::spec::SettingsTable>,
+    sensor: Option<super::spec::SettingsTable>,
+    circadian: Option<super::spec::SettingsTable>,
+    outcomes: Option<super::spec::SettingsTable>,
 }
 
 /// Applies a settings fragment to every arm each setting acts on; a setting that acts on no
@@ -301,6 +307,32 @@ pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Resul
     let spec: SettingsFile =
         toml::from_str(&text).map_err(|e| super::toml_error(path, &text, &e))?;
     let src = Source { path, text: &text };
+    let scenario_wide = [
+        ("sensor", &spec.sensor),
+        ("circadian", &spec.circadian),
+        ("outcomes", &spec.outcomes),
+    ];
+    for (table, entries) in scenario_wide {
+        let Some(entries) = entries else { continue };
+        for (key, value) in entries.get_ref() {
+            let full = format!("{table}.{key}");
+            let setting = settings::find(&full)
+                .filter(|s| s.is_scenario_wide())
+                .ok_or_else(|| {
+                    src.error(
+                        value,
+                        &full,
+                        format!("`{full}` is not a setting that can be set here"),
+                    )
+                })?;
+            let v = from_toml(value.get_ref())
+                .and_then(|v| setting.domain.check(&v))
+                .map_err(|m| src.error(value, &full, m))?;
+            setting
+                .set_scenario(&mut scenario.settings, &v)
+                .map_err(|m| src.error(value, &full, m))?;
+        }
+    }
     for (table, entries) in &spec.arms {
         for (key, value) in entries.get_ref() {
             let full = format!("{table}.{key}");

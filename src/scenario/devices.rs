@@ -13,6 +13,7 @@ use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
 use crate::cohort::{self, VirtualPatient};
 use crate::error::{InputError, line_column};
+use crate::plant::circadian::Circadian;
 use crate::plant::{IntegratorKind, PlantSettings};
 use std::ops::Range;
 use std::path::Path;
@@ -42,7 +43,7 @@ pub fn loop_settings(
             Some((lo, hi))
         }
         None if spec.sensor.kind == SensorKind::Ideal => None,
-        None => Some((40.0, 400.0)),
+        None => Some(super::settings::DEFAULT_CLIP_MG_DL),
     };
     // A preset changes defaults only: keys the file gives keep their values.
     let ohsu_code = spec
@@ -107,6 +108,14 @@ pub fn loop_settings(
     };
     let (insulin_pump, pramlintide_pump) = (limits(0, 1)?, limits(2, 3)?);
     let r = &spec.rescue;
+    if spec.sensor.kind == SensorKind::Ohsu && spec.sensor.lag_min.0 > 0.0 {
+        return Err(InputError::new(
+            path,
+            "sensor.lag_min",
+            "the ohsu sensor has its own interstitial step (tau 3.78 min): remove lag_min",
+        ));
+    }
+    let circadian = circadian(path, text, spec, patients)?;
     let settings = LoopSettings {
         start_glucose_mg_dl: sim
             .start_glucose_mg_dl
@@ -134,6 +143,8 @@ pub fn loop_settings(
             recheck_min: r.recheck_min.0,
         },
         exercise: exercise::plan(path, text, &spec.exercise, patients, days)?,
+        circadian,
+        outcome_signal: spec.outcomes.signal,
     };
 
     uva_padova_conventions(path, text, spec, patients, &settings)?;
@@ -189,6 +200,49 @@ fn uva_padova_conventions(
     }
     Ok(())
 }
+
+/// The `[circadian]` cycle, checked: amplitude in [0, 0.5] (a 50% swing is past the
+/// day-to-night changes in sensitivity reported in people), and a phase every patient has.
+fn circadian(
+    path: &Path,
+    text: &str,
+    spec: &ScenarioSpec,
+    patients: &[VirtualPatient],
+) -> Result<Circadian, InputError> {
+    let c = &spec.circadian;
+    let mut out = Circadian::default();
+    if let Some(a) = &c.amplitude {
+        let v = *a.get_ref();
+        if !(v.is_finite() && (0.0..=MAX_CIRCADIAN_AMPLITUDE).contains(&v)) {
+            return Err(at(
+                path,
+                text,
+                a,
+                "circadian.amplitude",
+                format!("{v} is outside [0, {MAX_CIRCADIAN_AMPLITUDE}]"),
+            ));
+        }
+        out.amplitude = v;
+    }
+    if let Some(p) = &c.phase {
+        out.phase = *p.get_ref();
+    }
+    if out.is_on() {
+        for patient in patients {
+            if let Err(m) = out.phase_rad(&patient.id, 0) {
+                let e = InputError::new(path, "circadian.phase", m);
+                return Err(match &c.phase {
+                    Some(p) => e.at_line(line_column(text, p.span().start).0),
+                    None => e,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The largest circadian amplitude a scenario may ask for.
+pub const MAX_CIRCADIAN_AMPLITUDE: f64 = 0.5;
 
 /// A pump key's value and its place in the file, if the file gives it.
 fn given<const HI: i64>(v: &Option<Spanned<Positive<HI>>>) -> Option<(f64, Range<usize>)> {

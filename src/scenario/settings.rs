@@ -9,8 +9,13 @@
 //! `MddSettings::new`, `DosingSettings::default`, ...), read back through `get`.
 
 use super::{Arm, ControllerConfig, PramlintideArm};
+use crate::closed_loop::cgm::SensorKind;
+use crate::closed_loop::controller::mpc::IobCurve;
+use crate::closed_loop::controller::mpc::dosing::TwinStart;
 use crate::closed_loop::controller::mpc::dosing::{DetectionDose, TwinModel};
 use crate::closed_loop::controller::mpc::linearize::Linearization;
+use crate::closed_loop::{LoopSettings, OutcomeSignal};
+use crate::plant::circadian::PhaseRule;
 
 /// A value of a setting.
 #[derive(Clone, Debug, PartialEq)]
@@ -168,10 +173,24 @@ impl Domain {
     }
 }
 
-/// One arm setting.
+/// Where a setting lives.
+pub enum Scope {
+    /// In each arm, `[arms.<table>] <name> = ...`.
+    Arm,
+    /// Scenario-wide, in the scenario's own `[<table>]`, shared by every arm (the sensor, the
+    /// circadian cycle, the outcome signal). Its `get`/`set` on an arm answer `None`/refuse.
+    Scenario {
+        get: fn(&LoopSettings) -> Value,
+        set: fn(&mut LoopSettings, &Value) -> Result<(), String>,
+    },
+}
+
+/// One setting.
 pub struct Setting {
-    /// `table.name`: `[arms.<table>] <name> = ...` in a scenario.
+    /// `table.name`: `[arms.<table>] <name> = ...` in a scenario (or `[<table>] <name>` for a
+    /// scenario-wide setting).
     pub key: &'static str,
+    pub scope: Scope,
     pub domain: Domain,
     pub unit: &'static str,
     pub doc: &'static str,
@@ -183,6 +202,36 @@ pub struct Setting {
 }
 
 impl Setting {
+    pub fn is_scenario_wide(&self) -> bool {
+        matches!(self.scope, Scope::Scenario { .. })
+    }
+
+    /// Does the setting act on this arm of a scenario? (A scenario-wide one acts on all.)
+    pub fn acts_on(&self, arm: &Arm) -> bool {
+        self.is_scenario_wide() || (self.get)(arm).is_some()
+    }
+
+    /// The value in force: the scenario's for a scenario-wide setting, else the first arm's
+    /// that has it.
+    pub fn value_in(&self, loop_settings: &LoopSettings, arms: &[Arm]) -> Option<Value> {
+        match self.scope {
+            Scope::Scenario { get, .. } => Some(get(loop_settings)),
+            Scope::Arm => arms.iter().find_map(|a| (self.get)(a)),
+        }
+    }
+
+    /// Writes a checked value of a scenario-wide setting; `Err` for an arm setting.
+    pub fn set_scenario(&self, s: &mut LoopSettings, v: &Value) -> Result<(), String> {
+        match self.scope {
+            Scope::Scenario { set, .. } => set(s, v),
+            Scope::Arm => Err(format!(
+                "`{}` is set per arm, under [arms.{}]",
+                self.key,
+                self.table()
+            )),
+        }
+    }
+
     pub fn table(&self) -> &'static str {
         self.key.split('.').next().expect("keys are table.name")
     }
@@ -298,6 +347,7 @@ const fn positive(hi: f64) -> Domain {
 pub static SETTINGS: &[Setting] = &[
     Setting {
         key: "announce.fraction",
+        scope: Scope::Arm,
         domain: real(0.0, 1.0),
         unit: "",
         doc: "probability that a meal is announced (1 all, 0 none)",
@@ -309,6 +359,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "announce.delay_min",
+        scope: Scope::Arm,
         domain: Domain::Whole { lo: 0, hi: 1440 },
         unit: "min",
         doc: "minutes between the meal and its announcement",
@@ -320,6 +371,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "standard_therapy.correction",
+        scope: Scope::Arm,
         domain: Domain::Flag,
         unit: "",
         doc: "add max(0, (CGM - target) / CF) to meal boluses",
@@ -331,6 +383,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "standard_therapy.correction_target_mg_dl",
+        scope: Scope::Arm,
         domain: real(70.0, 250.0),
         unit: "mg/dL",
         doc: "target of that correction",
@@ -342,6 +395,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "pramlintide.delivery",
+        scope: Scope::Arm,
         domain: Domain::Word(&["none", "fixed_ratio", "basal", "independent"]),
         unit: "",
         doc: "`fixed_ratio`: `mcg_per_u` per delivered U; `basal`: `mcg_per_h_per_u_h` x the \
@@ -374,6 +428,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "pramlintide.mcg_per_u",
+        scope: Scope::Arm,
         domain: positive(30.0),
         unit: "mcg/U",
         doc: "fixed ratio: pramlintide per delivered unit of insulin",
@@ -391,6 +446,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "pramlintide.mcg_per_h_per_u_h",
+        scope: Scope::Arm,
         domain: positive(100.0),
         unit: "mcg/h per U/h",
         doc: "basal: pramlintide rate per unit of the patient's basal insulin rate (the seed's \
@@ -409,6 +465,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.model",
+        scope: Scope::Arm,
         domain: Domain::Word(&["unaware", "aware"]),
         unit: "",
         doc: "`aware`: the process model has the pramlintide PK/PD, driven by the pramlintide \
@@ -421,6 +478,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.linearization",
+        scope: Scope::Arm,
         domain: Domain::Word(&["foh", "zoh"]),
         unit: "",
         doc: "`foh`: Jacobian (seed Eqs 17-18); `zoh`: frozen coefficients",
@@ -446,6 +504,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.target_mg_dl",
+        scope: Scope::Arm,
         domain: real(80.0, 180.0),
         unit: "mg/dL",
         doc: "glucose target of the reference trajectory",
@@ -457,6 +516,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.reference_tau_min",
+        scope: Scope::Arm,
         domain: positive(600.0),
         unit: "min",
         doc: "time constant of the reference's exponential approach to target from below",
@@ -468,6 +528,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.insulin_weight",
+        scope: Scope::Arm,
         domain: positive(100_000.0),
         unit: "(mg/dL)^2",
         doc: "cost of ((u - basal) / basal)^2 per period, against (mg/dL)^2 of tracking error",
@@ -479,6 +540,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.max_basal_multiple",
+        scope: Scope::Arm,
         domain: real(1.0, 100.0),
         unit: "",
         doc: "insulin per period at most this x basal",
@@ -490,6 +552,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.max_iob_fraction_tdi",
+        scope: Scope::Arm,
         domain: Domain::RealOr {
             lo: 0.0,
             hi: 1.0,
@@ -505,7 +568,36 @@ pub static SETTINGS: &[Setting] = &[
         },
     },
     Setting {
+        key: "mpc.iob_curve",
+        scope: Scope::Arm,
+        domain: Domain::Word(&["linear_4h", "ohsu_2022"]),
+        unit: "",
+        doc: "insulin on board behind the IOB limit: `linear_4h` (weight 1 falling to 0 at 4 h) \
+              or `ohsu_2022` (Mosquera-Lopez & Jacobs 2022: up over 30 min, 1 for 1 h, then \
+              exp(-0.012/min))",
+        get: |a| {
+            mpc(a).map(|m| {
+                Value::Word(
+                    match m.iob_curve {
+                        IobCurve::Linear4h => "linear_4h",
+                        IobCurve::Ohsu2022 => "ohsu_2022",
+                    }
+                    .into(),
+                )
+            })
+        },
+        set: |a, v| {
+            mpc_mut(a)?.iob_curve = if word(v) == "ohsu_2022" {
+                IobCurve::Ohsu2022
+            } else {
+                IobCurve::Linear4h
+            };
+            Ok(())
+        },
+    },
+    Setting {
         key: "mpc.pramlintide_weight",
+        scope: Scope::Arm,
         domain: positive(100_000.0),
         unit: "(mg/dL)^2 per mcg^2",
         doc: "independent arm: cost of (p / 1 mcg)^2 per period (a small regulariser: the daily \
@@ -518,6 +610,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.max_pramlintide_mcg_per_step",
+        scope: Scope::Arm,
         domain: positive(150.0),
         unit: "mcg",
         doc: "independent arm: most pramlintide per period (60: the label's largest single dose \
@@ -530,6 +623,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.pramlintide_budget_mcg_per_u_tdi",
+        scope: Scope::Arm,
         domain: Domain::RealOr {
             lo: 0.0,
             hi: 100.0,
@@ -547,6 +641,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.disturbance_tau_min",
+        scope: Scope::Arm,
         domain: positive(10_000.0),
         unit: "min",
         doc: "estimator: time constant of the unexplained-appearance state (10000: integrating)",
@@ -558,6 +653,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.disturbance_sd_mg_per_kg_min",
+        scope: Scope::Arm,
         domain: positive(100.0),
         unit: "mg/kg/min",
         doc: "estimator: random-walk SD of the unexplained appearance per period",
@@ -569,6 +665,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.glucose_sd_mg_per_kg",
+        scope: Scope::Arm,
         domain: positive(100.0),
         unit: "mg/kg",
         doc: "estimator: process noise SD of the glucose masses Q1, Q2 per period",
@@ -580,6 +677,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.cgm_variance_mg_dl2",
+        scope: Scope::Arm,
         domain: positive(10_000.0),
         unit: "(mg/dL)^2",
         doc: "estimator: CGM noise variance",
@@ -591,6 +689,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mpc.detected_meal_sd_fraction",
+        scope: Scope::Arm,
         domain: real(0.0, 10.0),
         unit: "x estimate",
         doc: "estimator: SD of a detected meal's size, as a fraction of the detector's estimate \
@@ -603,6 +702,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mdd.model",
+        scope: Scope::Arm,
         domain: Domain::Path,
         unit: "",
         doc: "detector weights (`models/*.json`): turns on meal detection and dosing (MPC only)",
@@ -611,6 +711,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mdd.threshold",
+        scope: Scope::Arm,
         domain: real(0.0, 1.0),
         unit: "",
         doc: "the detector fires at this meal probability",
@@ -622,6 +723,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mdd.lockout_min",
+        scope: Scope::Arm,
         domain: Domain::Whole { lo: 0, hi: 1440 },
         unit: "min",
         doc: "after a detection, no other for this long",
@@ -633,15 +735,18 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mdd.dose",
-        domain: Domain::Word(&["twin", "none"]),
+        scope: Scope::Arm,
+        domain: Domain::Word(&["twin", "ratio", "none"]),
         unit: "",
-        doc: "`twin`: a detection brings a twin-chosen bolus; `none`: the detected meal only \
-              informs the MPC's model",
+        doc: "`twin`: a detection brings a twin-chosen bolus; `ratio`: carbs / ICR x \
+              `ratio_fraction` less insulin on board (`mpc.iob_curve`); `none`: the detected \
+              meal only informs the MPC's model",
         get: |a| {
             mdd(a).map(|m| {
                 Value::Word(
                     match m.dosing.dose {
                         DetectionDose::Twin => "twin",
+                        DetectionDose::Ratio => "ratio",
                         DetectionDose::None => "none",
                     }
                     .into(),
@@ -649,16 +754,56 @@ pub static SETTINGS: &[Setting] = &[
             })
         },
         set: |a, v| {
-            mdd_mut(a)?.dosing.dose = if word(v) == "none" {
-                DetectionDose::None
+            mdd_mut(a)?.dosing.dose = match word(v) {
+                "none" => DetectionDose::None,
+                "ratio" => DetectionDose::Ratio,
+                _ => DetectionDose::Twin,
+            };
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.ratio_fraction",
+        scope: Scope::Arm,
+        domain: positive(1.0),
+        unit: "",
+        doc: "`dose = \"ratio\"`: fraction of the full carbohydrate bolus",
+        get: |a| mdd(a).map(|m| Value::Number(m.dosing.ratio_fraction)),
+        set: |a, v| {
+            mdd_mut(a)?.dosing.ratio_fraction = number(v);
+            Ok(())
+        },
+    },
+    Setting {
+        key: "mdd.twin_start",
+        scope: Scope::Arm,
+        domain: Domain::Word(&["estimate", "basal"]),
+        unit: "",
+        doc: "state the twin replays doses from: `estimate` (the MPC's, insulin and meals on \
+              board) or `basal` (insulin at basal steady state, only the detected meal in the gut)",
+        get: |a| {
+            mdd(a).map(|m| {
+                Value::Word(
+                    match m.dosing.twin_start {
+                        TwinStart::Estimate => "estimate",
+                        TwinStart::Basal => "basal",
+                    }
+                    .into(),
+                )
+            })
+        },
+        set: |a, v| {
+            mdd_mut(a)?.dosing.twin_start = if word(v) == "basal" {
+                TwinStart::Basal
             } else {
-                DetectionDose::Twin
+                TwinStart::Estimate
             };
             Ok(())
         },
     },
     Setting {
         key: "mdd.twin_model",
+        scope: Scope::Arm,
         domain: Domain::Word(&["insulin_only", "controller"]),
         unit: "",
         doc: "model the dosing twin replays on: `insulin_only` (no pramlintide, a separate MDD \
@@ -685,6 +830,7 @@ pub static SETTINGS: &[Setting] = &[
     },
     Setting {
         key: "mdd.dose_target_high_mg_dl",
+        scope: Scope::Arm,
         domain: real(100.0, 300.0),
         unit: "mg/dL",
         doc: "dosing objective: predicted glucose above this costs",
@@ -694,25 +840,139 @@ pub static SETTINGS: &[Setting] = &[
             Ok(())
         },
     },
+    Setting {
+        key: "sensor.kind",
+        scope: Scope::Scenario {
+            get: |s| Value::Word(s.sensor.kind.name().into()),
+            set: |s, v| {
+                let kind = SensorKind::ALL
+                    .into_iter()
+                    .find(|k| k.name() == word(v))
+                    .expect("checked against the domain");
+                if kind == SensorKind::Ohsu && s.sensor.lag_min > 0.0 {
+                    return Err("the ohsu sensor has its own interstitial step: the \
+                                scenario's sensor.lag_min must be 0"
+                        .into());
+                }
+                // A noisy sensor reports within [40, 400] mg/dL unless the scenario says.
+                if kind != SensorKind::Ideal && s.sensor.clip_mg_dl.is_none() {
+                    s.sensor.clip_mg_dl = Some(DEFAULT_CLIP_MG_DL);
+                }
+                s.sensor.kind = kind;
+                Ok(())
+            },
+        },
+        domain: Domain::Word(&["ideal", "breton2008", "dexcom_g6", "ohsu"]),
+        unit: "",
+        doc: "the CGM: `ideal` (plasma glucose exactly, as the OHSU code), `breton2008`, \
+              `dexcom_g6` (Vettoretti 2019) or `ohsu` (the OHSU simulator's: 3.78-min \
+              interstitial step, 0.95 + 0.004/day gain, +6.35 mg/dL, AR(2) noise)",
+        get: |_| None,
+        set: |_, _| Err(SCENARIO_WIDE.into()),
+    },
+    Setting {
+        key: "circadian.amplitude",
+        scope: Scope::Scenario {
+            get: |s| Value::Number(s.circadian.amplitude),
+            set: |s, v| {
+                s.circadian.amplitude = number(v);
+                Ok(())
+            },
+        },
+        domain: real(0.0, super::devices::MAX_CIRCADIAN_AMPLITUDE),
+        unit: "",
+        doc: "insulin sensitivity x (1 + amplitude sin(2 pi t / 24 h + phase)); 0 = none (the \
+              OHSU code's cycle has 0.2)",
+        get: |_| None,
+        set: |_, _| Err(SCENARIO_WIDE.into()),
+    },
+    Setting {
+        key: "circadian.phase",
+        scope: Scope::Scenario {
+            get: |s| Value::Word(s.circadian.phase.name().into()),
+            set: |s, v| {
+                s.circadian.phase = PhaseRule::ALL
+                    .into_iter()
+                    .find(|r| r.name() == word(v))
+                    .expect("checked against the domain");
+                Ok(())
+            },
+        },
+        domain: Domain::Word(&["subject_number", "random", "aligned"]),
+        unit: "",
+        doc: "each patient's phase: `subject_number` (2 pi x 0.77 x the number ending its id, \
+              the OHSU code's), `random` (seeded per patient) or `aligned` (0)",
+        get: |_| None,
+        set: |_, _| Err(SCENARIO_WIDE.into()),
+    },
+    Setting {
+        key: "outcomes.signal",
+        scope: Scope::Scenario {
+            get: |s| Value::Word(s.outcome_signal.name().into()),
+            set: |s, v| {
+                s.outcome_signal = OutcomeSignal::ALL
+                    .into_iter()
+                    .find(|o| o.name() == word(v))
+                    .expect("checked against the domain");
+                Ok(())
+            },
+        },
+        domain: Domain::Word(&["cgm", "plasma"]),
+        unit: "",
+        doc: "the glucose the outcome metrics are computed on: `cgm` (the paper's \"Mean CGM\") \
+              or `plasma`",
+        get: |_| None,
+        set: |_, _| Err(SCENARIO_WIDE.into()),
+    },
 ];
+
+/// Why a scenario-wide setting cannot be set in an arm.
+const SCENARIO_WIDE: &str =
+    "a scenario-wide setting: write it in the scenario's own table (e.g. [sensor]), not in an arm";
+
+/// A noisy sensor's reporting range unless the scenario gives one, mg/dL.
+pub const DEFAULT_CLIP_MG_DL: (f64, f64) = (40.0, 400.0);
 
 /// The seed's co-formulation ratio, the default of `pramlintide.mcg_per_u`.
 const CO_FORMULATION: f64 = crate::closed_loop::controller::mpc::CO_FORMULATION_MCG_PER_U;
 
-/// The README's table of arm keys: key, values, unit, default, meaning.
+/// The scenario-wide settings a scenario has when it says nothing of them.
+pub fn default_loop_settings() -> LoopSettings {
+    use crate::closed_loop::cgm::SensorSettings;
+    use crate::closed_loop::pump::PumpLimits;
+    LoopSettings {
+        start_glucose_mg_dl: super::spec::DEFAULT_START_GLUCOSE_MG_DL,
+        plant: Default::default(),
+        sensor: SensorSettings {
+            kind: SensorKind::Ideal,
+            clip_mg_dl: None,
+            lag_min: 0.0,
+        },
+        insulin_pump: PumpLimits::EXACT,
+        pramlintide_pump: PumpLimits::EXACT,
+        rescue: Default::default(),
+        exercise: Default::default(),
+        circadian: Default::default(),
+        outcome_signal: Default::default(),
+    }
+}
+
+/// The README's table of keys: key, values, unit, default, meaning.
 pub fn markdown_table() -> String {
     let defaults = super::default_arms();
+    let world = default_loop_settings();
     let mut out =
         String::from("| key | values | unit | default | meaning |\n|---|---|---|---|---|\n");
     for s in SETTINGS {
-        let default = match (s.domain, defaults.iter().find_map(|a| (s.get)(a))) {
+        let default = match (s.domain, s.value_in(&world, &defaults)) {
             (Domain::Path, _) => "- (off)".to_string(),
             (Domain::Whole { .. }, Some(Value::Number(x))) => format!("`{x}`"),
             (_, Some(v)) => format!("`{}`", v.toml()),
             (_, None) => "-".to_string(),
         };
         out.push_str(&format!(
-            "| `[arms.{}] {}` | {} | {} | {} | {} |\n",
+            "| `[{}{}] {}` | {} | {} | {} | {} |\n",
+            if s.is_scenario_wide() { "" } else { "arms." },
             s.table(),
             s.name(),
             s.domain.describe(),
@@ -737,8 +997,42 @@ mod tests {
     }
 
     #[test]
+    fn every_scenario_wide_setting_reads_back_what_it_writes_and_no_arm_takes_it() {
+        let mut arm = super::super::default_arms().remove(1);
+        for s in SETTINGS.iter().filter(|s| s.is_scenario_wide()) {
+            let mut world = default_loop_settings();
+            let v = match s.domain {
+                Domain::Real { lo, hi, .. } => Value::Number(lo + 0.37 * (hi - lo)),
+                Domain::Word(w) => Value::Word(w[w.len() - 1].into()),
+                _ => unreachable!("{}", s.key),
+            };
+            s.set_scenario(&mut world, &v).unwrap();
+            assert_eq!(s.value_in(&world, &[]), Some(v.clone()), "{}", s.key);
+            assert!((s.get)(&arm).is_none() && s.acts_on(&arm), "{}", s.key);
+            let e = apply(&mut arm, s.key, &v).unwrap_err();
+            assert!(e.contains("scenario-wide"), "{e}");
+        }
+        // A noisy sensor chosen this way reports in [40, 400] mg/dL, as in a scenario.
+        let mut world = default_loop_settings();
+        let kind = find("sensor.kind").unwrap();
+        kind.set_scenario(&mut world, &Value::Word("ohsu".into()))
+            .unwrap();
+        assert_eq!(world.sensor.clip_mg_dl, Some(DEFAULT_CLIP_MG_DL));
+        // An arm setting is not written into the scenario.
+        let weight = find("mpc.insulin_weight").unwrap();
+        assert!(
+            weight
+                .set_scenario(&mut world, &Value::Number(1.0))
+                .is_err()
+        );
+    }
+
+    #[test]
     fn every_setting_reads_back_what_it_writes_on_an_arm_that_has_it() {
-        for s in SETTINGS.iter().filter(|s| s.domain.sweepable()) {
+        for s in SETTINGS
+            .iter()
+            .filter(|s| s.domain.sweepable() && !s.is_scenario_wide())
+        {
             let mut arms = super::super::default_arms();
             // Basal pramlintide has no default rate: make an arm that has the key.
             let mut basal = arms[1].clone();

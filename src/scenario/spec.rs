@@ -34,6 +34,12 @@ pub struct ScenarioSpec {
     pub pumps: PumpsSpec,
     #[serde(default)]
     pub rescue: RescueSpec,
+    /// The circadian insulin-sensitivity cycle (`[circadian]`; off by default).
+    #[serde(default)]
+    pub circadian: CircadianSpec,
+    /// Which glucose the outcome metrics use (`[outcomes]`).
+    #[serde(default)]
+    pub outcomes: OutcomesSpec,
     /// At least one arm.
     pub arms: Spanned<Vec<ArmSpec>>,
     /// Grids over one setting of one arm, expanded into arms (`[[sweeps]]`).
@@ -190,7 +196,8 @@ fn default_substep() -> Substep {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorSpec {
-    /// `ideal` (default, OHSU-faithful), `breton2008` or `dexcom_g6`.
+    /// `ideal` (default, OHSU-faithful), `breton2008`, `dexcom_g6` or `ohsu` (the OHSU
+    /// group's simulator's CGM).
     #[serde(default = "default_sensor")]
     pub kind: SensorKind,
     /// Reporting range [low, high], mg/dL. Default: none for `ideal`, [40, 400] otherwise.
@@ -212,6 +219,25 @@ impl Default for SensorSpec {
 
 fn default_sensor() -> SensorKind {
     SensorKind::Ideal
+}
+
+/// `[circadian]`: insulin sensitivity x (1 + amplitude sin(2 pi t / 24 h + phase)).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CircadianSpec {
+    /// Relative amplitude in [0, 0.5] (default 0: no cycle; the OHSU code's is 0.2).
+    pub amplitude: Option<Spanned<f64>>,
+    /// `subject_number` (default, the OHSU code's rule), `random` or `aligned`.
+    pub phase: Option<Spanned<crate::plant::circadian::PhaseRule>>,
+}
+
+/// `[outcomes]`
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutcomesSpec {
+    /// `cgm` (default: the paper's "Mean CGM") or `plasma`.
+    #[serde(default)]
+    pub signal: crate::closed_loop::OutcomeSignal,
 }
 
 /// `[pumps]`

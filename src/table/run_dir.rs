@@ -14,11 +14,12 @@ pub fn write_tables(
     title: &str,
     results: &[PatientResult],
     traces: bool,
+    signal: crate::closed_loop::OutcomeSignal,
 ) -> anyhow::Result<(Vec<String>, String)> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let patients = schema::patients(results);
     let summary = schema::summary(results);
-    let markdown = schema::summary_markdown(title, results);
+    let markdown = schema::summary_markdown(title, results, signal);
     let mut written = Vec::new();
     let mut write = |name: &str, bytes: Vec<u8>| -> anyhow::Result<()> {
         let p = out.join(name);

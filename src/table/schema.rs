@@ -168,7 +168,11 @@ pub fn label(column: &str) -> &'static str {
 }
 
 /// summary.md: one column per arm, one row per outcome, cells `mean (SD)`.
-pub fn summary_markdown(title: &str, results: &[PatientResult]) -> String {
+pub fn summary_markdown(
+    title: &str,
+    results: &[PatientResult],
+    signal: crate::closed_loop::OutcomeSignal,
+) -> String {
     let arms = by_arm(results);
     let mut header = vec!["".to_string()];
     header.extend(arms.iter().map(|a| a.0.to_string()));
@@ -189,7 +193,9 @@ pub fn summary_markdown(title: &str, results: &[PatientResult]) -> String {
         rows.push(r);
     }
     format!(
-        "# {title}\n\nMean (SD) across patients; failed patients are excluded from the statistics.\n\n{}",
+        "# {title}\n\nMean (SD) across patients; failed patients are excluded from the statistics. Glucose rows on {} (`[outcomes] signal = \"{}\"`).\n\n{}",
+        signal.label(),
+        signal.name(),
         markdown::table(&header, &rows)
     )
 }

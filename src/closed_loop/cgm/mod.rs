@@ -3,16 +3,18 @@
 //! sensor errors (common random numbers).
 //!
 //! Models (docs/model.md, "Devices"): `ideal` (reads plasma glucose exactly, as the OHSU code does),
-//! `breton2008` (Breton and Kovatchev 2008, the Dexcom row of simglucose) and `dexcom_g6`
-//! (Vettoretti et al. 2019). Noisy sensors optionally see interstitial glucose through a
+//! `breton2008` (Breton and Kovatchev 2008, the Dexcom row of simglucose), `dexcom_g6`
+//! (Vettoretti et al. 2019) and `ohsu` (the OHSU group's own simulator's CGM, `ohsu.rs`). Noisy sensors optionally see interstitial glucose through a
 //! first-order lag (`lag_min`, default 0: the seed's simulator has none) and clip their
 //! readings to a reporting range (default 40-400 mg/dL).
 
 mod breton2008;
 mod dexcom_g6;
+mod ohsu;
 
 pub use breton2008::Breton2008;
 pub use dexcom_g6::DexcomG6;
+pub use ohsu::OhsuCgm;
 
 use crate::rng::{Rng, Stream};
 use crate::units::CONTROL_PERIOD_MIN;
@@ -39,6 +41,27 @@ pub enum SensorKind {
     Ideal,
     Breton2008,
     DexcomG6,
+    Ohsu,
+}
+
+impl SensorKind {
+    /// The name as a scenario writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorKind::Ideal => "ideal",
+            SensorKind::Breton2008 => "breton2008",
+            SensorKind::DexcomG6 => "dexcom_g6",
+            SensorKind::Ohsu => "ohsu",
+        }
+    }
+
+    /// Every kind, in the README's order.
+    pub const ALL: [SensorKind; 4] = [
+        SensorKind::Ideal,
+        SensorKind::Breton2008,
+        SensorKind::DexcomG6,
+        SensorKind::Ohsu,
+    ];
 }
 
 /// Exactly plasma glucose (the OHSU simulator's measurement), optionally lagged and clipped.
@@ -101,6 +124,7 @@ pub fn build(settings: &SensorSettings, patient_seed: u64) -> Box<dyn Sensor> {
         SensorKind::Ideal => Box::new(Ideal { front }),
         SensorKind::Breton2008 => Box::new(Breton2008::new(front, rng)),
         SensorKind::DexcomG6 => Box::new(DexcomG6::new(front, rng)),
+        SensorKind::Ohsu => Box::new(OhsuCgm::new(front, rng)),
     }
 }
 
@@ -131,7 +155,11 @@ mod tests {
 
     #[test]
     fn noise_is_seeded_per_patient() {
-        for kind in [SensorKind::Breton2008, SensorKind::DexcomG6] {
+        for kind in [
+            SensorKind::Breton2008,
+            SensorKind::DexcomG6,
+            SensorKind::Ohsu,
+        ] {
             assert_eq!(errors(kind, 7, 150.0, 50), errors(kind, 7, 150.0, 50));
             assert_ne!(errors(kind, 7, 150.0, 50), errors(kind, 8, 150.0, 50));
         }
@@ -139,7 +167,11 @@ mod tests {
 
     #[test]
     fn noisy_readings_stay_in_range() {
-        for kind in [SensorKind::Breton2008, SensorKind::DexcomG6] {
+        for kind in [
+            SensorKind::Breton2008,
+            SensorKind::DexcomG6,
+            SensorKind::Ohsu,
+        ] {
             let mut s = build(&settings(kind), 3);
             for k in 0..2000 {
                 let g = 30.0 + 500.0 * f64::from(k % 100) / 100.0;

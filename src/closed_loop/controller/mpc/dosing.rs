@@ -7,6 +7,13 @@
 //! with `high` = `target_high_mg_dl` (protocol A's best setting, calibration/README.md),
 //! the smaller dose winning ties; the safety layer drops every candidate whose predicted
 //! glucose goes below 70 mg/dL (0 U is always allowed).
+//!
+//! Two readings of the seed's one sentence ("a digital twin replays various meal doses") are
+//! settings (docs/model.md, "Meal dosing readings"): where the twin starts (`TwinStart`: the
+//! MPC's current estimate, or the state the patient would have on basal alone, i.e. the
+//! estimate's glucose and pramlintide with insulin at basal steady state and only the
+//! detected meal in the gut), and `DetectionDose::Ratio`, a plain rule without a twin:
+//! carbohydrate / ICR x `ratio_fraction`, less the insulin on board above basal.
 
 use super::PramlintidePlan;
 use super::model::{N, ProcessModel};
@@ -26,13 +33,30 @@ pub enum TwinModel {
     Controller,
 }
 
-/// Does a detection come with a bolus?
+/// Does a detection come with a bolus, and how is it chosen?
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DetectionDose {
     /// The twin chooses a meal bolus (the seed's MDD).
     Twin,
+    /// carbs / ICR x `ratio_fraction`, less insulin on board (at least 0).
+    Ratio,
     /// No bolus: the detected carbohydrate only informs the MPC's model.
     None,
+}
+
+/// The state the twin replays candidate doses from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TwinStart {
+    /// The MPC's current estimate (insulin and meals on board included): the default.
+    Estimate,
+    /// The estimate's glucose and pramlintide, insulin at its basal steady state, and only
+    /// the detected meal in the gut: what the patient would have on basal alone.
+    Basal,
+}
+
+/// The plain rule's bolus: `carbs_g` / `icr_g_per_u` x `fraction` - `on_board_u`, at least 0.
+pub fn ratio_dose(carbs_g: f64, icr_g_per_u: f64, fraction: f64, on_board_u: f64) -> f64 {
+    (carbs_g / icr_g_per_u * fraction - on_board_u).max(0.0)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -45,6 +69,9 @@ pub struct DosingSettings {
     pub target_high_mg_dl: f64,
     pub twin_model: TwinModel,
     pub dose: DetectionDose,
+    pub twin_start: TwinStart,
+    /// The plain rule's fraction of the full carbohydrate bolus.
+    pub ratio_fraction: f64,
 }
 
 impl Default for DosingSettings {
@@ -56,6 +83,9 @@ impl Default for DosingSettings {
             target_high_mg_dl: 261.1, // protocol A (calibration/results/protocol_a/best.toml)
             twin_model: TwinModel::InsulinOnly,
             dose: DetectionDose::Twin,
+            twin_start: TwinStart::Estimate,
+            // Half the full bolus: a choice, stated (docs/model.md), free in calibrations.
+            ratio_fraction: 0.5,
         }
     }
 }
@@ -167,6 +197,13 @@ mod tests {
         assert!(c.dose_u > 0.0 && c.dose_u <= 6.0, "{c:?}");
         let empty = m.steady_state(120.0, u_per_h_to_model(1.0, 70.0));
         assert_eq!(t.choose(&empty, 60.0, 10.0, &s).dose_u, 0.0);
+    }
+
+    #[test]
+    fn the_ratio_rule_is_carbs_over_icr_times_the_fraction_less_iob() {
+        assert!((ratio_dose(60.0, 10.0, 0.5, 1.0) - 2.0).abs() < 1e-12);
+        assert!((ratio_dose(60.0, 12.0, 1.0, 0.0) - 5.0).abs() < 1e-12);
+        assert_eq!(ratio_dose(20.0, 10.0, 0.5, 3.0), 0.0);
     }
 
     proptest! {

@@ -5,7 +5,7 @@
 //!
 //! Choices where the seed is open (docs/model.md, "The MPC"), each a scenario setting:
 //! - reference: from the current estimate, a straight line to the 110 mg/dL target across the
-//!   horizon when above it, an exponential approach with `reference_tau_min` (30) when below;
+//!   horizon when above it, an exponential approach with `reference_tau_min` when below;
 //! - control horizon: moves held over blocks of 1, 1, 2, 4 and 52 periods (5 variables per
 //!   input), the first move applied;
 //! - cost: sum over the horizon of (glucose - reference)^2 (mg/dL)^2, plus `insulin_weight`
@@ -18,12 +18,14 @@
 //!   patient's usual daily insulin. The budget, not the weight, sets the independent arm's
 //!   operating point (docs/model.md, "The independent arm");
 //! - safety: no insulin at all while CGM < 70 mg/dL; with `max_iob_fraction_tdi` set,
-//!   insulin above basal only while insulin on board (delivered minus basal over the last
-//!   4 h, weighted linearly down to 0 at 4 h) stays below that fraction of TDI;
+//!   insulin above basal only while insulin on board stays below that fraction of TDI.
+//!   Insulin on board is delivered minus basal, weighted by `iob_curve`: `linear_4h`
+//!   (default: linearly down to 0 at 4 h) or `ohsu_2022` (Mosquera-Lopez and Jacobs 2022, the
+//!   detector's curve: rising over 30 min, 1 for an hour, then exp(-0.012/min), 8 h);
 //! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted.
 //!
 //! With meal detection on (`mdd`), a detection adds the estimated meal to the model's gut and
-//! a twin-chosen bolus ([`dosing`]) to this period's insulin;
+//! a bolus ([`dosing`]: twin-chosen, or the plain ratio rule) to this period's insulin;
 //! the QP then plans knowing that bolus, and the IOB limit applies to the MPC's own share.
 
 pub mod box_qp;
@@ -37,7 +39,7 @@ use super::{Command, Controller, Observation};
 use crate::closed_loop::meal_detector::network::Network;
 use crate::closed_loop::meal_detector::{Detection, DetectorSettings, MealDetector, features};
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
-use dosing::{DetectionDose, DosingSettings, Twin, TwinModel};
+use dosing::{DetectionDose, DosingSettings, Twin, TwinModel, TwinStart};
 use estimator::{Estimator, EstimatorSettings};
 use linearize::{Discrete, Linearization, continuous, discretize};
 use model::{N, ProcessModel, u_per_h_to_model};
@@ -57,6 +59,41 @@ impl MddSettings {
         MddSettings {
             detector: DetectorSettings::new(network),
             dosing: DosingSettings::default(),
+        }
+    }
+}
+
+/// How insulin on board weighs a past dose (module docs, "safety").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IobCurve {
+    /// 1 for the dose delivered last period, falling linearly to 0 at 4 h.
+    Linear4h,
+    /// The OHSU curve of Mosquera-Lopez and Jacobs 2022, over 8 h.
+    Ohsu2022,
+}
+
+impl IobCurve {
+    /// Insulin on board above basal, U, from the delivered history (oldest first; the last
+    /// entry is the period just delivered).
+    pub fn on_board_u(self, history: &[f64], basal_step_u: f64) -> f64 {
+        match self {
+            IobCurve::Linear4h => history
+                .iter()
+                .rev()
+                .take(IOB_PERIODS)
+                .enumerate()
+                .map(|(age, u)| (u - basal_step_u) * (1.0 - age as f64 / IOB_PERIODS as f64))
+                .sum(),
+            IobCurve::Ohsu2022 => history
+                .iter()
+                .rev()
+                .take(2 * IOB_PERIODS)
+                .enumerate()
+                .map(|(i, u)| {
+                    let age_min = f64::from((i as u32 + 1) * CONTROL_PERIOD_MIN);
+                    (u - basal_step_u) * features::iob_weight(age_min)
+                })
+                .sum(),
         }
     }
 }
@@ -135,6 +172,8 @@ pub struct MpcSettings {
     pub pramlintide_budget_mcg_per_u_tdi: Option<f64>,
     /// Insulin-on-board limit on the MPC's insulin above basal, fraction of TDI; `None`: none.
     pub max_iob_fraction_tdi: Option<f64>,
+    /// The insulin-on-board curve behind that limit (and the plain dose rule).
+    pub iob_curve: IobCurve,
     pub disturbance_tau_min: f64,
     pub estimator: EstimatorSettings,
     pub pramlintide: PramlintidePlan,
@@ -166,6 +205,7 @@ impl Default for MpcSettings {
             max_pramlintide_mcg_per_step: 60.0,
             pramlintide_budget_mcg_per_u_tdi: Some(CO_FORMULATION_MCG_PER_U),
             max_iob_fraction_tdi: Some(0.05), // protocol A
+            iob_curve: IobCurve::Linear4h,
             disturbance_tau_min: 10000.0,
             estimator: EstimatorSettings {
                 disturbance_sd: 0.2565, // protocol A
@@ -272,17 +312,6 @@ impl Mpc {
             .collect()
     }
 
-    /// Insulin on board above basal, U.
-    fn insulin_on_board(history: &[f64], basal_step_u: f64) -> f64 {
-        history
-            .iter()
-            .rev()
-            .take(IOB_PERIODS)
-            .enumerate()
-            .map(|(age, u)| (u - basal_step_u) * (1.0 - age as f64 / IOB_PERIODS as f64))
-            .sum()
-    }
-
     /// The most pramlintide the MPC may choose this period (independent arm): the per-period
     /// bound, and what is left of the daily budget over the last 24 h.
     fn pramlintide_room(&self, obs: &Observation<'_>) -> f64 {
@@ -350,28 +379,44 @@ impl Mpc {
         let est = self.estimator.as_mut().expect("estimated before detection");
         est.add_detected_meal(carbs_g);
         let dosing = self.settings.mdd.as_ref().expect("a detector").dosing;
-        if dosing.dose == DetectionDose::None {
-            detector.log.push(Detection {
-                time_min: obs.time_min,
-                carbs_g,
-                bolus_u: 0.0,
-            });
-            return 0.0;
-        }
-        let twin = Twin {
-            model: self.twin_model.as_ref().unwrap_or(&self.model),
-            per_u: self.per_u,
-            per_mcg: self.per_mcg,
-            basal_step_u,
-            pram: self.settings.pramlintide,
+        let icr = obs.therapy.icr_g_per_u;
+        let bolus_u = match dosing.dose {
+            DetectionDose::None => 0.0,
+            DetectionDose::Ratio => {
+                let iob =
+                    (self.settings.iob_curve).on_board_u(&obs.history.insulin_u, basal_step_u);
+                dosing::ratio_dose(carbs_g, icr, dosing.ratio_fraction, iob)
+            }
+            DetectionDose::Twin => {
+                let model = self.twin_model.as_ref().unwrap_or(&self.model);
+                let start = match dosing.twin_start {
+                    TwinStart::Estimate => est.x,
+                    TwinStart::Basal => {
+                        let basal = basal_step_u * self.per_u;
+                        let mut x = model.steady_state(est.glucose_mg_dl(), basal);
+                        x[model::ix::M1] = carbs_g;
+                        for i in [model::ix::QP1, model::ix::QP2, model::ix::QP3] {
+                            x[i] = est.x[i];
+                        }
+                        x
+                    }
+                };
+                let twin = Twin {
+                    model,
+                    per_u: self.per_u,
+                    per_mcg: self.per_mcg,
+                    basal_step_u,
+                    pram: self.settings.pramlintide,
+                };
+                twin.choose(&start, carbs_g, icr, &dosing).dose_u
+            }
         };
-        let choice = twin.choose(&est.x, carbs_g, obs.therapy.icr_g_per_u, &dosing);
         detector.log.push(Detection {
             time_min: obs.time_min,
             carbs_g,
-            bolus_u: choice.dose_u,
+            bolus_u,
         });
-        choice.dose_u
+        bolus_u
     }
 
     /// Solves the MPC problem, knowing that `bolus_u` is also delivered this period; returns
@@ -585,7 +630,7 @@ impl Controller for Mpc {
         if let Some(fraction) = self.settings.max_iob_fraction_tdi
             && insulin > basal_step_u
         {
-            let iob = Self::insulin_on_board(&obs.history.insulin_u, basal_step_u);
+            let iob = (self.settings.iob_curve).on_board_u(&obs.history.insulin_u, basal_step_u);
             let room = (fraction * obs.therapy.tdir_u_per_day - iob).max(0.0);
             insulin = insulin.min(basal_step_u + room);
         }
