@@ -22,10 +22,12 @@
 //! *feasible* when every limit holds; the ensemble is every feasible confirmed setting whose
 //! value is within `objective.within` of the best feasible one.
 
+pub mod analysis;
 pub mod evaluate;
 pub mod protocol;
 pub mod report;
 pub mod search;
+pub mod sensitivity;
 
 use evaluate::{Evaluator, cell_mean, failures, screen_patients};
 use protocol::Protocol;
@@ -39,6 +41,8 @@ pub const LIMIT_PENALTY: f64 = 100.0;
 /// Which phase produced an evaluation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
+    /// A grid or random setting on the prescreen's few patients (successive halving).
+    Prescreen,
     Grid,
     Random,
     NelderMead,
@@ -48,6 +52,7 @@ pub enum Phase {
 impl Phase {
     pub fn name(self) -> &'static str {
         match self {
+            Phase::Prescreen => "prescreen",
             Phase::Grid => "grid",
             Phase::Random => "random",
             Phase::NelderMead => "nelder_mead",
@@ -121,6 +126,8 @@ pub struct Prediction {
     pub members: usize,
     /// An anchor of the protocol (reported for completeness, not a prediction).
     pub anchor: bool,
+    /// The cell under each member run, in `Outcome::predicted_members` order.
+    pub per_member: Vec<Option<f64>>,
 }
 
 impl Prediction {
@@ -156,6 +163,8 @@ pub struct Outcome {
     /// Ensemble members run for the predictions (ids).
     pub predicted_members: Vec<usize>,
     pub predictions: Vec<Prediction>,
+    /// The Morris screening's effects, when the protocol asks for one.
+    pub sensitivity: Vec<sensitivity::Effect>,
 }
 
 /// What the caller wants told while it runs.
@@ -174,10 +183,18 @@ pub fn run(
         ev: evaluator,
         evaluations: Vec::new(),
         screen: screen_patients(&protocol.scenario, protocol.search.screen_patients),
+        prescreen: protocol
+            .search
+            .prescreen
+            .map_or(Vec::new(), |(n, _)| screen_patients(&protocol.scenario, n)),
         anchor_arms: protocol.anchor_arms(),
     };
     let s = &protocol.search;
-    let grid = search::grid(&protocol.parameters);
+    let grid = if s.grid {
+        search::grid(&protocol.parameters)
+    } else {
+        Vec::new()
+    };
     progress.phase(&format!(
         "grid: {} settings on {} patients",
         grid.len(),
@@ -258,6 +275,22 @@ pub fn run(
         }
         _ => (Vec::new(), Vec::new()),
     };
+    let effects = match &protocol.sensitivity {
+        Some(sp) => {
+            progress.phase(&format!(
+                "sensitivity: Morris, {} trajectories of {} settings on {} patients",
+                sp.trajectories,
+                1 + protocol
+                    .parameters
+                    .iter()
+                    .filter(|q| sensitivity::movable(q))
+                    .count(),
+                sp.patients
+            ));
+            c.sensitivity(sp)?
+        }
+        None => Vec::new(),
+    };
     let screen = c
         .screen
         .iter()
@@ -270,6 +303,7 @@ pub fn run(
         best,
         predicted_members,
         predictions,
+        sensitivity: effects,
     })
 }
 
@@ -299,6 +333,8 @@ struct Calibration<'a> {
     ev: &'a mut Evaluator,
     evaluations: Vec<Evaluation>,
     screen: Vec<usize>,
+    /// The successive-halving prescreen's patients (a subset of `screen`'s spread).
+    prescreen: Vec<usize>,
     anchor_arms: Vec<usize>,
 }
 
@@ -382,15 +418,18 @@ impl Calibration<'_> {
     fn screened(&self, setting: &Setting) -> Option<&Evaluation> {
         self.evaluations
             .iter()
-            .find(|e| e.phase != Phase::Confirm && &e.setting == setting)
+            .find(|e| !matches!(e.phase, Phase::Confirm | Phase::Prescreen) && &e.setting == setting)
     }
 
     fn screen_batch(&mut self, settings: &[Setting], phase: Phase) -> anyhow::Result<()> {
-        let new: Vec<Setting> = settings
+        let mut new: Vec<Setting> = settings
             .iter()
             .filter(|s| self.screened(s).is_none())
             .cloned()
             .collect();
+        if let (Some((_, keep)), Phase::Grid | Phase::Random) = (self.p.search.prescreen, phase) {
+            new = self.prescreen(new, keep)?;
+        }
         let results = self
             .ev
             .run(0, &self.p.scenario, &new, &self.anchor_arms, &self.screen)?;
@@ -398,6 +437,29 @@ impl Calibration<'_> {
             self.record(phase, s, r, None);
         }
         Ok(())
+    }
+
+    /// Successive halving: every setting on the prescreen patients, and the best `keep` of
+    /// them (at least one; ties by order) returned for the screen.
+    fn prescreen(&mut self, settings: Vec<Setting>, keep: f64) -> anyhow::Result<Vec<Setting>> {
+        if settings.is_empty() {
+            return Ok(settings);
+        }
+        let results = self
+            .ev
+            .run(0, &self.p.scenario, &settings, &self.anchor_arms, &self.prescreen)?;
+        let ids: Vec<usize> = settings
+            .iter()
+            .zip(&results)
+            .map(|(s, r)| self.record(Phase::Prescreen, s, r, None))
+            .collect();
+        let mut order: Vec<usize> = (0..settings.len()).collect();
+        let loss = |k: usize| self.evaluations[ids[k] - 1].loss;
+        order.sort_by(|&a, &b| loss(a).total_cmp(&loss(b)).then(a.cmp(&b)));
+        let n = ((keep * settings.len() as f64).ceil() as usize).clamp(1, settings.len());
+        let mut kept: Vec<usize> = order[..n].to_vec();
+        kept.sort();
+        Ok(kept.into_iter().map(|k| settings[k].clone()).collect())
     }
 
     /// The screening loss of one setting (evaluating it when new).
@@ -455,7 +517,7 @@ impl Calibration<'_> {
         let mut ranked: Vec<&Evaluation> = self
             .evaluations
             .iter()
-            .filter(|e| e.loss.is_finite())
+            .filter(|e| e.loss.is_finite() && e.phase != Phase::Prescreen)
             .collect();
         ranked.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
         ranked
@@ -491,15 +553,16 @@ impl Calibration<'_> {
         Ok(())
     }
 
-    fn predict(&mut self, members: &[usize], best: usize) -> anyhow::Result<Vec<Prediction>> {
+    /// Results of `settings` on every arm of the prediction tables, by arm name, from the
+    /// first prediction scenario that has it; on each scenario's whole cohort, or on
+    /// `subset` patients spread evenly over it.
+    fn run_prediction_arms(
+        &mut self,
+        settings: &[Setting],
+        subset: Option<usize>,
+    ) -> anyhow::Result<std::collections::BTreeMap<String, Vec<evaluate::ArmResults>>> {
         let p = self.p;
         let pr = p.predict.as_ref().expect("called with predictions");
-        let settings: Vec<Setting> = members
-            .iter()
-            .map(|&id| self.evaluations[id - 1].setting.clone())
-            .collect();
-        let best_setting = &self.evaluations[best - 1].setting;
-        // arm name -> per member results, from the first prediction scenario that has it.
         let mut by_arm: std::collections::BTreeMap<String, Vec<evaluate::ArmResults>> =
             Default::default();
         for (si, sc) in pr.scenarios.iter().enumerate() {
@@ -516,14 +579,17 @@ impl Calibration<'_> {
             if arms.is_empty() {
                 continue;
             }
-            let everyone: Vec<usize> = (0..sc.patients.len()).collect();
+            let patients: Vec<usize> = match subset {
+                Some(n) => screen_patients(sc, n),
+                None => (0..sc.patients.len()).collect(),
+            };
             // Scenario index 1 + si: the base scenario is 0 in the journal.
             let index = if sc.path == p.scenario.path {
                 0
             } else {
                 1 + si
             };
-            let results = self.ev.run(index, sc, &settings, &arms, &everyone)?;
+            let results = self.ev.run(index, sc, settings, &arms, &patients)?;
             for (k, &a) in arms.iter().enumerate() {
                 by_arm.insert(
                     sc.arms[a].name.clone(),
@@ -534,9 +600,65 @@ impl Calibration<'_> {
                 );
             }
         }
+        Ok(by_arm)
+    }
+
+    /// The Morris screening: every design point on every prediction arm (on a patient
+    /// subset), then the effects on each arm's TIR and each arm's gain over insulin-only.
+    fn sensitivity(
+        &mut self,
+        sp: &protocol::Sensitivity,
+    ) -> anyhow::Result<Vec<sensitivity::Effect>> {
+        let params = &self.p.parameters;
+        let design = sensitivity::design(params, sp.trajectories, sp.levels, sp.seed);
+        let settings: Vec<Setting> = design
+            .iter()
+            .flat_map(|t| t.points.iter().map(|x| sensitivity::setting_at(params, x)))
+            .collect();
+        let by_arm = self.run_prediction_arms(&settings, Some(sp.patients))?;
+        let tir = |arm: &str, k: usize| by_arm.get(arm).and_then(|r| cell_mean(&r[k], analysis::GAIN_CELL));
+        let mut outputs = Vec::new();
+        let mut y: Vec<Vec<Vec<Option<f64>>>> = Vec::new();
+        let per_point = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<Vec<Option<f64>>> {
+            let mut k = 0;
+            design
+                .iter()
+                .map(|t| {
+                    t.points
+                        .iter()
+                        .map(|_| {
+                            k += 1;
+                            f(k - 1)
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        for arm in by_arm.keys() {
+            outputs.push(format!("{arm} TIR"));
+            y.push(per_point(&|k| tir(arm, k)));
+        }
+        for arm in by_arm.keys().filter(|a| *a != analysis::BASELINE_ARM) {
+            outputs.push(format!("{arm} gain"));
+            y.push(per_point(&|k| {
+                Some(tir(arm, k)? - tir(analysis::BASELINE_ARM, k)?)
+            }));
+        }
+        Ok(sensitivity::effects(params, &design, sp.levels, &outputs, &y))
+    }
+
+    fn predict(&mut self, members: &[usize], best: usize) -> anyhow::Result<Vec<Prediction>> {
+        let p = self.p;
+        let pr = p.predict.as_ref().expect("called with predictions");
+        let settings: Vec<Setting> = members
+            .iter()
+            .map(|&id| self.evaluations[id - 1].setting.clone())
+            .collect();
+        let best_setting = self.evaluations[best - 1].setting.clone();
+        let by_arm = self.run_prediction_arms(&settings, None)?;
         let best_k = settings
             .iter()
-            .position(|s| s == best_setting)
+            .position(|s| *s == best_setting)
             .expect("the best setting is always run");
         let mut out = Vec::new();
         for t in &pr.tables {
@@ -561,6 +683,7 @@ impl Calibration<'_> {
                         max: known.iter().copied().reduce(f64::max),
                         members: known.len(),
                         anchor,
+                        per_member: per_member.clone(),
                     });
                 }
             }

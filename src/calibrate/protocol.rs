@@ -28,6 +28,24 @@ struct ProtocolSpec {
     #[serde(default)]
     search: SearchSpec,
     predict: Option<PredictSpec>,
+    sensitivity: Option<SensitivitySpec>,
+}
+
+/// `[sensitivity]`: a Morris screening of every free parameter on the prediction arms.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SensitivitySpec {
+    trajectories: Spanned<i64>,
+    /// Patients per prediction scenario, spread evenly over its cohort.
+    patients: Spanned<i64>,
+    #[serde(default = "default_levels")]
+    levels: Spanned<i64>,
+    #[serde(default = "default_seed")]
+    seed: u64,
+}
+
+fn default_levels() -> Spanned<i64> {
+    Spanned::new(0..0, 4)
 }
 
 #[derive(Debug, Deserialize)]
@@ -86,6 +104,13 @@ struct SearchSpec {
     seed: u64,
     #[serde(default = "default_screen")]
     screen_patients: Spanned<i64>,
+    /// Cross every parameter's grid points (default true); false leaves the grid phase out.
+    #[serde(default = "yes")]
+    grid: bool,
+    /// Successive halving: grid and random settings first on this many patients, and only
+    /// the best `prescreen_keep` of them on the screening cohort (default: no prescreen).
+    prescreen_patients: Option<Spanned<i64>>,
+    prescreen_keep: Option<Spanned<f64>>,
     #[serde(default = "zero")]
     random: Spanned<i64>,
     #[serde(default = "zero")]
@@ -107,6 +132,9 @@ impl Default for SearchSpec {
         SearchSpec {
             seed: default_seed(),
             screen_patients: default_screen(),
+            grid: true,
+            prescreen_patients: None,
+            prescreen_keep: None,
             random: zero(),
             nelder_mead_starts: zero(),
             nelder_mead_evaluations: zero(),
@@ -118,6 +146,9 @@ impl Default for SearchSpec {
     }
 }
 
+fn yes() -> bool {
+    true
+}
 fn zero() -> Spanned<i64> {
     Spanned::new(0..0, 0)
 }
@@ -262,6 +293,9 @@ impl Objective {
 pub struct Search {
     pub seed: u64,
     pub screen_patients: usize,
+    pub grid: bool,
+    /// (patients, fraction kept) of the successive-halving prescreen.
+    pub prescreen: Option<(usize, f64)>,
     pub random: usize,
     pub nelder_mead_starts: usize,
     pub nelder_mead_evaluations: usize,
@@ -270,6 +304,15 @@ pub struct Search {
     pub ensemble_slack: f64,
     pub confirm_min: usize,
     pub confirm_max: usize,
+}
+
+/// A Morris screening (`sensitivity.rs`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sensitivity {
+    pub trajectories: usize,
+    pub patients: usize,
+    pub levels: usize,
+    pub seed: u64,
 }
 
 #[derive(Clone, Debug)]
@@ -293,6 +336,7 @@ pub struct Protocol {
     pub objective: Option<Objective>,
     pub search: Search,
     pub predict: Option<Predict>,
+    pub sensitivity: Option<Sensitivity>,
     /// SHA-256 of the protocol file.
     pub sha256: String,
 }
@@ -741,6 +785,39 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
     let search = Search {
         seed: s.seed,
         screen_patients: screen.min(scenario.patients.len()),
+        grid: s.grid,
+        prescreen: match (&s.prescreen_patients, &s.prescreen_keep) {
+            (None, None) => None,
+            (Some(n), Some(k)) => {
+                let n = positive_count(path, &text, n, "search.prescreen_patients", 1)?;
+                let keep = *k.get_ref();
+                if !(keep > 0.0 && keep < 1.0) {
+                    return Err(located(
+                        path,
+                        &text,
+                        k,
+                        "search.prescreen_keep",
+                        format!("{keep} must be a fraction in (0, 1)"),
+                    ));
+                }
+                if n >= screen {
+                    return Err(located(
+                        path,
+                        &text,
+                        &s.screen_patients,
+                        "search.prescreen_patients",
+                        format!("a prescreen of {n} patients must be smaller than the screen ({screen})"),
+                    ));
+                }
+                Some((n, keep))
+            }
+            (Some(n), None) => {
+                return Err(located(path, &text, n, "search.prescreen_keep", "a prescreen needs prescreen_keep (the fraction kept)".into()));
+            }
+            (None, Some(k)) => {
+                return Err(located(path, &text, k, "search.prescreen_patients", "prescreen_keep needs prescreen_patients".into()));
+            }
+        },
         random: positive_count(path, &text, &s.random, "search.random", 0)?,
         nelder_mead_starts: positive_count(
             path,
@@ -901,6 +978,42 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         anchors,
         objective,
         search,
+        sensitivity: match (&spec.sensitivity, &predict) {
+            (None, _) => None,
+            (Some(s), None) => {
+                return Err(located(
+                    path,
+                    &text,
+                    &s.trajectories,
+                    "sensitivity",
+                    "a sensitivity screening runs on the prediction arms: add [predict]".into(),
+                ));
+            }
+            (Some(s), Some(_)) => {
+                let levels = positive_count(path, &text, &s.levels, "sensitivity.levels", 2)?;
+                if levels % 2 != 0 {
+                    return Err(located(
+                        path,
+                        &text,
+                        &s.levels,
+                        "sensitivity.levels",
+                        format!("{levels} must be even (the step is half the levels)"),
+                    ));
+                }
+                Some(Sensitivity {
+                    trajectories: positive_count(
+                        path,
+                        &text,
+                        &s.trajectories,
+                        "sensitivity.trajectories",
+                        2,
+                    )?,
+                    patients: positive_count(path, &text, &s.patients, "sensitivity.patients", 1)?,
+                    levels,
+                    seed: s.seed,
+                })
+            }
+        },
         predict,
         sha256: scenario::sha256_hex(text.as_bytes()),
     })

@@ -6,7 +6,7 @@
 //! second run writes the same bytes.
 
 use super::protocol::{Protocol, Span};
-use super::{Evaluation, Outcome, Phase};
+use super::{Evaluation, Outcome, Phase, analysis};
 use crate::scenario::settings;
 use crate::table::{ColumnData, Table, markdown};
 use std::collections::BTreeMap;
@@ -94,6 +94,93 @@ fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
         ),
     );
     t
+}
+
+/// `sensitivity`: one row per (output, parameter), each output's parameters by mu*.
+pub fn sensitivity(o: &Outcome) -> Table {
+    let rows = ranked_effects(o);
+    let mut t = Table::default();
+    t.push(
+        "output",
+        ColumnData::Text(rows.iter().map(|(e, _)| e.output.clone()).collect()),
+    );
+    t.push(
+        "rank",
+        ColumnData::Int(rows.iter().map(|(_, r)| *r as i64).collect()),
+    );
+    t.push(
+        "parameter",
+        ColumnData::Text(rows.iter().map(|(e, _)| e.parameter.clone()).collect()),
+    );
+    let num = |f: &dyn Fn(&super::sensitivity::Effect) -> f64| {
+        ColumnData::Float(rows.iter().map(|(e, _)| Some(f(e)).filter(|v| v.is_finite())).collect())
+    };
+    t.push("mu_star", num(&|e| e.mu_star));
+    t.push("mu", num(&|e| e.mu));
+    t.push("sigma", num(&|e| e.sigma));
+    t.push(
+        "trajectories",
+        ColumnData::Int(rows.iter().map(|(e, _)| e.n as i64).collect()),
+    );
+    t
+}
+
+/// The effects, grouped by output in their order, ranked by mu* within each (1 = largest;
+/// ties and unknowns by parameter order).
+fn ranked_effects(o: &Outcome) -> Vec<(&super::sensitivity::Effect, usize)> {
+    let mut outputs: Vec<&str> = Vec::new();
+    for e in &o.sensitivity {
+        if !outputs.contains(&e.output.as_str()) {
+            outputs.push(&e.output);
+        }
+    }
+    let mut out = Vec::new();
+    for name in outputs {
+        let mut group: Vec<&super::sensitivity::Effect> =
+            o.sensitivity.iter().filter(|e| e.output == name).collect();
+        group.sort_by(|a, b| {
+            let key = |e: &super::sensitivity::Effect| if e.mu_star.is_finite() { e.mu_star } else { -1.0 };
+            key(b).total_cmp(&key(a))
+        });
+        out.extend(group.into_iter().enumerate().map(|(i, e)| (e, i + 1)));
+    }
+    out
+}
+
+/// The Morris ranking as a Markdown section: per output, every parameter by mu*.
+fn sensitivity_section(p: &Protocol, o: &Outcome) -> String {
+    let Some(sp) = &p.sensitivity else {
+        return String::new();
+    };
+    let mut md = format!(
+        "\n## Sensitivity (Morris elementary effects)\n\n{} trajectories, {} levels, seed {}, on {} \
+         patients of each prediction scenario. mu* = mean |effect| of moving one parameter by \
+         {:.3} of its range (a list: by position), in TIR percentage points; sigma (in \
+         `sensitivity.csv`) large against mu* means interactions. Each row ranks every free \
+         parameter, largest first.\n\n",
+        sp.trajectories,
+        sp.levels,
+        sp.seed,
+        sp.patients,
+        super::sensitivity::delta(sp.levels)
+    );
+    let ranked = ranked_effects(o);
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    for (e, rank) in &ranked {
+        if *rank == 1 {
+            rows.push(vec![e.output.clone(), String::new()]);
+        }
+        let row = rows.last_mut().expect("rank 1 comes first");
+        if !row[1].is_empty() {
+            row[1].push_str(", ");
+        }
+        row[1].push_str(&format!("`{}` {:.2}", e.parameter, e.mu_star));
+    }
+    md.push_str(&markdown::table(
+        &["output".into(), "parameters by mu* (TIR points)".into()],
+        &rows,
+    ));
+    md
 }
 
 /// `predictions`: one row per predicted cell.
@@ -209,6 +296,100 @@ fn span_text(span: &Span) -> String {
             .collect::<Vec<_>>()
             .join(", "),
     }
+}
+
+/// Each arm's TIR gain over insulin-only, and the insulin-only cells that separate the members
+/// in which pramlintide helps from those in which it does not.
+fn pramlintide_section(o: &Outcome) -> String {
+    let best_member = o
+        .best
+        .and_then(|b| o.predicted_members.iter().position(|&m| m == b));
+    let gains = analysis::gains(o, best_member);
+    if gains.is_empty() {
+        return String::new();
+    }
+    let sign = |v: Option<f64>| match v {
+        Some(x) if x > 0.0 => "+",
+        Some(x) if x < 0.0 => "-",
+        Some(_) => "0",
+        None => "-",
+    };
+    let mut md = format!(
+        "\n## Does pramlintide help?\n\nEach arm's time in range minus insulin-only's, member by member \
+         (percentage points): the best setting's, and [min, max] over the {} member{} run. The \
+         clinical direction (Haidar et al. 2020 in people, the seed, Pons Torres et al. 2025 in \
+         silico) is +.\n\n",
+        o.predicted_members.len(),
+        if o.predicted_members.len() == 1 { "" } else { "s" }
+    );
+    let rows: Vec<Vec<String>> = gains
+        .iter()
+        .map(|g| {
+            let all_positive = g.min.is_some_and(|m| m > 0.0);
+            let all_negative = g.max.is_some_and(|m| m < 0.0);
+            vec![
+                g.table.clone(),
+                format!("`{}`", g.arm),
+                g.best.map_or("-".into(), |v| format!("{v:+.2}")),
+                format!(
+                    "[{}, {}]",
+                    g.min.map_or("-".into(), |v| format!("{v:+.2}")),
+                    g.max.map_or("-".into(), |v| format!("{v:+.2}"))
+                ),
+                format!("{:+.2}", g.published),
+                match (all_positive, all_negative) {
+                    (true, _) => "+ (every member)".into(),
+                    (_, true) => "- (every member)".into(),
+                    _ => format!("{} (best; members disagree)", sign(g.best)),
+                },
+            ]
+        })
+        .collect();
+    md.push_str(&markdown::table(
+        &[
+            "table".into(),
+            "arm".into(),
+            "gain, best".into(),
+            "[min, max]".into(),
+            "paper's gain".into(),
+            "sign".into(),
+        ],
+        &rows,
+    ));
+    if let Some(((helps, not), rows)) = analysis::discriminants(o) {
+        md.push_str(&format!(
+            "\nWhich insulin-only cells separate the members where the `{}` arm gains TIR ({helps}) \
+             from those where it does not ({not}): each cell's mean in both groups, beside the \
+             seed's value (anchors marked *).\n\n",
+            analysis::SPLIT_ARM.1
+        ));
+        let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
+        let rows: Vec<Vec<String>> = rows
+            .iter()
+            .map(|r| {
+                vec![
+                    format!(
+                        "{}{}",
+                        crate::table::schema::label(&r.cell),
+                        if r.anchor { " *" } else { "" }
+                    ),
+                    f(r.helps),
+                    f(r.does_not),
+                    format!("{:.3}", r.published),
+                ]
+            })
+            .collect();
+        md.push_str(&markdown::table(
+            &[
+                "insulin-only cell".into(),
+                "pramlintide helps".into(),
+                "does not".into(),
+                "seed".into(),
+            ],
+            &rows,
+        ));
+    }
+    md
 }
 
 /// The objective, its limits, and the best setting's and the ensemble's values.
@@ -388,7 +569,7 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         "\n## Search\n\nScreening cohort: {} patients spread evenly over the id-sorted cohort ({}). \
          Grid {}, Latin hypercube {} (seed {}), Nelder-Mead {} (from the {} best, budget {}). \
          Confirmed on all {} patients: {} settings (every anchor within {} x tolerance on the \
-         screen, at least {}, at most {}, best loss first).\n",
+         screen, at least {}, at most {}, best loss first).{}\n",
         o.screen.len(),
         o.screen.join(", "),
         count(Phase::Grid),
@@ -402,6 +583,14 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         s.confirm_slack,
         s.confirm_min,
         s.confirm_max,
+        match s.prescreen {
+            Some((n, keep)) => format!(
+                " Successive halving: {} grid and random settings first on {n} patients, the best \
+                 {keep} of each batch then on the screening cohort.",
+                count(Phase::Prescreen)
+            ),
+            None => String::new(),
+        },
     ));
 
     let all_met = o
@@ -410,6 +599,16 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         .filter(|e| e.phase == Phase::Confirm && e.met(p) == p.anchors.len())
         .count();
     let slack = s.ensemble_slack;
+    if let Some(obj) = &p.objective {
+        md.push_str(&format!(
+            "\n## Result\n\n**Ensemble: {} setting{}**: feasible on the whole cohort and within {} of \
+             the best feasible `{}`.\n",
+            o.ensemble.len(),
+            if o.ensemble.len() == 1 { "" } else { "s" },
+            obj.within,
+            obj.cell
+        ));
+    } else {
     md.push_str(&format!(
         "\n## Result\n\nOn the whole cohort, {all_met} confirmed setting{} meet{} every anchor within its tolerance. **Ensemble: {} setting{}** whose every anchor is within {}its tolerance.\n",
         if all_met == 1 { "" } else { "s" },
@@ -418,13 +617,17 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         if o.ensemble.len() == 1 { "" } else { "s" },
         if slack == 1.0 { String::new() } else { format!("{slack} x ") },
     ));
+    }
     if let Some(b) = best {
         md.push_str(&format!(
-            "\nBest setting (evaluation {}, loss {:.3}, {} of {} anchors within tolerance{}):\n\n```toml\n{}```\n",
+            "\nBest setting (evaluation {}, loss {:.3}{}{}):\n\n```toml\n{}```\n",
             b.id,
             b.loss,
-            b.met(p),
-            p.anchors.len(),
+            if p.anchors.is_empty() {
+                String::new()
+            } else {
+                format!(", {} of {} anchors within tolerance", b.met(p), p.anchors.len())
+            },
             if o.ensemble.contains(&b.id) { "" } else { ", outside the ensemble" },
             best_toml(p, o).lines().filter(|l| !l.starts_with('#')).map(|l| format!("{l}\n")).collect::<String>()
         ));
@@ -445,6 +648,9 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             .collect();
         md.push_str(&markdown::table(&header, &rows));
     }
+
+    md.push_str(&pramlintide_section(o));
+    md.push_str(&sensitivity_section(p, o));
 
     if !o.predictions.is_empty() {
         let predicted: Vec<&super::Prediction> =

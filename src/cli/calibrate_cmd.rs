@@ -108,6 +108,9 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     if protocol.predict.is_some() {
         write_table("predictions", &report::predictions(&outcome))?;
     }
+    if protocol.sensitivity.is_some() {
+        write_table("sensitivity", &report::sensitivity(&outcome))?;
+    }
     write(
         "ensemble.csv",
         csv_out::to_bytes(&report::ensemble(&protocol, &outcome)),
