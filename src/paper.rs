@@ -280,8 +280,62 @@ pub fn bands_section(
         })
         .collect();
     Ok(format!(
-        "\n## Under calibration `{name}`\n\nFrom `{}`: every cell as that protocol's best setting's value and [min, max] over its ensemble, and whether the paper's value falls inside; cells marked (anchor) were fitted. {inside} of {known} predicted cells inside.\n\n{}",
+        "\n## Under calibration `{name}`\n\nFrom `{}`: every cell as that protocol's best setting's value and [min, max] over its ensemble, and whether the paper's value falls inside; cells marked (anchor) were fitted. {inside} of {known} predicted cells inside.\n\n{}{}",
         path.display(),
-        markdown::table(&header, &rows)
+        markdown::table(&header, &rows),
+        gains_section(calibration, table)?
+    ))
+}
+
+/// Each arm's TIR gain over insulin-only under a calibration (its `gains.csv`, when it has
+/// one), beside the paper's gain and the clinical direction (+).
+fn gains_section(calibration: &Path, table: &str) -> Result<String, InputError> {
+    let path = calibration.join("gains.csv");
+    if !path.is_file() {
+        return Ok(String::new());
+    }
+    let csv = CsvFile::read(&path)?;
+    let col = |name: &str| csv.require(name);
+    let (ct, ca, cb, cmin, cmax, cp, cs) = (
+        col("table")?,
+        col("arm")?,
+        col("best")?,
+        col("min")?,
+        col("max")?,
+        col("published")?,
+        col("sign")?,
+    );
+    let num = |s: &str| s.parse::<f64>().map_or("-".into(), |v| format!("{v:+.2}"));
+    let rows: Vec<Vec<String>> = csv
+        .rows
+        .iter()
+        .filter(|r| r.fields[ct] == table)
+        .map(|r| {
+            let f = |i: usize| r.fields[i].as_str();
+            vec![
+                format!("`{}`", f(ca)),
+                format!("{} [{}, {}]", num(f(cb)), num(f(cmin)), num(f(cmax))),
+                num(f(cp)),
+                f(cs).to_string(),
+                "+".to_string(),
+            ]
+        })
+        .collect();
+    if rows.is_empty() {
+        return Ok(String::new());
+    }
+    Ok(format!(
+        "\nTIR gain over insulin-only, percentage points (`{}`):\n\n{}",
+        path.display(),
+        markdown::table(
+            &[
+                "arm".into(),
+                "ours: best [min, max]".into(),
+                "paper".into(),
+                "sign (every member)".into(),
+                "clinical direction".into(),
+            ],
+            &rows,
+        )
     ))
 }

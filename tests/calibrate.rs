@@ -85,6 +85,125 @@ fn a_calibration_writes_the_same_bytes_twice_and_on_any_thread_count() {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
+/// Protocol D's machinery (objective and limits, prescreen, no grid, a pinned scenario-wide
+/// reading, Morris): the same bytes on one and two threads, every section present, the
+/// pinned reading in best.toml as a scenario table, and the fragment applicable to a run.
+#[test]
+fn an_objective_calibration_with_sensitivity_writes_the_same_bytes_on_any_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    for (dir, threads) in [(&a, "2"), (&b, "1")] {
+        let o = trial(&[
+            "calibrate",
+            "calibration/smoke_objective.toml",
+            "--out",
+            dir.to_str().unwrap(),
+            "-q",
+            "--threads",
+            threads,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    same_outputs(&a, &b);
+    for f in ["sensitivity.csv", "sensitivity.parquet"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let md = std::fs::read_to_string(a.join("calibration.md")).unwrap();
+    for part in [
+        "## Objective",
+        "## Does pramlintide help?",
+        "## Sensitivity (Morris elementary effects)",
+        "Successive halving",
+    ] {
+        assert!(md.contains(part), "calibration.md lacks {part}");
+    }
+    assert!(
+        !md.contains("## Anchors"),
+        "an objective protocol has no anchors"
+    );
+    let best = std::fs::read_to_string(a.join("best.toml")).unwrap();
+    assert!(best.contains("[sensor]\nkind = \"ohsu\""), "{best}");
+    let evaluations = std::fs::read_to_string(a.join("evaluations.csv")).unwrap();
+    assert!(evaluations.lines().any(|l| l.contains(",prescreen,")));
+    let o = trial(&[
+        "run",
+        "scenarios/smoke_mpc.toml",
+        "--settings",
+        a.join("best.toml").to_str().unwrap(),
+        "--out",
+        tmp.path().join("run").to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Copies every file of `from` (a shard's parts directory) into `to`, keeping the layout.
+fn merge_parts(from: &Path, to: &Path) {
+    for dir in std::fs::read_dir(from).unwrap() {
+        let dir = dir.unwrap().path();
+        let target = to.join(dir.file_name().unwrap());
+        std::fs::create_dir_all(&target).unwrap();
+        for f in std::fs::read_dir(&dir).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, target.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+}
+
+/// `--shard I/N` computes a share of the batch phases; the shards' journals merged and
+/// resumed give the unsharded calibration's bytes, with the batch read back, not simulated.
+#[test]
+fn sharded_calibrations_merge_to_the_unsharded_bytes() {
+    for protocol in ["calibration/smoke.toml", "calibration/smoke_objective.toml"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let whole = tmp.path().join("whole");
+        let o = trial(&[
+            "calibrate",
+            protocol,
+            "--out",
+            whole.to_str().unwrap(),
+            "-q",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let merged = tmp.path().join("merged");
+        std::fs::create_dir_all(merged.join("parts")).unwrap();
+        for shard in ["1/2", "2/2"] {
+            let out = tmp.path().join(shard.replace('/', "of"));
+            let o = trial(&[
+                "calibrate",
+                protocol,
+                "--out",
+                out.to_str().unwrap(),
+                "--shard",
+                shard,
+            ]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            assert!(stderr(&o).contains("batch settings"), "{}", stderr(&o));
+            assert!(
+                !out.join("calibration.md").exists(),
+                "a shard writes no report"
+            );
+            merge_parts(&out.join("parts"), &merged.join("parts"));
+        }
+        let o = trial(&[
+            "calibrate",
+            protocol,
+            "--out",
+            merged.to_str().unwrap(),
+            "--resume",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        same_outputs(&whole, &merged);
+        let run: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(merged.join("run.json")).unwrap()).unwrap();
+        assert!(run["results_read_back"].as_u64().unwrap() > 0, "{run}");
+    }
+}
+
 #[test]
 fn a_killed_calibration_resumes_to_the_same_bytes() {
     let tmp = tempfile::tempdir().unwrap();
@@ -148,28 +267,123 @@ fn a_killed_calibration_resumes_to_the_same_bytes() {
     );
 }
 
-/// The MPC's and the detector's defaults are the best setting of the protocol the README
-/// names (protocol A): every key of its committed best.toml reads back as the default.
+/// The rule of calibration/README.md ("How the defaults are chosen"), computed from the
+/// committed results: for protocols A, B and D, how many of protocol A's seven insulin-only
+/// anchors each one's best setting meets within tolerance (from its predictions.csv, which
+/// holds every Table 3 cell of the best setting); the most wins, ties to fewer free
+/// constants, then to the earlier letter.
+fn protocol_the_rule_picks() -> (String, Vec<(String, usize, usize)>) {
+    let protocol_a: toml::Table = toml::from_str(
+        &std::fs::read_to_string(root().join("calibration/protocol_a.toml")).unwrap(),
+    )
+    .unwrap();
+    let anchors: Vec<(String, String, String, f64)> = protocol_a["anchors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            let t = |k: &str| a[k].as_str().unwrap().to_string();
+            (
+                t("table"),
+                t("arm"),
+                t("cell"),
+                a["tolerance"].as_float().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(anchors.len(), 7);
+    let mut scores = Vec::new();
+    for name in ["protocol_a", "protocol_b", "protocol_d"] {
+        let spec: toml::Table = toml::from_str(
+            &std::fs::read_to_string(root().join(format!("calibration/{name}.toml"))).unwrap(),
+        )
+        .unwrap();
+        let free = spec["parameters"].as_array().unwrap().len();
+        let mut rdr = csv::Reader::from_path(
+            root().join(format!("calibration/results/{name}/predictions.csv")),
+        )
+        .unwrap();
+        let headers = rdr.headers().unwrap().clone();
+        let col = |n: &str| headers.iter().position(|h| h == n).unwrap();
+        let rows: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
+        let met = anchors
+            .iter()
+            .filter(|(table, arm, cell, tol)| {
+                let r = rows
+                    .iter()
+                    .find(|r| {
+                        &r[col("table")] == table
+                            && &r[col("arm")] == arm
+                            && &r[col("cell")] == cell
+                    })
+                    .unwrap_or_else(|| panic!("{name} predicts no {table}.{arm}.{cell}"));
+                let best: f64 = r[col("best")].parse().unwrap();
+                let published: f64 = r[col("published")].parse().unwrap();
+                (best - published).abs() <= *tol
+            })
+            .count();
+        scores.push((name.to_string(), met, free));
+    }
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| {
+        scores[b]
+            .1
+            .cmp(&scores[a].1)
+            .then(scores[a].2.cmp(&scores[b].2))
+            .then(a.cmp(&b))
+    });
+    (scores[order[0]].0.clone(), scores)
+}
+
+/// The defaults are the best setting of the protocol the rule picks: every arm key of its
+/// committed best.toml reads back as the built-in default, and every scenario-wide key as the
+/// setting of the paper's scenarios (scenarios/table3.toml and table4.toml).
 #[test]
-fn defaults_are_protocol_a_best_setting() {
+fn defaults_are_the_best_setting_of_the_protocol_the_rule_picks() {
     use trial::scenario::settings::{self, Value};
+    let (chosen, scores) = protocol_the_rule_picks();
+    println!("anchors met (protocol, met, free constants): {scores:?}; chosen {chosen}");
     let text =
-        std::fs::read_to_string(root().join("calibration/results/protocol_a/best.toml")).unwrap();
+        std::fs::read_to_string(root().join(format!("calibration/results/{chosen}/best.toml")))
+            .unwrap();
     let parsed: toml::Table = toml::from_str(&text).unwrap();
     let defaults = trial::scenario::default_arms();
+    let papers: Vec<trial::scenario::Scenario> = ["table3", "table4"]
+        .iter()
+        .map(|t| trial::scenario::load(&root().join(format!("scenarios/{t}.toml"))).unwrap())
+        .collect();
+    let value = |v: &toml::Value| match v {
+        toml::Value::Float(x) => Value::Number(*x),
+        toml::Value::Integer(i) => Value::Number(*i as f64),
+        toml::Value::String(w) => Value::Word(w.clone()),
+        other => panic!("{other}"),
+    };
     let mut checked = 0;
-    for (table, entries) in parsed["arms"].as_table().unwrap() {
-        for (key, v) in entries.as_table().unwrap() {
-            let s = settings::find(&format!("{table}.{key}")).unwrap();
-            let want = match v {
-                toml::Value::Float(x) => Value::Number(*x),
-                toml::Value::Integer(i) => Value::Number(*i as f64),
-                toml::Value::String(w) => Value::Word(w.clone()),
-                other => panic!("{other}"),
-            };
-            let have = defaults.iter().find_map(|a| (s.get)(a)).unwrap();
-            assert_eq!(have, want, "{table}.{key}");
-            checked += 1;
+    for (table, entries) in &parsed {
+        let arm_tables: Vec<(String, &toml::Value)> = if table == "arms" {
+            entries
+                .as_table()
+                .unwrap()
+                .iter()
+                .map(|(k, v)| (k.clone(), v))
+                .collect()
+        } else {
+            vec![(table.clone(), entries)]
+        };
+        for (t, entries) in arm_tables {
+            for (key, v) in entries.as_table().unwrap() {
+                let s = settings::find(&format!("{t}.{key}")).unwrap();
+                if s.is_scenario_wide() {
+                    for p in &papers {
+                        let have = s.value_in(&p.settings, &p.arms).unwrap();
+                        assert_eq!(have, value(v), "{t}.{key} in {}", p.name);
+                    }
+                } else {
+                    let have = defaults.iter().find_map(|a| (s.get)(a)).unwrap();
+                    assert_eq!(have, value(v), "{t}.{key}");
+                }
+                checked += 1;
+            }
         }
     }
     assert!(checked >= 5, "{checked}");

@@ -69,6 +69,16 @@ pub fn gains(o: &Outcome, best_member: Option<usize>) -> Vec<Gain> {
         .collect()
 }
 
+/// The sign every member's gain agrees on: "+", "-", "0", or "mixed" (also with no member).
+pub fn agreed_sign(g: &Gain) -> &'static str {
+    match (g.min, g.max) {
+        (Some(lo), _) if lo > 0.0 => "+",
+        (_, Some(hi)) if hi < 0.0 => "-",
+        (Some(lo), Some(hi)) if lo == 0.0 && hi == 0.0 => "0",
+        _ => "mixed",
+    }
+}
+
 /// One insulin-only cell's mean over the members where pramlintide helps and where it does
 /// not.
 #[derive(Clone, Debug, PartialEq)]
@@ -147,13 +157,34 @@ mod tests {
     #[test]
     fn gains_are_member_by_member_differences_and_split_the_members() {
         let o = outcome(vec![
-            pred("table3", "insulin_only", "pct_70_180", 64.0, &[60.0, 70.0, 66.0]),
-            pred("table3", "insulin_only", "pct_below_70", 0.1, &[0.5, 0.1, 0.2]),
-            pred("table3", "fixed_ratio_6_aware", "pct_70_180", 91.0, &[68.0, 65.0, 67.0]),
+            pred(
+                "table3",
+                "insulin_only",
+                "pct_70_180",
+                64.0,
+                &[60.0, 70.0, 66.0],
+            ),
+            pred(
+                "table3",
+                "insulin_only",
+                "pct_below_70",
+                0.1,
+                &[0.5, 0.1, 0.2],
+            ),
+            pred(
+                "table3",
+                "fixed_ratio_6_aware",
+                "pct_70_180",
+                91.0,
+                &[68.0, 65.0, 67.0],
+            ),
         ]);
         let g = gains(&o, Some(0));
         assert_eq!(g.len(), 1);
-        assert_eq!((g[0].best, g[0].min, g[0].max), (Some(8.0), Some(-5.0), Some(8.0)));
+        assert_eq!(
+            (g[0].best, g[0].min, g[0].max),
+            (Some(8.0), Some(-5.0), Some(8.0))
+        );
         assert!((g[0].published - 27.0).abs() < 1e-12);
         let ((helps, not), rows) = discriminants(&o).unwrap();
         assert_eq!((helps, not), (2, 1));

@@ -156,6 +156,34 @@ impl Evaluator {
         arms: &[usize],
         patients: &[usize],
     ) -> anyhow::Result<Vec<Vec<ArmResults>>> {
+        let texts = self.compute(scenario_index, scenario, settings, arms, patients)?;
+        let mut ids: Vec<&String> = patients.iter().map(|&p| &scenario.patients[p].id).collect();
+        ids.sort();
+        Ok(texts
+            .iter()
+            .map(|t| {
+                let have = &self.cache[&(scenario_index, t.clone())];
+                arms.iter()
+                    .map(|&a| {
+                        ids.iter()
+                            .map(|id| have[&(a, (*id).clone())].clone())
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+
+    /// Simulates (and journals) what the journal does not hold yet of every setting on every
+    /// `arms` x `patients`; returns the settings' texts.
+    pub fn compute(
+        &mut self,
+        scenario_index: usize,
+        scenario: &Scenario,
+        settings: &[Setting],
+        arms: &[usize],
+        patients: &[usize],
+    ) -> anyhow::Result<Vec<String>> {
         let texts: Vec<String> = settings.iter().map(|s| canonical(&self.keys, s)).collect();
         for t in &texts {
             self.load(scenario_index, scenario, t)?;
@@ -204,21 +232,7 @@ impl Evaluator {
         for group in groups {
             self.run_group(scenario_index, scenario, &texts, &fingerprints, group)?;
         }
-        let mut ids: Vec<&String> = patients.iter().map(|&p| &scenario.patients[p].id).collect();
-        ids.sort();
-        Ok(texts
-            .iter()
-            .map(|t| {
-                let have = &self.cache[&(scenario_index, t.clone())];
-                arms.iter()
-                    .map(|&a| {
-                        ids.iter()
-                            .map(|id| have[&(a, (*id).clone())].clone())
-                            .collect()
-                    })
-                    .collect()
-            })
-            .collect())
+        Ok(texts)
     }
 }
 

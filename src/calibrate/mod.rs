@@ -307,6 +307,54 @@ pub fn run(
     })
 }
 
+/// The batch phases' settings (the grid, then the Latin hypercube) and the patients they run
+/// on first (the prescreen's, or the screen's): everything a shard of the calibration computes.
+pub fn batch(protocol: &Protocol) -> (Vec<Setting>, Vec<usize>) {
+    let s = &protocol.search;
+    let mut settings = if s.grid {
+        search::grid(&protocol.parameters)
+    } else {
+        Vec::new()
+    };
+    settings.extend(search::latin_hypercube(
+        &protocol.parameters,
+        s.random,
+        s.seed,
+    ));
+    let n = s.prescreen.map_or(s.screen_patients, |(n, _)| n);
+    (settings, screen_patients(&protocol.scenario, n))
+}
+
+/// One shard of a calibration (`--shard I/N`): its patients' share of the batch phases,
+/// simulated into the journal. Merging every shard's journal into one directory and running
+/// the protocol there with `--resume` reads them back instead of simulating them, so the
+/// result is byte for byte the unsharded one. Returns (settings, results computed).
+pub fn run_shard(
+    protocol: &Protocol,
+    evaluator: &mut Evaluator,
+    shard: &crate::shard::ShardSpec,
+) -> anyhow::Result<(usize, usize)> {
+    let (settings, patients) = batch(protocol);
+    let ids: Vec<String> = patients
+        .iter()
+        .map(|&i| protocol.scenario.patients[i].id.clone())
+        .collect();
+    let mine: std::collections::HashSet<String> = shard.select(&ids).into_iter().collect();
+    let patients: Vec<usize> = patients
+        .into_iter()
+        .filter(|&i| mine.contains(&protocol.scenario.patients[i].id))
+        .collect();
+    let before = evaluator.computed;
+    evaluator.compute(
+        0,
+        &protocol.scenario,
+        &settings,
+        &protocol.anchor_arms(),
+        &patients,
+    )?;
+    Ok((settings.len(), evaluator.computed - before))
+}
+
 /// The members run for predictions: the whole ensemble, or `max` of it spread evenly over its
 /// loss order (the best always first); just the best when the ensemble is empty.
 fn members_to_run(ensemble: &[usize], best: usize, max: Option<usize>) -> Vec<usize> {
@@ -416,9 +464,9 @@ impl Calibration<'_> {
 
     /// The screening evaluation of `setting`, if there is one.
     fn screened(&self, setting: &Setting) -> Option<&Evaluation> {
-        self.evaluations
-            .iter()
-            .find(|e| !matches!(e.phase, Phase::Confirm | Phase::Prescreen) && &e.setting == setting)
+        self.evaluations.iter().find(|e| {
+            !matches!(e.phase, Phase::Confirm | Phase::Prescreen) && &e.setting == setting
+        })
     }
 
     fn screen_batch(&mut self, settings: &[Setting], phase: Phase) -> anyhow::Result<()> {
@@ -445,9 +493,13 @@ impl Calibration<'_> {
         if settings.is_empty() {
             return Ok(settings);
         }
-        let results = self
-            .ev
-            .run(0, &self.p.scenario, &settings, &self.anchor_arms, &self.prescreen)?;
+        let results = self.ev.run(
+            0,
+            &self.p.scenario,
+            &settings,
+            &self.anchor_arms,
+            &self.prescreen,
+        )?;
         let ids: Vec<usize> = settings
             .iter()
             .zip(&results)
@@ -616,7 +668,11 @@ impl Calibration<'_> {
             .flat_map(|t| t.points.iter().map(|x| sensitivity::setting_at(params, x)))
             .collect();
         let by_arm = self.run_prediction_arms(&settings, Some(sp.patients))?;
-        let tir = |arm: &str, k: usize| by_arm.get(arm).and_then(|r| cell_mean(&r[k], analysis::GAIN_CELL));
+        let tir = |arm: &str, k: usize| {
+            by_arm
+                .get(arm)
+                .and_then(|r| cell_mean(&r[k], analysis::GAIN_CELL))
+        };
         let mut outputs = Vec::new();
         let mut y: Vec<Vec<Vec<Option<f64>>>> = Vec::new();
         let per_point = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<Vec<Option<f64>>> {
@@ -644,7 +700,9 @@ impl Calibration<'_> {
                 Some(tir(arm, k)? - tir(analysis::BASELINE_ARM, k)?)
             }));
         }
-        Ok(sensitivity::effects(params, &design, sp.levels, &outputs, &y))
+        Ok(sensitivity::effects(
+            params, &design, sp.levels, &outputs, &y,
+        ))
     }
 
     fn predict(&mut self, members: &[usize], best: usize) -> anyhow::Result<Vec<Prediction>> {

@@ -806,16 +806,30 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                         &text,
                         &s.screen_patients,
                         "search.prescreen_patients",
-                        format!("a prescreen of {n} patients must be smaller than the screen ({screen})"),
+                        format!(
+                            "a prescreen of {n} patients must be smaller than the screen ({screen})"
+                        ),
                     ));
                 }
                 Some((n, keep))
             }
             (Some(n), None) => {
-                return Err(located(path, &text, n, "search.prescreen_keep", "a prescreen needs prescreen_keep (the fraction kept)".into()));
+                return Err(located(
+                    path,
+                    &text,
+                    n,
+                    "search.prescreen_keep",
+                    "a prescreen needs prescreen_keep (the fraction kept)".into(),
+                ));
             }
             (None, Some(k)) => {
-                return Err(located(path, &text, k, "search.prescreen_patients", "prescreen_keep needs prescreen_patients".into()));
+                return Err(located(
+                    path,
+                    &text,
+                    k,
+                    "search.prescreen_patients",
+                    "prescreen_keep needs prescreen_patients".into(),
+                ));
             }
         },
         random: positive_count(path, &text, &s.random, "search.random", 0)?,

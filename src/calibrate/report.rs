@@ -96,6 +96,43 @@ fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
     t
 }
 
+/// `gains`: each predicted arm's TIR gain over insulin-only (best, [min, max] over the members
+/// run), the paper's gain, and the sign every member agrees on ("+", "-", "0") or "mixed".
+pub fn gains(o: &Outcome) -> Table {
+    let best_member = o
+        .best
+        .and_then(|b| o.predicted_members.iter().position(|&m| m == b));
+    let g = analysis::gains(o, best_member);
+    let mut t = Table::default();
+    t.push(
+        "table",
+        ColumnData::Text(g.iter().map(|x| x.table.clone()).collect()),
+    );
+    t.push(
+        "arm",
+        ColumnData::Text(g.iter().map(|x| x.arm.clone()).collect()),
+    );
+    t.push(
+        "best",
+        ColumnData::Float(g.iter().map(|x| x.best).collect()),
+    );
+    t.push("min", ColumnData::Float(g.iter().map(|x| x.min).collect()));
+    t.push("max", ColumnData::Float(g.iter().map(|x| x.max).collect()));
+    t.push(
+        "published",
+        ColumnData::Float(g.iter().map(|x| Some(x.published)).collect()),
+    );
+    t.push(
+        "sign",
+        ColumnData::Text(
+            g.iter()
+                .map(|x| analysis::agreed_sign(x).to_string())
+                .collect(),
+        ),
+    );
+    t
+}
+
 /// `sensitivity`: one row per (output, parameter), each output's parameters by mu*.
 pub fn sensitivity(o: &Outcome) -> Table {
     let rows = ranked_effects(o);
@@ -113,7 +150,11 @@ pub fn sensitivity(o: &Outcome) -> Table {
         ColumnData::Text(rows.iter().map(|(e, _)| e.parameter.clone()).collect()),
     );
     let num = |f: &dyn Fn(&super::sensitivity::Effect) -> f64| {
-        ColumnData::Float(rows.iter().map(|(e, _)| Some(f(e)).filter(|v| v.is_finite())).collect())
+        ColumnData::Float(
+            rows.iter()
+                .map(|(e, _)| Some(f(e)).filter(|v| v.is_finite()))
+                .collect(),
+        )
     };
     t.push("mu_star", num(&|e| e.mu_star));
     t.push("mu", num(&|e| e.mu));
@@ -139,7 +180,13 @@ fn ranked_effects(o: &Outcome) -> Vec<(&super::sensitivity::Effect, usize)> {
         let mut group: Vec<&super::sensitivity::Effect> =
             o.sensitivity.iter().filter(|e| e.output == name).collect();
         group.sort_by(|a, b| {
-            let key = |e: &super::sensitivity::Effect| if e.mu_star.is_finite() { e.mu_star } else { -1.0 };
+            let key = |e: &super::sensitivity::Effect| {
+                if e.mu_star.is_finite() {
+                    e.mu_star
+                } else {
+                    -1.0
+                }
+            };
             key(b).total_cmp(&key(a))
         });
         out.extend(group.into_iter().enumerate().map(|(i, e)| (e, i + 1)));
@@ -154,10 +201,10 @@ fn sensitivity_section(p: &Protocol, o: &Outcome) -> String {
     };
     let mut md = format!(
         "\n## Sensitivity (Morris elementary effects)\n\n{} trajectories, {} levels, seed {}, on {} \
-         patients of each prediction scenario. mu* = mean |effect| of moving one parameter by \
-         {:.3} of its range (a list: by position), in TIR percentage points; sigma (in \
-         `sensitivity.csv`) large against mu* means interactions. Each row ranks every free \
-         parameter, largest first.\n\n",
+         patients of each prediction scenario. mu* = mean |elementary effect|: the output's change \
+         per unit of the parameter's range (moves of {:.3} of the range; a list by position), in \
+         TIR percentage points; sigma (in `sensitivity.csv`) large against mu* means \
+         interactions. Each row ranks every moved parameter, largest first.\n\n",
         sp.trajectories,
         sp.levels,
         sp.seed,
@@ -320,13 +367,15 @@ fn pramlintide_section(o: &Outcome) -> String {
          clinical direction (Haidar et al. 2020 in people, the seed, Pons Torres et al. 2025 in \
          silico) is +.\n\n",
         o.predicted_members.len(),
-        if o.predicted_members.len() == 1 { "" } else { "s" }
+        if o.predicted_members.len() == 1 {
+            ""
+        } else {
+            "s"
+        }
     );
     let rows: Vec<Vec<String>> = gains
         .iter()
         .map(|g| {
-            let all_positive = g.min.is_some_and(|m| m > 0.0);
-            let all_negative = g.max.is_some_and(|m| m < 0.0);
             vec![
                 g.table.clone(),
                 format!("`{}`", g.arm),
@@ -337,10 +386,9 @@ fn pramlintide_section(o: &Outcome) -> String {
                     g.max.map_or("-".into(), |v| format!("{v:+.2}"))
                 ),
                 format!("{:+.2}", g.published),
-                match (all_positive, all_negative) {
-                    (true, _) => "+ (every member)".into(),
-                    (_, true) => "- (every member)".into(),
-                    _ => format!("{} (best; members disagree)", sign(g.best)),
+                match analysis::agreed_sign(g) {
+                    "mixed" => format!("{} (best; members disagree)", sign(g.best)),
+                    s => format!("{s} (every member)"),
                 },
             ]
         })
@@ -568,8 +616,8 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
     md.push_str(&format!(
         "\n## Search\n\nScreening cohort: {} patients spread evenly over the id-sorted cohort ({}). \
          Grid {}, Latin hypercube {} (seed {}), Nelder-Mead {} (from the {} best, budget {}). \
-         Confirmed on all {} patients: {} settings (every anchor within {} x tolerance on the \
-         screen, at least {}, at most {}, best loss first).{}\n",
+         Confirmed on all {} patients: {} settings ({} on the screen, at least {}, at most {}, \
+         best loss first).{}\n",
         o.screen.len(),
         o.screen.join(", "),
         count(Phase::Grid),
@@ -580,7 +628,11 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         s.nelder_mead_evaluations,
         p.scenario.patients.len(),
         count(Phase::Confirm),
-        s.confirm_slack,
+        if p.objective.is_some() {
+            "feasible".to_string()
+        } else {
+            format!("every anchor within {} x tolerance", s.confirm_slack)
+        },
         s.confirm_min,
         s.confirm_max,
         match s.prescreen {
@@ -609,7 +661,7 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             obj.cell
         ));
     } else {
-    md.push_str(&format!(
+        md.push_str(&format!(
         "\n## Result\n\nOn the whole cohort, {all_met} confirmed setting{} meet{} every anchor within its tolerance. **Ensemble: {} setting{}** whose every anchor is within {}its tolerance.\n",
         if all_met == 1 { "" } else { "s" },
         if all_met == 1 { "s" } else { "" },
@@ -626,10 +678,22 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             if p.anchors.is_empty() {
                 String::new()
             } else {
-                format!(", {} of {} anchors within tolerance", b.met(p), p.anchors.len())
+                format!(
+                    ", {} of {} anchors within tolerance",
+                    b.met(p),
+                    p.anchors.len()
+                )
             },
-            if o.ensemble.contains(&b.id) { "" } else { ", outside the ensemble" },
-            best_toml(p, o).lines().filter(|l| !l.starts_with('#')).map(|l| format!("{l}\n")).collect::<String>()
+            if o.ensemble.contains(&b.id) {
+                ""
+            } else {
+                ", outside the ensemble"
+            },
+            best_toml(p, o)
+                .lines()
+                .filter(|l| !l.starts_with('#'))
+                .map(|l| format!("{l}\n"))
+                .collect::<String>()
         ));
     }
     if !members.is_empty() {

@@ -36,10 +36,17 @@ pub fn delta(levels: usize) -> f64 {
 }
 
 /// The seeded design (`levels` even, at least 2).
-pub fn design(parameters: &[Parameter], trajectories: usize, levels: usize, seed: u64) -> Vec<Trajectory> {
+pub fn design(
+    parameters: &[Parameter],
+    trajectories: usize,
+    levels: usize,
+    seed: u64,
+) -> Vec<Trajectory> {
     let mut rng = Rng::from_seed(seed);
     let d = delta(levels);
-    let active: Vec<usize> = (0..parameters.len()).filter(|&i| movable(&parameters[i])).collect();
+    let active: Vec<usize> = (0..parameters.len())
+        .filter(|&i| movable(&parameters[i]))
+        .collect();
     (0..trajectories)
         .map(|_| {
             let mut x: Vec<f64> = parameters
@@ -196,7 +203,10 @@ mod tests {
         assert!(get("a").sigma < 1e-9);
         assert_eq!(get("c").mu_star, 0.0);
         let b = get("b");
-        assert!(b.mu_star > 2.0 / 3.0 - 1e-9 && b.mu_star < 4.0 / 3.0 + 1e-9, "{b:?}");
+        assert!(
+            b.mu_star > 2.0 / 3.0 - 1e-9 && b.mu_star < 4.0 / 3.0 + 1e-9,
+            "{b:?}"
+        );
         assert!(b.sigma > 0.0);
     }
 }

@@ -30,6 +30,11 @@ pub struct CalibrateArgs {
     /// Keep the journal (OUT/parts) after a finished calibration.
     #[arg(long)]
     pub keep_parts: bool,
+    /// Compute only shard I of N of the batch phases (grid and Latin hypercube) into
+    /// OUT/parts and stop; merge every shard's parts directory into one --out and run the
+    /// protocol there with --resume (calibration/README.md, "Shards").
+    #[arg(long, conflicts_with_all = ["resume", "keep_parts"])]
+    pub shard: Option<crate::shard::ShardSpec>,
     /// No progress and no report on stdout.
     #[arg(long, short)]
     pub quiet: bool,
@@ -83,6 +88,20 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         .map(|p| p.setting.clone())
         .collect();
     let mut evaluator = Evaluator::new(&parts_dir, keys, !args.quiet);
+    if let Some(shard) = &args.shard {
+        let (settings, computed) =
+            pool.install(|| calibrate::run_shard(&protocol, &mut evaluator, shard))?;
+        if !args.quiet {
+            eprintln!(
+                "calibrate: shard {}/{}: {settings} batch settings, {computed} results in {}; \
+                 merge every shard's parts/ into one --out and run again there with --resume",
+                shard.index,
+                shard.count,
+                parts_dir.display()
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let progress = Stderr { quiet: args.quiet };
     let t1 = Instant::now();
     let outcome = pool.install(|| calibrate::run(&protocol, &mut evaluator, &progress))?;
@@ -107,6 +126,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     write_table("evaluations", &report::evaluations(&protocol, &outcome))?;
     if protocol.predict.is_some() {
         write_table("predictions", &report::predictions(&outcome))?;
+        write_table("gains", &report::gains(&outcome))?;
     }
     if protocol.sensitivity.is_some() {
         write_table("sensitivity", &report::sensitivity(&outcome))?;
