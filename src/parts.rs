@@ -293,7 +293,10 @@ pub fn write(
     scenario: &str,
 ) -> std::io::Result<()> {
     let name = file_name(result.arm_index, &result.patient_id);
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    // Unique per write, not only per process: two threads never share a temporary.
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
     let written = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(&encode(result, fingerprint, scenario))?;

@@ -58,7 +58,7 @@ fn every_reading_written_at_its_default_changes_nothing() {
             "{NOISY}\n[circadian]\namplitude = 0.0\nphase = \"subject_number\"\n\n[outcomes]\nsignal = \"cgm\"\n"
         ),
         "iob_curve = \"linear_4h\"\n",
-        "twin_start = \"estimate\"\ndose = \"twin\"\n",
+        "twin_start = \"estimate\"\ndose = \"ratio\"\nratio_fraction = 0.5\n",
     );
     let a = patients_csv(&base, &dir.path().join("a"));
     let b = patients_csv(&explicit, &dir.path().join("b"));
@@ -72,7 +72,7 @@ fn every_other_reading_changes_the_results() {
         &scenario(dir.path(), "base", NOISY, "", ""),
         &dir.path().join("base"),
     );
-    let cases: [(&str, String, &str, &str); 7] = [
+    let cases: [(&str, String, &str, &str); 8] = [
         ("ohsu_sensor", "[sensor]\nkind = \"ohsu\"\n".into(), "", ""),
         (
             "circadian",
@@ -98,8 +98,14 @@ fn every_other_reading_changes_the_results() {
             "iob_curve = \"ohsu_2022\"\nmax_iob_fraction_tdi = 0.025\n",
             "",
         ),
-        ("twin_basal", NOISY.into(), "", "twin_start = \"basal\"\n"),
-        ("ratio", NOISY.into(), "", "dose = \"ratio\"\n"),
+        ("twin", NOISY.into(), "", "dose = \"twin\"\n"),
+        (
+            "twin_basal",
+            NOISY.into(),
+            "",
+            "dose = \"twin\"\ntwin_start = \"basal\"\n",
+        ),
+        ("ratio_fraction", NOISY.into(), "", "ratio_fraction = 0.9\n"),
     ];
     let mut seen = vec![base.replace("base", "")];
     for (name, world, mpc, mdd) in &cases {
@@ -113,20 +119,20 @@ fn every_other_reading_changes_the_results() {
             assert!(md.contains("Glucose rows on plasma glucose"), "{md}");
         }
     }
-    // The IOB curve with no IOB limit only matters to the ratio rule: nothing else reads it.
+    // With no IOB limit and the twin's doses, nothing reads the IOB curve.
     let unlimited = scenario(
         dir.path(),
         "iob_unlimited",
         NOISY,
         "iob_curve = \"ohsu_2022\"\nmax_iob_fraction_tdi = \"none\"\n",
-        "",
+        "dose = \"twin\"\n",
     );
     let unlimited_base = scenario(
         dir.path(),
         "iob_unlimited_base",
         NOISY,
         "max_iob_fraction_tdi = \"none\"\n",
-        "",
+        "dose = \"twin\"\n",
     );
     assert_eq!(
         patients_csv(&unlimited, &dir.path().join("u1")).replace("iob_unlimited", ""),

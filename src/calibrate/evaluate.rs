@@ -192,6 +192,10 @@ impl Evaluator {
         // scenario-wide settings (one in all when no parameter is scenario-wide).
         let mut groups: Vec<JobGroup> = Vec::new();
         for (si, (setting, text)) in settings.iter().zip(&texts).enumerate() {
+            // A setting listed twice (Morris trajectories can share points) is simulated once.
+            if texts[..si].contains(text) {
+                continue;
+            }
             let have = &self.cache[&(scenario_index, text.clone())];
             let world = apply_world(&scenario.settings, &self.keys, setting)
                 .map_err(|e| anyhow::anyhow!("applying a setting: {e}"))?;

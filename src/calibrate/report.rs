@@ -112,15 +112,11 @@ pub fn gains(o: &Outcome) -> Table {
         "arm",
         ColumnData::Text(g.iter().map(|x| x.arm.clone()).collect()),
     );
-    t.push(
-        "best",
-        ColumnData::Float(g.iter().map(|x| x.best).collect()),
-    );
-    t.push("min", ColumnData::Float(g.iter().map(|x| x.min).collect()));
-    t.push("max", ColumnData::Float(g.iter().map(|x| x.max).collect()));
-    t.push(
-        "published",
-        ColumnData::Float(g.iter().map(|x| Some(x.published)).collect()),
+    push_band(
+        &mut t,
+        &g.iter()
+            .map(|x| (x.published, x.best, x.min, x.max))
+            .collect::<Vec<_>>(),
     );
     t.push(
         "sign",
@@ -131,6 +127,21 @@ pub fn gains(o: &Outcome) -> Table {
         ),
     );
     t
+}
+
+/// The columns of a band beside the paper: published, best, min, max.
+type Band = (f64, Option<f64>, Option<f64>, Option<f64>);
+fn push_band(t: &mut Table, rows: &[Band]) {
+    t.push(
+        "published",
+        ColumnData::Float(rows.iter().map(|r| Some(r.0)).collect()),
+    );
+    t.push(
+        "best",
+        ColumnData::Float(rows.iter().map(|r| r.1).collect()),
+    );
+    t.push("min", ColumnData::Float(rows.iter().map(|r| r.2).collect()));
+    t.push("max", ColumnData::Float(rows.iter().map(|r| r.3).collect()));
 }
 
 /// `sensitivity`: one row per (output, parameter), each output's parameters by mu*.
@@ -239,16 +250,12 @@ pub fn predictions(o: &Outcome) -> Table {
     t.push("table", text(&|x| x.table.clone()));
     t.push("arm", text(&|x| x.arm.clone()));
     t.push("cell", text(&|x| x.cell.clone()));
-    t.push(
-        "published",
-        ColumnData::Float(ps.iter().map(|x| Some(x.published)).collect()),
+    push_band(
+        &mut t,
+        &ps.iter()
+            .map(|x| (x.published, x.best, x.min, x.max))
+            .collect::<Vec<_>>(),
     );
-    t.push(
-        "best",
-        ColumnData::Float(ps.iter().map(|x| x.best).collect()),
-    );
-    t.push("min", ColumnData::Float(ps.iter().map(|x| x.min).collect()));
-    t.push("max", ColumnData::Float(ps.iter().map(|x| x.max).collect()));
     t.push(
         "members",
         ColumnData::Int(ps.iter().map(|x| x.members as i64).collect()),
@@ -457,7 +464,7 @@ fn objective_section(p: &Protocol, obj: &super::protocol::Objective, o: &Outcome
         .iter()
         .map(|&id| &o.evaluations[id - 1])
         .collect();
-    let goals = std::iter::once(format!("maximise"))
+    let goals = std::iter::once("maximise".to_string())
         .chain(obj.limits.iter().map(|(_, b)| format!("< {b}")));
     let rows: Vec<Vec<String>> = obj
         .cells()

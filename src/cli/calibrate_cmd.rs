@@ -40,8 +40,10 @@ pub struct CalibrateArgs {
     pub quiet: bool,
 }
 
+/// Prints each phase as it starts, and remembers when, for run.json's phase timings.
 struct Stderr {
     quiet: bool,
+    started: std::sync::Mutex<Vec<(String, Instant)>>,
 }
 
 impl calibrate::Progress for Stderr {
@@ -49,6 +51,27 @@ impl calibrate::Progress for Stderr {
         if !self.quiet {
             eprintln!("calibrate: {message}");
         }
+        let name = message.split(':').next().unwrap_or(message).to_string();
+        self.started
+            .lock()
+            .expect("not poisoned")
+            .push((name, Instant::now()));
+    }
+}
+
+impl Stderr {
+    /// Seconds from each phase's start to the next one's (the last: to `end`).
+    fn phase_seconds(&self, end: Instant) -> serde_json::Map<String, serde_json::Value> {
+        let started = self.started.lock().expect("not poisoned");
+        let mut out = serde_json::Map::new();
+        for (i, (name, t)) in started.iter().enumerate() {
+            let next = started.get(i + 1).map_or(end, |(_, n)| *n);
+            out.insert(
+                name.clone(),
+                serde_json::json!(next.duration_since(*t).as_secs_f64()),
+            );
+        }
+        out
     }
 }
 
@@ -102,10 +125,14 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let progress = Stderr { quiet: args.quiet };
+    let progress = Stderr {
+        quiet: args.quiet,
+        started: Default::default(),
+    };
     let t1 = Instant::now();
     let outcome = pool.install(|| calibrate::run(&protocol, &mut evaluator, &progress))?;
     let simulate_s = t1.elapsed().as_secs_f64();
+    let phases_s = progress.phase_seconds(Instant::now());
 
     let shown = args.protocol.display().to_string();
     let md = report::markdown_report(&protocol, &outcome, &shown);
@@ -152,6 +179,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         "outputs": written,
         "timings_s": {
             "simulate": simulate_s,
+            "phases": phases_s,
             "total": t0.elapsed().as_secs_f64(),
         },
     });

@@ -39,7 +39,7 @@ impl DetectorSettings {
     pub fn new(network: Arc<Network>) -> Self {
         DetectorSettings {
             network,
-            threshold: 0.6299,
+            threshold: 0.6044,
             lockout_min: 120,
             carbs_range_g: (5.0, 150.0),
         }

@@ -16,7 +16,7 @@
 //! carbohydrate / ICR x `ratio_fraction`, less the insulin on board above basal.
 
 use super::PramlintidePlan;
-use super::model::{N, ProcessModel};
+use super::model::{N, ProcessModel, ix};
 use crate::plant::integrator::rk4_step;
 use crate::units::CONTROL_PERIOD_MIN;
 
@@ -54,6 +54,23 @@ pub enum TwinStart {
     Basal,
 }
 
+/// The `basal` twin start: the estimate's glucose and pramlintide, every insulin state at its
+/// steady state under `basal` (mU/kg/min) with the disturbance balancing that glucose, and
+/// only the detected meal's `carbs_g` in the gut.
+pub fn basal_start(
+    model: &ProcessModel,
+    estimate: &[f64; N],
+    basal: f64,
+    carbs_g: f64,
+) -> [f64; N] {
+    let mut x = model.steady_state(ProcessModel::glucose_mg_dl(estimate), basal);
+    x[ix::M1] = carbs_g;
+    for i in [ix::QP1, ix::QP2, ix::QP3] {
+        x[i] = estimate[i];
+    }
+    x
+}
+
 /// The plain rule's bolus: `carbs_g` / `icr_g_per_u` x `fraction` - `on_board_u`, at least 0.
 pub fn ratio_dose(carbs_g: f64, icr_g_per_u: f64, fraction: f64, on_board_u: f64) -> f64 {
     (carbs_g / icr_g_per_u * fraction - on_board_u).max(0.0)
@@ -80,9 +97,10 @@ impl Default for DosingSettings {
             grid_steps: 10,
             horizon_min: 240,
             floor_mg_dl: 70.0,
-            target_high_mg_dl: 261.1, // protocol A (calibration/results/protocol_a/best.toml)
+            target_high_mg_dl: 226.0, // protocol A (calibration/results/protocol_a/best.toml)
             twin_model: TwinModel::InsulinOnly,
-            dose: DetectionDose::Twin,
+            // Protocol A's best reading of the seed's dosing sentence: the plain rule.
+            dose: DetectionDose::Ratio,
             twin_start: TwinStart::Estimate,
             // Half the full bolus: a choice, stated (docs/model.md), free in calibrations.
             ratio_fraction: 0.5,
@@ -197,6 +215,26 @@ mod tests {
         assert!(c.dose_u > 0.0 && c.dose_u <= 6.0, "{c:?}");
         let empty = m.steady_state(120.0, u_per_h_to_model(1.0, 70.0));
         assert_eq!(t.choose(&empty, 60.0, 10.0, &s).dose_u, 0.0);
+    }
+
+    #[test]
+    fn the_basal_start_keeps_glucose_and_pramlintide_and_drops_what_is_on_board() {
+        let m = ProcessModel::new(70.0, 1.0, true, 10000.0);
+        let ub = u_per_h_to_model(1.0, 70.0);
+        let mut est = m.steady_state(180.0, 3.0 * ub);
+        est[ix::M1] = 40.0;
+        est[ix::M2] = 25.0;
+        est[ix::QP2] = 7.0;
+        let x = basal_start(&m, &est, ub, 60.0);
+        let on_basal = m.steady_state(180.0, ub);
+        assert_eq!(
+            ProcessModel::glucose_mg_dl(&x),
+            ProcessModel::glucose_mg_dl(&est)
+        );
+        for i in [ix::XI, ix::I, ix::X, ix::D] {
+            assert_eq!(x[i], on_basal[i], "state {i}");
+        }
+        assert_eq!((x[ix::M1], x[ix::M2], x[ix::QP2]), (60.0, 0.0, 7.0));
     }
 
     #[test]

@@ -196,10 +196,11 @@ impl Default for MpcSettings {
             target_mg_dl: 110.0,
             horizon_steps: 60,
             blocks: vec![1, 1, 2, 4, 52],
-            // The four values marked "protocol A" are that calibration's best setting
+            // The values marked "protocol A" are that calibration's best setting, the one the
+            // rule of calibration/README.md ("How the defaults are chosen") picks
             // (calibration/results/protocol_a/best.toml; a test checks they agree).
-            reference_tau_min: 70.66, // protocol A
-            insulin_weight: 13280.0,  // protocol A
+            reference_tau_min: 23.09, // protocol A
+            insulin_weight: 9563.0,   // protocol A
             pramlintide_weight: 1.0,
             max_basal_multiple: 10.0,
             max_pramlintide_mcg_per_step: 60.0,
@@ -208,7 +209,7 @@ impl Default for MpcSettings {
             iob_curve: IobCurve::Linear4h,
             disturbance_tau_min: 10000.0,
             estimator: EstimatorSettings {
-                disturbance_sd: 0.2565, // protocol A
+                disturbance_sd: 0.003749, // protocol A
                 ..EstimatorSettings::default()
             },
             pramlintide: PramlintidePlan::None,
@@ -392,13 +393,7 @@ impl Mpc {
                 let start = match dosing.twin_start {
                     TwinStart::Estimate => est.x,
                     TwinStart::Basal => {
-                        let basal = basal_step_u * self.per_u;
-                        let mut x = model.steady_state(est.glucose_mg_dl(), basal);
-                        x[model::ix::M1] = carbs_g;
-                        for i in [model::ix::QP1, model::ix::QP2, model::ix::QP3] {
-                            x[i] = est.x[i];
-                        }
-                        x
+                        dosing::basal_start(model, &est.x, basal_step_u * self.per_u, carbs_g)
                     }
                 };
                 let twin = Twin {
@@ -650,5 +645,34 @@ impl Controller for Mpc {
 
     fn detections(&self) -> Option<&[Detection]> {
         self.detector.as_ref().map(|d| d.log.as_slice())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both insulin-on-board curves on a hand-computed history: a 2 U bolus 30 min ago (6
+    /// periods) and 1 U 3 h ago (36 periods), on a basal of 0.1 U per period.
+    #[test]
+    fn insulin_on_board_follows_each_curves_formula() {
+        let basal = 0.1;
+        let mut history = vec![basal; 100];
+        let n = history.len();
+        // The last entry is the period just delivered (age index 0).
+        history[n - 1 - 6] = basal + 2.0;
+        history[n - 1 - 36] = basal + 1.0;
+        let linear = IobCurve::Linear4h.on_board_u(&history, basal);
+        let want = 2.0 * (1.0 - 6.0 / 48.0) + 1.0 * (1.0 - 36.0 / 48.0);
+        assert!((linear - want).abs() < 1e-12, "{linear} vs {want}");
+        // OHSU 2022: age (i + 1) x 5 min; 35 min is on the plateau (1), 185 min decays as
+        // exp(-0.012 (185 - 90)).
+        let ohsu = IobCurve::Ohsu2022.on_board_u(&history, basal);
+        let want = 2.0 + (-0.012f64 * 95.0).exp();
+        assert!((ohsu - want).abs() < 1e-12, "{ohsu} vs {want}");
+        // Nothing above basal: nothing on board, under either curve.
+        for c in [IobCurve::Linear4h, IobCurve::Ohsu2022] {
+            assert_eq!(c.on_board_u(&vec![basal; 100], basal), 0.0);
+        }
     }
 }
