@@ -47,9 +47,10 @@ ci:
 	bash .ci/run
 
 # Regenerate the seed's Tables 3 and 4 with the comparison to the paper (runs/table3, runs/table4)
-# at the defaults (protocol A's best setting), and both tables under both committed
+# at the defaults (the best setting the rule of calibration/README.md picks), and both tables
+# under every committed OHSU
 # calibrations: every cell's best-fit value and [min, max] over each protocol's ensemble.
-CALIBRATIONS := --calibration calibration/results/protocol_a --calibration calibration/results/protocol_b
+CALIBRATIONS := --calibration calibration/results/protocol_a --calibration calibration/results/protocol_b --calibration calibration/results/protocol_d --calibration calibration/results/protocol_d_ohsu_world
 paper: build
 	$(TRIAL) run scenarios/table3.toml --quiet --restart
 	$(TRIAL) paper runs/table3 --table table3 $(CALIBRATIONS) > /dev/null

@@ -779,8 +779,9 @@ pub static SETTINGS: &[Setting] = &[
         scope: Scope::Arm,
         domain: Domain::Word(&["estimate", "basal"]),
         unit: "",
-        doc: "state the twin replays doses from: `estimate` (the MPC's, insulin and meals on \
-              board) or `basal` (insulin at basal steady state, only the detected meal in the gut)",
+        doc: "with `dose = \"twin\"`: state the twin replays doses from: `estimate` (the MPC's, \
+              insulin and meals on board) or `basal` (insulin at basal steady state, only the \
+              detected meal in the gut)",
         get: |a| {
             mdd(a).map(|m| {
                 Value::Word(
@@ -806,8 +807,9 @@ pub static SETTINGS: &[Setting] = &[
         scope: Scope::Arm,
         domain: Domain::Word(&["insulin_only", "controller"]),
         unit: "",
-        doc: "model the dosing twin replays on: `insulin_only` (no pramlintide, a separate MDD \
-              component as in the seed) or `controller` (the MPC's own, pram-aware in aware arms)",
+        doc: "with `dose = \"twin\"`: model the dosing twin replays on: `insulin_only` (no \
+              pramlintide, a separate MDD component as in the seed) or `controller` (the MPC's \
+              own, pram-aware in aware arms)",
         get: |a| {
             mdd(a).map(|m| {
                 Value::Word(
@@ -833,7 +835,7 @@ pub static SETTINGS: &[Setting] = &[
         scope: Scope::Arm,
         domain: real(100.0, 300.0),
         unit: "mg/dL",
-        doc: "dosing objective: predicted glucose above this costs",
+        doc: "with `dose = \"twin\"`: predicted glucose above this costs the twin",
         get: |a| mdd(a).map(|m| Value::Number(m.dosing.target_high_mg_dl)),
         set: |a, v| {
             mdd_mut(a)?.dosing.target_high_mg_dl = number(v);

@@ -1,4 +1,5 @@
-//! Meal dosing with a digital twin (Mosquera-Lopez et al. 2023, as used by the seed): for a
+//! Meal dosing for a detected meal (docs/model.md, "Meal detection and dosing"). With
+//! `DetectionDose::Twin`, a digital twin (Mosquera-Lopez et al. 2023, as used by the seed): for a
 //! detected meal, candidate boluses from 0 to carbs / ICR in tenths are replayed on the MPC's
 //! own personalised process model from its current estimate (so insulin and pramlintide on
 //! board are accounted for), 4 h ahead, with basal insulin after the bolus and the arm's
@@ -13,7 +14,8 @@
 //! MPC's current estimate, or the state the patient would have on basal alone, i.e. the
 //! estimate's glucose and pramlintide with insulin at basal steady state and only the
 //! detected meal in the gut), and `DetectionDose::Ratio`, a plain rule without a twin:
-//! carbohydrate / ICR x `ratio_fraction`, less the insulin on board above basal.
+//! carbohydrate / ICR x `ratio_fraction`, less the insulin on board above basal (the default:
+//! protocol A's best setting chose it).
 
 use super::PramlintidePlan;
 use super::model::{N, ProcessModel, ix};
