@@ -45,6 +45,29 @@ fn same_outputs(a: &Path, b: &Path) {
     }
 }
 
+/// calibration.md in `dir` has every one of `parts`; returns it.
+fn has_sections(dir: &Path, parts: &[&str]) -> String {
+    let md = std::fs::read_to_string(dir.join("calibration.md")).unwrap();
+    for part in parts {
+        assert!(md.contains(part), "calibration.md lacks {part}");
+    }
+    md
+}
+
+/// The calibration's best.toml applies to a scenario as it is (`trial run --settings`).
+fn best_applies_to_smoke_mpc(dir: &Path, out: &Path) {
+    let o = trial(&[
+        "run",
+        "scenarios/smoke_mpc.toml",
+        "--settings",
+        dir.join("best.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 #[test]
 fn a_calibration_writes_the_same_bytes_twice_and_on_any_thread_count() {
     let tmp = tempfile::tempdir().unwrap();
@@ -63,26 +86,16 @@ fn a_calibration_writes_the_same_bytes_twice_and_on_any_thread_count() {
         !a.join("parts").exists(),
         "a finished calibration removes its journal"
     );
-    let md = std::fs::read_to_string(a.join("calibration.md")).unwrap();
-    for part in [
-        "## Anchors",
-        "## Free parameters",
-        "## Predictions",
-        "Ensemble:",
-    ] {
-        assert!(md.contains(part), "calibration.md lacks {part}");
-    }
-    // The fragment applies to a scenario as it is.
-    let o = trial(&[
-        "run",
-        "scenarios/smoke_mpc.toml",
-        "--settings",
-        a.join("best.toml").to_str().unwrap(),
-        "--out",
-        tmp.path().join("run").to_str().unwrap(),
-        "-q",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    has_sections(
+        &a,
+        &[
+            "## Anchors",
+            "## Free parameters",
+            "## Predictions",
+            "Ensemble:",
+        ],
+    );
+    best_applies_to_smoke_mpc(&a, &tmp.path().join("run"));
 }
 
 /// Protocol D's machinery (objective and limits, prescreen, no grid, a pinned scenario-wide
@@ -112,15 +125,15 @@ fn an_objective_calibration_with_sensitivity_writes_the_same_bytes_on_any_thread
             "{f}"
         );
     }
-    let md = std::fs::read_to_string(a.join("calibration.md")).unwrap();
-    for part in [
-        "## Objective",
-        "## Does pramlintide help?",
-        "## Sensitivity (Morris elementary effects)",
-        "Successive halving",
-    ] {
-        assert!(md.contains(part), "calibration.md lacks {part}");
-    }
+    let md = has_sections(
+        &a,
+        &[
+            "## Objective",
+            "## Does pramlintide help?",
+            "## Sensitivity (Morris elementary effects)",
+            "Successive halving",
+        ],
+    );
     assert!(
         !md.contains("## Anchors"),
         "an objective protocol has no anchors"
@@ -129,16 +142,7 @@ fn an_objective_calibration_with_sensitivity_writes_the_same_bytes_on_any_thread
     assert!(best.contains("[sensor]\nkind = \"ohsu\""), "{best}");
     let evaluations = std::fs::read_to_string(a.join("evaluations.csv")).unwrap();
     assert!(evaluations.lines().any(|l| l.contains(",prescreen,")));
-    let o = trial(&[
-        "run",
-        "scenarios/smoke_mpc.toml",
-        "--settings",
-        a.join("best.toml").to_str().unwrap(),
-        "--out",
-        tmp.path().join("run").to_str().unwrap(),
-        "-q",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    best_applies_to_smoke_mpc(&a, &tmp.path().join("run"));
 }
 
 /// Copies every file of `from` (a shard's parts directory) into `to`, keeping the layout.
