@@ -90,16 +90,6 @@ fn ours(run: &Path) -> Result<ArmSummaries, InputError> {
 
 /// The Markdown report for one published table. Rows follow the paper's order (our outcome
 /// columns' order); arms the run lacks are named and left out.
-/// The outcome signal a run recorded in its run.json (CGM when it says none: runs before the
-/// setting existed were on CGM).
-fn run_signal(run: &Path) -> crate::closed_loop::OutcomeSignal {
-    std::fs::read(run.join("run.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .and_then(|v| serde_json::from_value(v.get("outcome_signal")?.clone()).ok())
-        .unwrap_or_default()
-}
-
 pub fn report(run: &Path, published: &Published, table: &str) -> Result<String, InputError> {
     let t = published_table(published, table)?;
     let ours = ours(run)?;
@@ -187,7 +177,7 @@ pub fn report(run: &Path, published: &Published, table: &str) -> Result<String, 
         "# {table}: ours against the paper\n\nRun `{}`; paper: {}. Cells are mean (SD) across patients; diff = ours - paper. Our glucose rows on {}; the paper's on CGM.\n\n{absent}{}\n## Verdicts on ordering\n\n{verdicts}",
         run.display(),
         published.source,
-        run_signal(run).label(),
+        crate::run::recorded_outcome_signal(run).label(),
         markdown::table(&header, &rows)
     ))
 }

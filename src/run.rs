@@ -316,3 +316,13 @@ fn previous_results(
     }
     Ok(kept)
 }
+
+/// The outcome signal a run directory recorded in its run.json (CGM when it names none: runs
+/// before the setting existed were on CGM).
+pub fn recorded_outcome_signal(dir: &Path) -> crate::closed_loop::OutcomeSignal {
+    std::fs::read(dir.join("run.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| serde_json::from_value(v.get("outcome_signal")?.clone()).ok())
+        .unwrap_or_default()
+}

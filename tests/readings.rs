@@ -117,6 +117,13 @@ fn every_other_reading_changes_the_results() {
         if *name == "plasma" {
             let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
             assert!(md.contains("Glucose rows on plasma glucose"), "{md}");
+            let o = common::trial(&["compare", out.to_str().unwrap()]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let compared = String::from_utf8_lossy(&o.stdout);
+            assert!(
+                compared.contains("Glucose rows on plasma glucose."),
+                "{compared}"
+            );
         }
     }
     // With no IOB limit and the twin's doses, nothing reads the IOB curve.

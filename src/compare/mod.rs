@@ -28,6 +28,8 @@ pub const DEFAULT_METRICS: [&str; 8] = [
 /// The successful rows of one run: per metric, (arm, patient) -> value; arms in file order.
 pub struct Run {
     pub arms: Vec<String>,
+    /// The glucose its outcome rows are on (its run.json).
+    pub signal: crate::closed_loop::OutcomeSignal,
     values: BTreeMap<String, BTreeMap<(String, String), f64>>,
 }
 
@@ -56,7 +58,11 @@ impl Run {
             }
             values.insert(m.clone(), map);
         }
-        Ok(Run { arms, values })
+        Ok(Run {
+            arms,
+            signal: crate::run::recorded_outcome_signal(dir),
+            values,
+        })
     }
 
     fn patients(&self, arm: &str) -> Vec<String> {
@@ -283,8 +289,17 @@ pub fn compare(runs: &[Run], comparisons: &[Comparison], metrics: &[String]) -> 
             ]
         })
         .collect();
+    let signals: Vec<&str> = runs.iter().map(|r| r.signal.label()).collect();
+    let on = if signals.windows(2).all(|w| w[0] == w[1]) {
+        format!("Glucose rows on {}.", signals[0])
+    } else {
+        format!(
+            "Glucose rows on {} in the first run and {} in the second: **not comparable**.",
+            signals[0], signals[1]
+        )
+    };
     let md = format!(
-        "# Paired comparisons\n\nDifferences are b - a over patients that succeeded in both; Bonferroni over {} tests.\n\n{}",
+        "# Paired comparisons\n\nDifferences are b - a over patients that succeeded in both; Bonferroni over {} tests. {on}\n\n{}",
         rows.len(),
         markdown::table(&header, &md_rows)
     );
