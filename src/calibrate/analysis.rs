@@ -46,7 +46,11 @@ fn member_gains(o: &Outcome, table: &str, arm: &str) -> Option<(Vec<Option<f64>>
 }
 
 /// The gain of every predicted arm but insulin-only, in table order.
-pub fn gains(o: &Outcome, best_member: Option<usize>) -> Vec<Gain> {
+pub fn gains(o: &Outcome) -> Vec<Gain> {
+    // The best setting's position among the members run.
+    let best_member = o
+        .best
+        .and_then(|b| o.predicted_members.iter().position(|&m| m == b));
     let mut arms: Vec<(&str, &str)> = Vec::new();
     for p in &o.predictions {
         if p.cell == GAIN_CELL && p.arm != BASELINE_ARM {
@@ -147,7 +151,7 @@ mod tests {
             screen: Vec::new(),
             evaluations: Vec::new(),
             ensemble: Vec::new(),
-            best: None,
+            best: Some(1),
             predicted_members: vec![1, 2, 3],
             predictions,
             sensitivity: Vec::new(),
@@ -179,7 +183,7 @@ mod tests {
                 &[68.0, 65.0, 67.0],
             ),
         ]);
-        let g = gains(&o, Some(0));
+        let g = gains(&o);
         assert_eq!(g.len(), 1);
         assert_eq!(
             (g[0].best, g[0].min, g[0].max),

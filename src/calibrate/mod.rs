@@ -190,18 +190,13 @@ pub fn run(
         anchor_arms: protocol.anchor_arms(),
     };
     let s = &protocol.search;
-    let grid = if s.grid {
-        search::grid(&protocol.parameters)
-    } else {
-        Vec::new()
-    };
+    let (grid, random) = batch_settings(protocol);
     progress.phase(&format!(
         "grid: {} settings on {} patients",
         grid.len(),
         c.screen.len()
     ));
     c.screen_batch(&grid, Phase::Grid)?;
-    let random = search::latin_hypercube(&protocol.parameters, s.random, s.seed);
     if !random.is_empty() {
         progress.phase(&format!(
             "random: {} Latin-hypercube settings (seed {})",
@@ -307,20 +302,24 @@ pub fn run(
     })
 }
 
-/// The batch phases' settings (the grid, then the Latin hypercube) and the patients they run
-/// on first (the prescreen's, or the screen's): everything a shard of the calibration computes.
-pub fn batch(protocol: &Protocol) -> (Vec<Setting>, Vec<usize>) {
+/// The grid's settings (none with `[search] grid = false`) and the Latin hypercube's.
+fn batch_settings(protocol: &Protocol) -> (Vec<Setting>, Vec<Setting>) {
     let s = &protocol.search;
-    let mut settings = if s.grid {
+    let grid = if s.grid {
         search::grid(&protocol.parameters)
     } else {
         Vec::new()
     };
-    settings.extend(search::latin_hypercube(
-        &protocol.parameters,
-        s.random,
-        s.seed,
-    ));
+    let random = search::latin_hypercube(&protocol.parameters, s.random, s.seed);
+    (grid, random)
+}
+
+/// The batch phases' settings (the grid, then the Latin hypercube) and the patients they run
+/// on first (the prescreen's, or the screen's): everything a shard of the calibration computes.
+pub fn batch(protocol: &Protocol) -> (Vec<Setting>, Vec<usize>) {
+    let s = &protocol.search;
+    let (mut settings, random) = batch_settings(protocol);
+    settings.extend(random);
     let n = s.prescreen.map_or(s.screen_patients, |(n, _)| n);
     (settings, screen_patients(&protocol.scenario, n))
 }

@@ -99,10 +99,7 @@ fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
 /// `gains`: each predicted arm's TIR gain over insulin-only (best, [min, max] over the members
 /// run), the paper's gain, and the sign every member agrees on ("+", "-", "0") or "mixed".
 pub fn gains(o: &Outcome) -> Table {
-    let best_member = o
-        .best
-        .and_then(|b| o.predicted_members.iter().position(|&m| m == b));
-    let g = analysis::gains(o, best_member);
+    let g = analysis::gains(o);
     let mut t = Table::default();
     t.push(
         "table",
@@ -355,10 +352,7 @@ fn span_text(span: &Span) -> String {
 /// Each arm's TIR gain over insulin-only, and the insulin-only cells that separate the members
 /// in which pramlintide helps from those in which it does not.
 fn pramlintide_section(o: &Outcome) -> String {
-    let best_member = o
-        .best
-        .and_then(|b| o.predicted_members.iter().position(|&m| m == b));
-    let gains = analysis::gains(o, best_member);
+    let gains = analysis::gains(o);
     if gains.is_empty() {
         return String::new();
     }
@@ -472,19 +466,7 @@ fn objective_section(p: &Protocol, obj: &super::protocol::Objective, o: &Outcome
         .zip(goals)
         .enumerate()
         .map(|(k, (cell, goal))| {
-            let vals: Vec<f64> = members
-                .iter()
-                .filter_map(|e| e.objective_cells[k])
-                .collect();
-            let band = if vals.is_empty() {
-                "-".into()
-            } else {
-                format!(
-                    "[{:.3}, {:.3}]",
-                    vals.iter().copied().fold(f64::INFINITY, f64::min),
-                    vals.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                )
-            };
+            let band = band_text(members.iter().filter_map(|e| e.objective_cells[k]), 3);
             vec![
                 format!("`{}.{cell}`", obj.arm),
                 goal,
@@ -518,6 +500,18 @@ fn objective_section(p: &Protocol, obj: &super::protocol::Objective, o: &Outcome
         }
     ));
     md
+}
+
+/// `[min, max]` of `values` to `digits` decimals, or "-" when there are none.
+fn band_text(values: impl Iterator<Item = f64>, digits: usize) -> String {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if lo > hi {
+        "-".into()
+    } else {
+        format!("[{lo:.digits$}, {hi:.digits$}]")
+    }
 }
 
 /// `calibration.md`.
@@ -578,16 +572,7 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             .iter()
             .enumerate()
             .map(|(k, a)| {
-                let vals: Vec<f64> = members.iter().filter_map(|e| e.cells[k]).collect();
-                let band = if vals.is_empty() {
-                    "-".into()
-                } else {
-                    format!(
-                        "[{:.2}, {:.2}]",
-                        vals.iter().copied().fold(f64::INFINITY, f64::min),
-                        vals.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                    )
-                };
+                let band = band_text(members.iter().filter_map(|e| e.cells[k]), 2);
                 let bv = best.and_then(|b| b.cells[k]);
                 vec![
                     format!("`{}`", a.label()),

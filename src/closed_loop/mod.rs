@@ -218,15 +218,12 @@ pub fn run_patient(
     let announced = announcements(schedule, announce, patient_seed);
     let sessions = settings.exercise.for_patient(&patient.id);
     let mut effect = Multipliers::NONE;
-    let circadian_phase = match settings.circadian.is_on() {
-        true => Some(
-            settings
-                .circadian
-                .phase_rad(&patient.id, patient_seed)
-                .map_err(LoopError::Setting)?,
-        ),
-        false => None,
-    };
+    let circadian_phase = settings
+        .circadian
+        .is_on()
+        .then(|| settings.circadian.phase_rad(&patient.id, patient_seed))
+        .transpose()
+        .map_err(LoopError::Setting)?;
 
     let period = CONTROL_PERIOD_MIN;
     let steps = (schedule.duration_min() / period) as usize;

@@ -869,8 +869,8 @@ pub static SETTINGS: &[Setting] = &[
         doc: "the CGM: `ideal` (plasma glucose exactly, as the OHSU code), `breton2008`, \
               `dexcom_g6` (Vettoretti 2019) or `ohsu` (the OHSU simulator's: 3.78-min \
               interstitial step, 0.95 + 0.004/day gain, +6.35 mg/dL, AR(2) noise)",
-        get: |_| None,
-        set: |_, _| Err(SCENARIO_WIDE.into()),
+        get: not_in_an_arm,
+        set: refused_in_an_arm,
     },
     Setting {
         key: "circadian.amplitude",
@@ -885,8 +885,8 @@ pub static SETTINGS: &[Setting] = &[
         unit: "",
         doc: "insulin sensitivity x (1 + amplitude sin(2 pi t / 24 h + phase)); 0 = none (the \
               OHSU code's cycle has 0.2)",
-        get: |_| None,
-        set: |_, _| Err(SCENARIO_WIDE.into()),
+        get: not_in_an_arm,
+        set: refused_in_an_arm,
     },
     Setting {
         key: "circadian.phase",
@@ -904,8 +904,8 @@ pub static SETTINGS: &[Setting] = &[
         unit: "",
         doc: "each patient's phase: `subject_number` (2 pi x 0.77 x the number ending its id, \
               the OHSU code's), `random` (seeded per patient) or `aligned` (0)",
-        get: |_| None,
-        set: |_, _| Err(SCENARIO_WIDE.into()),
+        get: not_in_an_arm,
+        set: refused_in_an_arm,
     },
     Setting {
         key: "outcomes.signal",
@@ -923,14 +923,22 @@ pub static SETTINGS: &[Setting] = &[
         unit: "",
         doc: "the glucose the outcome metrics are computed on: `cgm` (the paper's \"Mean CGM\") \
               or `plasma`",
-        get: |_| None,
-        set: |_, _| Err(SCENARIO_WIDE.into()),
+        get: not_in_an_arm,
+        set: refused_in_an_arm,
     },
 ];
 
-/// Why a scenario-wide setting cannot be set in an arm.
-const SCENARIO_WIDE: &str =
-    "a scenario-wide setting: write it in the scenario's own table (e.g. [sensor]), not in an arm";
+/// A scenario-wide setting's arm accessors: no arm has it, and an arm refuses it.
+fn not_in_an_arm(_: &Arm) -> Option<Value> {
+    None
+}
+fn refused_in_an_arm(_: &mut Arm, _: &Value) -> Result<(), String> {
+    Err(
+        "a scenario-wide setting: write it in the scenario's own table (e.g. [sensor]), not in \
+         an arm"
+            .into(),
+    )
+}
 
 /// A noisy sensor's reporting range unless the scenario gives one, mg/dL.
 pub const DEFAULT_CLIP_MG_DL: (f64, f64) = (40.0, 400.0);
