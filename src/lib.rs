@@ -18,6 +18,7 @@ pub mod compare;
 pub mod csv_input;
 pub mod engine;
 pub mod error;
+pub mod journal;
 pub mod mdd;
 pub mod meals;
 pub mod metrics;

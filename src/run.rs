@@ -5,6 +5,7 @@
 
 use crate::engine::{self, PatientResult, RunOptions, Status};
 use crate::error::{Failure, InputError};
+use crate::journal;
 use crate::out_lock::{LockError, OutLock};
 use crate::parts;
 use crate::scenario::{self, Scenario};
@@ -136,8 +137,6 @@ pub fn execute(
         keep_traces: req.traces,
         progress: req.progress,
     };
-    std::fs::create_dir_all(&parts_dir)
-        .with_context(|| format!("creating {}", parts_dir.display()))?;
     if let Some(m) = &manifest {
         let json = serde_json::to_vec_pretty(m).context("encoding shard.json")?;
         atomic::write(&out.join(shard::MANIFEST), &json).context("writing shard.json")?;
@@ -213,8 +212,7 @@ pub fn execute(
     let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
     atomic::write(&out.join("run.json"), &json).context("writing run.json")?;
     if manifest.is_none() && !req.keep_parts {
-        std::fs::remove_dir_all(&parts_dir)
-            .with_context(|| format!("removing {}", parts_dir.display()))?;
+        journal::remove(&parts_dir).with_context(|| format!("removing {}", parts_dir.display()))?;
     }
     Ok(RunReport {
         results,
@@ -231,9 +229,10 @@ pub fn execute(
     })
 }
 
-/// The results an interrupted run left in `parts_dir` that this run keeps (with --resume),
-/// after checking they belong to the same inputs. Without --resume, leftover parts are an
-/// error unless --restart discards them.
+/// Opens `parts_dir` as this run's journal ([`journal::open`]: a journal of other work or
+/// files no journal claims are refused) and returns the results an interrupted run left there
+/// that this run keeps (with --resume), after checking they belong to the same inputs.
+/// Without --resume, leftover parts are an error unless --restart discards them.
 fn previous_results(
     req: &RunRequest,
     out: &Path,
@@ -242,29 +241,13 @@ fn previous_results(
     manifest: Option<&shard::Manifest>,
     scenario: &Scenario,
 ) -> Result<Vec<PatientResult>, Failure> {
+    let mode = journal::Mode::from_flags(req.resume, req.restart);
+    let owner = journal::Owner::new("run", &scenario.name, &scenario.path, fingerprint);
+    journal::open(parts_dir, out, &owner, mode)?;
+    if mode != journal::Mode::Resume {
+        return Ok(Vec::new());
+    }
     let found = parts::list(parts_dir).context("listing the part files")?;
-    if req.restart {
-        if parts_dir.exists() {
-            std::fs::remove_dir_all(parts_dir)
-                .with_context(|| format!("removing {}", parts_dir.display()))?;
-        }
-        return Ok(Vec::new());
-    }
-    if !req.resume {
-        if !found.is_empty() {
-            return Err(InputError::new(
-                parts_dir,
-                "(directory)",
-                format!(
-                    "holds {} results of an unfinished run; pass --resume to keep them or \
-                     --restart to discard them",
-                    found.len()
-                ),
-            )
-            .into());
-        }
-        return Ok(Vec::new());
-    }
     if let (Some(m), Ok(old)) = (manifest, shard::read_manifest(out))
         && (old.shard, old.shards) != (m.shard, m.shards)
     {

@@ -145,15 +145,17 @@ fn an_objective_calibration_with_sensitivity_writes_the_same_bytes_on_any_thread
     best_applies_to_smoke_mpc(&a, &tmp.path().join("run"));
 }
 
-/// Copies every file of `from` (a shard's parts directory) into `to`, keeping the layout.
+/// Copies every file of `from` (a shard's parts directory: its journal.json and one
+/// directory per setting) into `to`, keeping the layout, as `cp -r` would.
 fn merge_parts(from: &Path, to: &Path) {
-    for dir in std::fs::read_dir(from).unwrap() {
-        let dir = dir.unwrap().path();
-        let target = to.join(dir.file_name().unwrap());
-        std::fs::create_dir_all(&target).unwrap();
-        for f in std::fs::read_dir(&dir).unwrap() {
-            let f = f.unwrap().path();
-            std::fs::copy(&f, target.join(f.file_name().unwrap())).unwrap();
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        let target = to.join(path.file_name().unwrap());
+        if path.is_dir() {
+            merge_parts(&path, &target);
+        } else {
+            std::fs::copy(&path, target).unwrap();
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use super::Failure;
 use crate::calibrate::{self, evaluate::Evaluator, protocol, report};
-use crate::error::InputError;
+use crate::journal;
 use crate::table::{atomic, csv_out, parquet};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -75,10 +75,6 @@ impl Stderr {
     }
 }
 
-fn has_parts(dir: &Path) -> bool {
-    std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some())
-}
-
 pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     let t0 = Instant::now();
     let protocol = protocol::load(&args.protocol)?;
@@ -88,22 +84,15 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         .clone()
         .unwrap_or_else(|| Path::new("runs/calibration").join(&protocol.name));
     let _lock = crate::run::lock(&out)?;
-    let parts_dir = out.join("parts");
-    if args.restart && parts_dir.exists() {
-        std::fs::remove_dir_all(&parts_dir)
-            .with_context(|| format!("removing {}", parts_dir.display()))?;
-    }
-    if !args.resume && has_parts(&parts_dir) {
-        return Err(InputError::new(
-            &parts_dir,
-            "(directory)",
-            "holds the journal of an unfinished calibration; pass --resume to keep it or \
-             --restart to discard it",
-        )
-        .into());
-    }
-    std::fs::create_dir_all(&parts_dir)
-        .with_context(|| format!("creating {}", parts_dir.display()))?;
+    let parts_dir = out.join(crate::shard::PARTS_DIR);
+    let mode = journal::Mode::from_flags(args.resume, args.restart);
+    let owner = journal::Owner::new(
+        "calibrate",
+        &protocol.name,
+        &args.protocol,
+        &protocol.sha256,
+    );
+    journal::open(&parts_dir, &out, &owner, mode)?;
     let pool = super::thread_pool(args.threads)?;
     let keys: Vec<String> = protocol
         .parameters
@@ -186,8 +175,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
     atomic::write(&out.join("run.json"), &json).context("writing run.json")?;
     if !args.keep_parts {
-        std::fs::remove_dir_all(&parts_dir)
-            .with_context(|| format!("removing {}", parts_dir.display()))?;
+        journal::remove(&parts_dir).with_context(|| format!("removing {}", parts_dir.display()))?;
     }
     if !args.quiet {
         println!("{md}");
