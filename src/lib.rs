@@ -31,6 +31,7 @@ pub mod rng;
 pub mod run;
 pub mod scenario;
 pub mod shard;
+pub mod shared_inputs;
 pub mod stats;
 pub mod table;
 pub mod units;

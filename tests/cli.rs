@@ -314,11 +314,9 @@ fn parquet_files_open_in_pyarrow_with_the_csv_columns_and_values() {
 
 #[test]
 fn metrics_agree_with_an_independent_implementation_on_peer_data() {
-    let peer = root().join("../shared/peer-data");
-    if !peer.exists() {
-        eprintln!("SKIPPED metrics cross-check: {} is absent", peer.display());
+    let Some(peer) = trial::shared_inputs::shared_input("peer-data", "metrics cross-check") else {
         return;
-    }
+    };
     for f in [
         "E_t1dcpd_adu001_guardianrt_7d.csv",
         "F_real_dexcom_g6_cgmquantify.csv",
@@ -487,12 +485,24 @@ fn compare_reproduces_summary_means_and_refuses_mismatched_runs() {
 fn paper_report_puts_ours_beside_the_published_cells() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    // smoke_mpc's arms carry table3's names (without a detector: a mechanics check only).
+    // smoke_mpc's arms carry table3's names (6 patients, 3 days: a mechanics check only).
     assert!(
         run_scenario(&root().join("scenarios/smoke_mpc.toml"), &run, &[])
             .status
             .success()
     );
+    // Every arm kind acts: the pram-aware MPC is not the unaware one, the independent arm
+    // not insulin-only (the smoke scenario once had no detector, and they were identical).
+    let summary = std::fs::read_to_string(run.join("summary.csv")).unwrap();
+    let row = |arm: &str| {
+        let line = summary
+            .lines()
+            .find(|l| l.starts_with(&format!("{arm},")))
+            .unwrap_or_else(|| panic!("no arm {arm}"));
+        line.split_once(',').unwrap().1.to_string()
+    };
+    assert_ne!(row("fixed_ratio_6_aware"), row("fixed_ratio_6_unaware"));
+    assert_ne!(row("independent"), row("insulin_only"));
     let o = trial(&["paper", run.to_str().unwrap(), "--table", "table3"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let md = std::fs::read_to_string(run.join("table3.md")).unwrap();
@@ -519,10 +529,10 @@ fn a_sweep_expands_into_the_arms_it_stands_for() {
     let text = std::fs::read_to_string(root().join("scenarios/smoke_mpc.toml")).unwrap();
     let first_basal = text.find("\n[[arms]]\nname = \"basal_pram_2\"").unwrap();
     let swept = format!(
-        "{}\n[[arms]]\nname = \"basal_pram\"\ncontroller = \"mpc\"\n[arms.mpc]\nmodel = \"aware\"\n[arms.announce]\nfraction = 0.0\n[arms.pramlintide]\ndelivery = \"basal\"\nmcg_per_h_per_u_h = 1.0\n\n[[sweeps]]\narm = \"basal_pram\"\nsetting = \"pramlintide.mcg_per_h_per_u_h\"\nvalues = [2, 4, 6, 8, 10]\n",
+        "{}\n[[arms]]\nname = \"basal_pram\"\ncontroller = \"mpc\"\n[arms.mpc]\nmodel = \"aware\"\n[arms.announce]\nfraction = 0.0\n[arms.mdd]\nmodel = \"../models/mdd_insulin_only.json\"\n[arms.pramlintide]\ndelivery = \"basal\"\nmcg_per_h_per_u_h = 1.0\n\n[[sweeps]]\narm = \"basal_pram\"\nsetting = \"pramlintide.mcg_per_h_per_u_h\"\nvalues = [2, 4, 6, 8, 10]\n",
         &text[..first_basal]
     )
-    .replace("cohort = \"../cohorts/smoke.csv\"", &format!("cohort = {:?}", root().join("cohorts/smoke.csv").to_str().unwrap()));
+    .replace("\"../", &format!("\"{}/", root().display()));
     let tmp = tempfile::tempdir().unwrap();
     let scenario = tmp.path().join("swept.toml");
     std::fs::write(&scenario, swept).unwrap();

@@ -58,14 +58,12 @@ fn committed_cohort_matches_the_generator_distribution() {
 
 #[test]
 fn committed_cohort_matches_the_authors_population() {
-    let path = root().join("../shared/ohsu_t1d_vpp/SingleHormone_VPP_create_2019.mat");
-    if !path.exists() {
-        eprintln!(
-            "SKIPPED comparison with the authors' population: {} is absent",
-            path.display()
-        );
+    let Some(path) = trial::shared_inputs::shared_input(
+        "ohsu_t1d_vpp/SingleHormone_VPP_create_2019.mat",
+        "comparison with the authors' population",
+    ) else {
         return;
-    }
+    };
     let ours = cohort::load(&root().join("cohorts/ohsu99.csv")).unwrap();
     let theirs = cohort::import::import(&path, "vpp").unwrap();
     for ((name, a), (_, b)) in columns(&ours).iter().zip(columns(&theirs).iter()) {

@@ -91,7 +91,20 @@ fn a_second_run_into_an_out_in_use_is_refused_and_a_stale_lock_is_taken_over() {
         Some(2),
         "--resume and --restart together are usage errors"
     );
+    // The stale lock is taken over; the killed run's journal is table3's, so another
+    // scenario is refused there (docs/outputs.md) and table3 itself may restart.
     let o = run_scenario(&root().join("scenarios/smoke.toml"), &out, &["--restart"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("of scenario `table3`"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !lock.exists(),
+        "a refused run releases the lock it took over"
+    );
+    let o = run_scenario(&scenario, &out, &["--restart", "--patients", "vp001"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!lock.exists(), "a finished run releases its lock");
 }

@@ -9,9 +9,10 @@ use trial::plant::steady_state::steady_state;
 use trial::plant::{CarbRoute, IntegratorKind, OhsuParams, OhsuPlant, Plant, PlantSettings};
 
 fn authors_file() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/ohsu_t1d_vpp/SingleHormone_VPP_create_2019.mat");
-    p.exists().then_some(p)
+    trial::shared_inputs::shared_input(
+        "ohsu_t1d_vpp/SingleHormone_VPP_create_2019.mat",
+        "the OHSU code's numbers on the authors' file",
+    )
 }
 
 /// The authors' 50 g meal test: from the 115 mg/dL steady state on its basal, 50 g at minute
@@ -43,7 +44,6 @@ fn meal_test(patient: &trial::cohort::VirtualPatient) -> Vec<f64> {
 #[test]
 fn subject_1_peaks_as_in_the_authors_code() {
     let Some(file) = authors_file() else {
-        eprintln!("SKIPPED subject_1_peaks_as_in_the_authors_code: the authors' file is absent");
         return;
     };
     let cohort = trial::cohort::import::import(&file, "vpp").unwrap();
@@ -100,7 +100,6 @@ fn the_preset_and_the_pipeline_reproduce_the_meal_test_on_the_committed_cohort()
 #[test]
 fn the_preset_and_the_pipeline_reproduce_the_meal_test_on_the_authors_file() {
     let Some(file) = authors_file() else {
-        eprintln!("SKIPPED: the authors' file is absent");
         return;
     };
     let dir = std::env::temp_dir().join(format!("trial-ohsu-{}", std::process::id()));

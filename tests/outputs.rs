@@ -44,7 +44,7 @@ fn calibration_journal(out: &Path) -> usize {
 }
 
 fn refused(o: &std::process::Output, wanted: &[&str]) {
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
     for w in wanted {
         assert!(stderr(o).contains(w), "no `{w}` in: {}", stderr(o));
     }

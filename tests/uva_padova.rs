@@ -13,11 +13,13 @@ use trial::plant::{CarbRoute, Plant, pramlintide::GutSlowing};
 
 #[test]
 fn the_committed_cohort_is_simglucoses_patients() {
-    let dir = root().join("../shared/peer-data/simglucose");
-    if !dir.join("vpatient_params.csv").exists() {
-        eprintln!("SKIPPED: simglucose's parameter files are absent");
+    let Some(params) = trial::shared_inputs::shared_input(
+        "peer-data/simglucose/vpatient_params.csv",
+        "the committed cohort is simglucose's patients",
+    ) else {
         return;
-    }
+    };
+    let dir = params.parent().unwrap().to_path_buf();
     let out = std::env::temp_dir().join(format!("trial-uva-{}.csv", std::process::id()));
     let o = trial(&[
         "cohort",

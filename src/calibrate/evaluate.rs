@@ -20,15 +20,25 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// The arm with every parameter of `setting` that acts on it (the others are left alone).
+/// The arm with every parameter of `setting` that acts on it (the others are left alone),
+/// through the registry and the arm's whole-arm checks, as every route sets an arm.
 pub fn apply(arm: &Arm, keys: &[String], setting: &Setting) -> Result<Arm, String> {
     let mut a = arm.clone();
     for (key, value) in keys.iter().zip(setting) {
         let s = settings::find(key).ok_or_else(|| format!("`{key}` is not a setting"))?;
         if (s.get)(&a).is_some() {
-            (s.set)(&mut a, value).map_err(|e| format!("{key} = {value}: {e}"))?;
+            a.check_not_swept(s.key)
+                .and_then(|()| settings::apply(&mut a, key, value))
+                .map_err(|e| format!("{key} = {value}: {e}"))?;
         }
     }
+    a.check_complete().map_err(|e| {
+        format!(
+            "arm `{}` with {}: {e}",
+            a.name,
+            canonical(keys, setting).trim_end().replace('\n', ", ")
+        )
+    })?;
     Ok(a)
 }
 
@@ -40,9 +50,8 @@ pub fn apply_world(
 ) -> Result<LoopSettings, String> {
     let mut w = world.clone();
     for (key, value) in keys.iter().zip(setting) {
-        let s = settings::find(key).ok_or_else(|| format!("`{key}` is not a setting"))?;
-        if s.is_scenario_wide() {
-            s.set_scenario(&mut w, value)
+        if settings::find(key).is_some_and(|s| s.is_scenario_wide()) {
+            settings::apply_scenario(&mut w, key, value)
                 .map_err(|e| format!("{key} = {value}: {e}"))?;
         }
     }

@@ -451,6 +451,26 @@ fn objective(
     }))
 }
 
+/// A parameter goes through the arms' own checks: it may not change a key a sweep set on an
+/// arm, and each of its listed values must leave every arm it acts on complete.
+fn check_on_arms(scenario: &Scenario, key: &str, span: &Span) -> Result<(), String> {
+    let Some(setting) = settings::find(key) else {
+        return Ok(());
+    };
+    for arm in scenario.arms.iter().filter(|a| (setting.get)(a).is_some()) {
+        arm.check_not_swept(key)?;
+        if let Span::Values(values) = span {
+            for v in values {
+                let mut a = arm.clone();
+                settings::apply(&mut a, key, v)
+                    .and_then(|()| a.check_complete())
+                    .map_err(|m| format!("{key} = {v} on arm `{}`: {m}", arm.name))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Reads and checks a protocol, loading its scenarios and the published table.
 pub fn load(path: &Path) -> Result<Protocol, InputError> {
     let text = crate::error::read_to_string(path, "(file)")?;
@@ -641,6 +661,10 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                 Span::Values(values)
             }
         };
+        check_on_arms(&scenario, key, &span).map_err(|m| match &p.values {
+            Some(v) => located(path, &text, v, "parameters.values", m),
+            None => located(path, &text, &p.setting, "parameters.setting", m),
+        })?;
         parameters.push(Parameter {
             setting: key.clone(),
             span,

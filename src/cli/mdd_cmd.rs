@@ -9,7 +9,7 @@ use crate::mdd::dataset::{self, Rows};
 use crate::mdd::train::{self, TrainSettings};
 use crate::metrics::COLUMNS;
 use crate::rng::patient_seed;
-use crate::scenario::{self, ControllerConfig, sha256_hex};
+use crate::scenario::{self, ControllerConfig, settings, sha256_hex};
 use crate::table::{atomic, parquet};
 use anyhow::Context;
 use clap::Subcommand;
@@ -157,11 +157,6 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
             lockout_min,
         } => {
             let mut s = scenario::load(&scenario)?;
-            if let Some(t) = threshold
-                && !(0.0..=1.0).contains(&t)
-            {
-                return Err(InputError::arg("--threshold", "must be in [0, 1]").into());
-            }
             let network = match &model {
                 Some(p) => Some(Arc::new(Network::load(p)?)),
                 None => None,
@@ -173,19 +168,27 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
                     InputError::new(&scenario, "arms.mdd", "no arm has a meal detector").into(),
                 );
             }
+            // The flags go through the registry like any other route (domain, arm checks).
+            let flags = [
+                ("--threshold", "mdd.threshold", threshold),
+                (
+                    "--lockout-min",
+                    "mdd.lockout_min",
+                    lockout_min.map(f64::from),
+                ),
+            ];
             for a in &mut s.arms {
-                if let ControllerConfig::Mpc(m) = &mut a.controller
+                for (flag, key, value) in flags {
+                    if let Some(v) = value {
+                        settings::apply(a, key, &settings::Value::Number(v))
+                            .and_then(|()| a.check_complete())
+                            .map_err(|m| InputError::arg(flag, m))?;
+                    }
+                }
+                if let (ControllerConfig::Mpc(m), Some(n)) = (&mut a.controller, &network)
                     && let Some(mdd) = &mut m.mdd
                 {
-                    if let Some(n) = &network {
-                        mdd.detector.network = n.clone();
-                    }
-                    if let Some(t) = threshold {
-                        mdd.detector.threshold = t;
-                    }
-                    if let Some(l) = lockout_min {
-                        mdd.detector.lockout_min = l;
-                    }
+                    mdd.detector.network = n.clone();
                 }
             }
             let results = engine::run(

@@ -248,15 +248,12 @@ mod tests {
     /// file's TDIRlist within 0.01 U/day. Reads ../shared; skips visibly if it is absent.
     #[test]
     fn authors_population_tdir_matches_within_0_01() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../shared/ohsu_t1d_vpp/SingleHormone_VPP_create_2019.mat");
-        if !path.exists() {
-            eprintln!(
-                "SKIPPED authors_population_tdir_matches_within_0_01: {} is absent",
-                path.display()
-            );
+        let Some(path) = crate::shared_inputs::shared_input(
+            "ohsu_t1d_vpp/SingleHormone_VPP_create_2019.mat",
+            "authors_population_tdir_matches_within_0_01",
+        ) else {
             return;
-        }
+        };
         let pts = import(&path, "vpp").unwrap();
         assert_eq!(pts.len(), 99);
         let worst = pts
@@ -272,14 +269,12 @@ mod tests {
 
     #[test]
     fn authors_csv_extract_imports_like_their_mat_file() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/ohsu_t1d_vpp");
-        if !dir.exists() {
-            eprintln!(
-                "SKIPPED authors_csv_extract_imports_like_their_mat_file: {} is absent",
-                dir.display()
-            );
+        let Some(dir) = crate::shared_inputs::shared_input(
+            "ohsu_t1d_vpp",
+            "authors_csv_extract_imports_like_their_mat_file",
+        ) else {
             return;
-        }
+        };
         let mat = import(&dir.join("SingleHormone_VPP_create_2019.mat"), "vpp").unwrap();
         let csv = import(&dir.join("SingleHormone_VPP_create_2019.csv"), "vpp").unwrap();
         assert_eq!(mat.len(), csv.len());

@@ -371,21 +371,24 @@ mod tests {
 
     #[test]
     fn every_patient_holds_its_steady_state_on_basal_for_24_hours() {
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut worst_start): (f64, f64) = (0.0, 0.0);
         for (id, p) in cohort() {
             let mut pl = plant(&p, 1.0);
             let (g0, s0) = (pl.glucose_mg_dl(), pl.sensed_glucose_mg_dl());
-            assert!((g0 - p.gb).abs() < 0.5, "{id}: starts at {g0}, Gb {}", p.gb);
+            worst_start = worst_start.max((g0 - p.gb).abs());
             for k in 0..288u32 {
                 pl.advance(5 * k, 5, basal_u_per_period(&p), 0.0).unwrap();
                 let d = (pl.glucose_mg_dl() - g0)
                     .abs()
                     .max((pl.sensed_glucose_mg_dl() - s0).abs());
                 worst = worst.max(d);
-                assert!(d < 0.5, "{id}: {d} mg/dL off at minute {}", 5 * (k + 1));
+                // Measured: 2.47e-9 mg/dL at most (RK4 rounding over 288 periods).
+                assert!(d < 1e-7, "{id}: {d} mg/dL off at minute {}", 5 * (k + 1));
             }
         }
-        eprintln!("largest drift over 24 h: {worst:.2e} mg/dL");
+        // Measured: 1.79e-10 mg/dL (the steady state solved to rounding).
+        assert!(worst_start < 1e-8, "a start {worst_start} mg/dL off Gb");
+        eprintln!("largest drift over 24 h: {worst:.2e} mg/dL; start off Gb by {worst_start:.2e}");
     }
 
     #[test]

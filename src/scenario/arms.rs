@@ -54,6 +54,7 @@ fn base(name: &str, controller: ControllerKind) -> Arm {
         },
         announce: AnnounceSettings::default(),
         pramlintide: PramlintideArm::None,
+        swept: Vec::new(),
     }
 }
 
@@ -192,34 +193,17 @@ fn apply(
             ),
         ));
     };
-    let v = from_toml(value.get_ref()).map_err(|m| src.error(value, &field, m))?;
-    let v = setting
-        .domain
-        .check(&v)
-        .map_err(|m| src.error(value, &field, m))?;
-    (setting.set)(arm, &v).map_err(|m| src.error(value, &field, m))
+    from_toml(value.get_ref())
+        .and_then(|v| settings::apply(arm, setting.key, &v))
+        .map_err(|m| src.error(value, &field, m))
 }
 
-/// Checks that concern the arm as a whole.
+/// [`Arm::check_complete`], located at the arm's `[arms.pramlintide]` (or its name).
 fn check_whole(src: &Source<'_>, spec: &ArmSpec, arm: &Arm) -> Result<(), InputError> {
-    let Some(t) = &spec.pramlintide else {
-        return Ok(());
-    };
-    let aware = matches!(&arm.controller, ControllerConfig::Mpc(m) if m.pram_aware);
-    match arm.pramlintide {
-        PramlintideArm::Basal { mcg_per_h_per_u_h } if mcg_per_h_per_u_h.is_nan() => Err(src
-            .error(
-                t,
-                "arms.pramlintide",
-                "delivery = \"basal\" needs mcg_per_h_per_u_h".into(),
-            )),
-        PramlintideArm::Independent if !aware => Err(src.error(
-            t,
-            "arms.pramlintide",
-            "delivery = \"independent\" needs controller = \"mpc\" with model = \"aware\"".into(),
-        )),
-        _ => Ok(()),
-    }
+    arm.check_complete().map_err(|m| match &spec.pramlintide {
+        Some(t) => src.error(t, "arms.pramlintide", m),
+        None => src.error(&spec.name, "arms", m),
+    })
 }
 
 /// Replaces the sweep's arm by one arm per value, named `<arm>_<value>`, in place.
@@ -252,7 +236,17 @@ pub(super) fn expand_sweep(
             .and_then(|v| setting.domain.check(&v))
             .map_err(|m| src.error(&sweep.values, "sweeps.values", format!("{m} for {key}")))?;
         let mut arm = arms[index].clone();
-        (setting.set)(&mut arm, &v).map_err(|m| src.error(&sweep.setting, "sweeps.setting", m))?;
+        arm.check_not_swept(setting.key)
+            .and_then(|()| settings::apply(&mut arm, key, &v))
+            .and_then(|()| arm.check_complete())
+            .map_err(|m| {
+                src.error(
+                    &sweep.setting,
+                    "sweeps.setting",
+                    format!("{m} ({key} = {v})"),
+                )
+            })?;
+        arm.swept.push(setting.key);
         arm.name = format!("{name}_{v}");
         if arms.iter().chain(&expanded).any(|a| a.name == arm.name) {
             return Err(src.error(
@@ -316,23 +310,14 @@ pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Resul
         let Some(entries) = entries else { continue };
         for (key, value) in entries.get_ref() {
             let full = format!("{table}.{key}");
-            let setting = settings::find(&full)
-                .filter(|s| s.is_scenario_wide())
-                .ok_or_else(|| {
-                    src.error(
-                        value,
-                        &full,
-                        format!("`{full}` is not a setting that can be set here"),
-                    )
-                })?;
-            let v = from_toml(value.get_ref())
-                .and_then(|v| setting.domain.check(&v))
-                .map_err(|m| src.error(value, &full, m))?;
-            setting
-                .set_scenario(&mut scenario.settings, &v)
+            from_toml(value.get_ref())
+                .and_then(|v| settings::apply_scenario(&mut scenario.settings, &full, &v))
                 .map_err(|m| src.error(value, &full, m))?;
         }
     }
+    // Per arm, the first entry that acted on it: where a failed whole-arm check points.
+    let mut first_entry: Vec<Option<(&Spanned<toml::Value>, String)>> =
+        vec![None; scenario.arms.len()];
     for (table, entries) in &spec.arms {
         for (key, value) in entries.get_ref() {
             let full = format!("{table}.{key}");
@@ -346,13 +331,14 @@ pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Resul
                         format!("`{full}` is not a setting that can be set here"),
                     )
                 })?;
-            let v = from_toml(value.get_ref())
-                .and_then(|v| setting.domain.check(&v))
-                .map_err(|m| src.error(value, &field, m))?;
+            let v = from_toml(value.get_ref()).map_err(|m| src.error(value, &field, m))?;
             let mut acted = false;
-            for arm in &mut scenario.arms {
+            for (arm, first) in scenario.arms.iter_mut().zip(&mut first_entry) {
                 if (setting.get)(arm).is_some() {
-                    (setting.set)(arm, &v).map_err(|m| src.error(value, &field, m))?;
+                    arm.check_not_swept(setting.key)
+                        .and_then(|()| settings::apply(arm, setting.key, &v))
+                        .map_err(|m| src.error(value, &field, m))?;
+                    first.get_or_insert((value, field.clone()));
                     acted = true;
                 }
             }
@@ -363,6 +349,12 @@ pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Resul
                     format!("no arm of {} has `{full}`", scenario.path.display()),
                 ));
             }
+        }
+    }
+    for (arm, first) in scenario.arms.iter().zip(&first_entry) {
+        if let Some((value, field)) = first {
+            arm.check_complete()
+                .map_err(|m| src.error(*value, field, format!("arm `{}`: {m}", arm.name)))?;
         }
     }
     scenario.inputs.push(hashed("settings", path)?);

@@ -147,6 +147,41 @@ pub struct Arm {
     pub controller: ControllerConfig,
     pub announce: AnnounceSettings,
     pub pramlintide: PramlintideArm,
+    /// Keys a `[[sweeps]]` entry set on this arm (its name carries their values), which no
+    /// later route (`--settings`, a calibration parameter) may change.
+    pub swept: Vec<&'static str>,
+}
+
+impl Arm {
+    /// The checks that concern the arm as a whole, run after every route that sets its
+    /// settings (`[[arms]]`, `[[sweeps]]`, `--settings`, a calibration parameter, `trial mdd
+    /// eval`'s flags), so that one value is refused the same way whichever way it came.
+    pub fn check_complete(&self) -> Result<(), String> {
+        let aware = matches!(&self.controller, ControllerConfig::Mpc(m) if m.pram_aware);
+        match self.pramlintide {
+            PramlintideArm::Basal { mcg_per_h_per_u_h } if mcg_per_h_per_u_h.is_nan() => {
+                Err("pramlintide.delivery = \"basal\" needs pramlintide.mcg_per_h_per_u_h".into())
+            }
+            PramlintideArm::Independent if !aware => Err(
+                "pramlintide.delivery = \"independent\" needs controller = \"mpc\" with \
+                 mpc.model = \"aware\""
+                    .into(),
+            ),
+            _ => Ok(()),
+        }
+    }
+
+    /// Refuses a change of a key a sweep set on this arm.
+    pub fn check_not_swept(&self, key: &str) -> Result<(), String> {
+        if self.swept.contains(&key) {
+            return Err(format!(
+                "`{key}` is swept on arm `{}` (its [[sweeps]] entry names the arm by the value); \
+                 set it in the sweep's values instead",
+                self.name
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// A validated scenario with its cohort and meals loaded.

@@ -254,11 +254,24 @@ pub fn sweepable_keys() -> Vec<&'static str> {
         .collect()
 }
 
-/// Reads `key` in `arm` and writes `value` (checked against the domain first).
+/// Writes `value` of the arm setting `key` into `arm`, checked against the setting's domain
+/// first: the one way every route (`[[arms]]`, `[[sweeps]]`, `--settings`, a calibration
+/// parameter, `trial mdd eval`'s flags) sets an arm setting. The route then runs
+/// [`Arm::check_complete`] once the arm has all of its values.
 pub fn apply(arm: &mut Arm, key: &str, value: &Value) -> Result<(), String> {
     let s = find(key).ok_or_else(|| format!("`{key}` is not a setting"))?;
     let v = s.domain.check(value)?;
     (s.set)(arm, &v)
+}
+
+/// Writes `value` of the scenario-wide setting `key`, checked against its domain: the one way
+/// a settings fragment or a calibration parameter sets one.
+pub fn apply_scenario(world: &mut LoopSettings, key: &str, value: &Value) -> Result<(), String> {
+    let s = find(key)
+        .filter(|s| s.is_scenario_wide())
+        .ok_or_else(|| format!("`{key}` is not a scenario-wide setting that can be set here"))?;
+    let v = s.domain.check(value)?;
+    s.set_scenario(world, &v)
 }
 
 fn number(v: &Value) -> f64 {

@@ -1,7 +1,9 @@
 //! The OHSU-style MPC of Jacobs et al. 2025 (sections 2.2-2.5): every 5 minutes, estimate the
 //! process model's state from CGM and delivered doses, linearise it about that estimate
 //! (FOH or ZOH), predict glucose over 300 min, and choose insulin (and, for the independent
-//! dual-hormone arm, pramlintide) by a condensed QP solved with clarabel; then a safety layer.
+//! dual-hormone arm, pramlintide) by a condensed QP with box bounds, solved exactly by the
+//! active-set method of [`box_qp`] (clarabel, [`qp`], is the reference it is checked
+//! against, and a library option, `MpcSettings::qp_solver`); then a safety layer.
 //!
 //! Choices where the seed is open (docs/model.md, "The MPC"), each a scenario setting:
 //! - reference: from the current estimate, a straight line to the 110 mg/dL target across the

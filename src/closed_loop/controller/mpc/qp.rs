@@ -1,7 +1,8 @@
 //! The condensed MPC problem, min 1/2 u'Hu + g'u subject to lo <= u <= hi, solved with
-//! clarabel (interior point): the general solver, selectable with `mpc.qp_solver =
-//! "clarabel"`, and the reference the exact active-set solver ([`super::box_qp`], the
-//! default) is checked against. A solve that does not converge is a status, not an error.
+//! clarabel (interior point): the reference the exact active-set solver ([`super::box_qp`],
+//! the one every scenario uses) is checked against (`MpcSettings::check_qp`), and a library
+//! option (`MpcSettings::qp_solver`; not a scenario setting). A solve that does not converge
+//! is a status, not an error.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
