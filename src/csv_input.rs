@@ -35,9 +35,10 @@ impl CsvFile {
             .trim(csv::Trim::All)
             .flexible(false)
             .from_reader(bytes);
+        let mut lines = LineCounter::new(bytes);
         let headers: Vec<String> = reader
             .headers()
-            .map_err(|e| csv_error(path, e))?
+            .map_err(|e| csv_error(path, e, &mut lines))?
             .iter()
             .map(str::to_string)
             .collect();
@@ -56,8 +57,8 @@ impl CsvFile {
         }
         let mut rows = Vec::new();
         for record in reader.records() {
-            let record = record.map_err(|e| csv_error(path, e))?;
-            let line = record.position().map_or(0, |p| p.line() as usize);
+            let record = record.map_err(|e| csv_error(path, e, &mut lines))?;
+            let line = record.position().map_or(0, |p| lines.line_at(p.byte()));
             rows.push(CsvRow {
                 line,
                 fields: record.iter().map(str::to_string).collect(),
@@ -155,8 +156,50 @@ impl CsvFile {
     }
 }
 
-fn csv_error(path: &Path, e: csv::Error) -> InputError {
-    let line = e.position().map(|p| p.line() as usize);
+/// 1-based line numbers from byte offsets, counted by us: the csv crate's own line count
+/// takes `\r\n` for two line ends. Offsets are asked in increasing order (records come in
+/// order), so each byte is scanned once.
+struct LineCounter<'a> {
+    bytes: &'a [u8],
+    scanned_to: usize,
+    newlines: usize,
+}
+
+impl<'a> LineCounter<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        LineCounter {
+            bytes,
+            scanned_to: 0,
+            newlines: 0,
+        }
+    }
+
+    fn line_at(&mut self, byte: u64) -> usize {
+        // A record after `\r\n` is reported from the `\n` (the `\r` ended the previous one).
+        let mut to = (byte as usize).min(self.bytes.len());
+        while self
+            .bytes
+            .get(to)
+            .is_some_and(|b| matches!(b, b'\r' | b'\n'))
+        {
+            to += 1;
+        }
+        if to < self.scanned_to {
+            self.scanned_to = 0;
+            self.newlines = 0;
+        }
+        let newlines = self.bytes[self.scanned_to..to]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        self.newlines += newlines;
+        self.scanned_to = to;
+        1 + self.newlines
+    }
+}
+
+fn csv_error(path: &Path, e: csv::Error, lines: &mut LineCounter<'_>) -> InputError {
+    let line = e.position().map(|p| lines.line_at(p.byte()));
     let message = match e.kind() {
         csv::ErrorKind::UnequalLengths {
             expected_len, len, ..
@@ -170,5 +213,31 @@ fn csv_error(path: &Path, e: csv::Error) -> InputError {
     match line {
         Some(l) => err.at_line(l),
         None => err,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: with `\r\n` line ends the csv crate counted each line end twice, so an
+    /// error on line 4 was reported on line 7 or so.
+    #[test]
+    fn crlf_files_report_the_lines_a_text_editor_shows() {
+        for end in ["\n", "\r\n", "\r"] {
+            let text = ["id,x", "a,1", "b,2", "c,oops", "d,4"].join(end) + end;
+            let csv = CsvFile::parse(Path::new("f.csv"), text.as_bytes()).unwrap();
+            let lines: Vec<usize> = csv.rows.iter().map(|r| r.line).collect();
+            if end == "\r" {
+                // A lone CR ends a record but not a line in any editor we know of here.
+                continue;
+            }
+            assert_eq!(lines, [2, 3, 4, 5], "{end:?}");
+            let e = csv.f64_at(&csv.rows[2], 1).unwrap_err();
+            assert_eq!(e.line, Some(4), "{end:?}");
+        }
+        let ragged = "id,x\r\na,1\r\nb,2,3\r\n";
+        let e = CsvFile::parse(Path::new("f.csv"), ragged.as_bytes()).unwrap_err();
+        assert_eq!(e.line, Some(3));
     }
 }

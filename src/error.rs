@@ -155,6 +155,18 @@ pub fn read_to_string(path: &Path, field: &str) -> Result<String, InputError> {
     std::fs::read_to_string(path).map_err(|e| InputError::new(path, field, cannot_read(path, &e)))
 }
 
+/// Why `path` cannot be read as an input file (`is a directory, not a file`, `does not
+/// exist`), or `None` when it is a file: one wording for every input a file names.
+pub fn not_a_file(path: &Path) -> Option<&'static str> {
+    if path.is_file() {
+        None
+    } else if path.is_dir() {
+        Some("is a directory, not a file")
+    } else {
+        Some("does not exist")
+    }
+}
+
 /// Why a file could not be read, in the user's terms (a directory is not "missing").
 pub fn cannot_read(path: &Path, e: &std::io::Error) -> String {
     if path.is_dir() {

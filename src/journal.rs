@@ -149,7 +149,7 @@ pub fn open(dir: &Path, out: &Path, owner: &Owner, mode: Mode) -> Result<(), Inp
     }
     std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
     let json = serde_json::to_vec_pretty(owner).expect("an owner always encodes");
-    crate::table::atomic::write(&owner_path, &json).map_err(|e| io_error(&owner_path, e))
+    crate::atomic::write(&owner_path, &json).map_err(|e| io_error(&owner_path, e))
 }
 
 fn io_error(path: &Path, e: std::io::Error) -> InputError {

@@ -9,6 +9,7 @@
 //! resumable and lets [`shard`]s of one run be merged. [`calibrate`] fits open constants to
 //! declared published cells and predicts the rest with bands.
 
+pub mod atomic;
 pub mod calendar;
 pub mod calibrate;
 pub mod cli;
@@ -34,4 +35,5 @@ pub mod shard;
 pub mod shared_inputs;
 pub mod stats;
 pub mod table;
+pub mod toml_input;
 pub mod units;

@@ -4,22 +4,21 @@
 //! (`scenarios/published/jacobs2025.toml`), never constants in code.
 
 use crate::csv_input::CsvFile;
-use crate::error::{InputError, line_column};
+use crate::error::InputError;
 use crate::table::markdown;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-#[derive(Clone, Debug, serde::Deserialize)]
+#[derive(Clone, Debug)]
 pub struct PublishedTable {
     pub arms: Vec<String>,
     /// Column -> per arm [mean, SD].
     pub cells: BTreeMap<String, Vec<[f64; 2]>>,
 }
 
-#[derive(Clone, Debug, serde::Deserialize)]
+#[derive(Clone, Debug)]
 pub struct Published {
     pub source: String,
-    #[serde(flatten)]
     pub tables: BTreeMap<String, PublishedTable>,
 }
 
@@ -30,37 +29,89 @@ impl Published {
     }
 }
 
+/// Reads a published-cells file. It is read table by table rather than in one serde pass
+/// (whose flattened map loses every position), so that each error names the line and the
+/// dotted key of the value at fault.
 pub fn load_published(path: &Path) -> Result<Published, InputError> {
+    use crate::toml_input::{error_at, key_offset, toml_error};
     let text = crate::error::read_to_string(path, "(file)")?;
-    let p: Published = toml::from_str(&text).map_err(|e| {
-        let err = InputError::new(path, "(syntax)", e.message().to_string());
-        match e.span() {
-            Some(s) => {
-                let (l, c) = line_column(&text, s.start);
-                err.at(l, c)
-            }
-            None => err,
+    let doc: toml::Table = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+    let refuse = |table: &str, key: &str, m: String| {
+        let field = if table.is_empty() {
+            key.to_string()
+        } else {
+            format!("{table}.{key}")
+        };
+        let span = key_offset(&text, table, key).map_or(0..0, |o| o..o + key.len());
+        error_at(path, &text, span, &field, m)
+    };
+    let source = match doc.get("source") {
+        Some(toml::Value::String(s)) => s.clone(),
+        Some(_) => return Err(refuse("", "source", "expected a string".into())),
+        None => {
+            return Err(refuse(
+                "",
+                "source",
+                "missing: say where the numbers come from".into(),
+            ));
         }
-    })?;
-    for (name, t) in &p.tables {
-        for (col, v) in &t.cells {
-            if v.len() != t.arms.len() {
-                return Err(InputError::new(
-                    path,
-                    format!("{name}.cells.{col}"),
-                    format!("{} cells for {} arms", v.len(), t.arms.len()),
+    };
+    let mut tables = BTreeMap::new();
+    for (name, value) in doc.iter().filter(|(k, _)| k.as_str() != "source") {
+        let toml::Value::Table(t) = value else {
+            return Err(refuse(
+                "",
+                name,
+                "expected a table [name] with arms and cells".into(),
+            ));
+        };
+        if let Some(k) = t.keys().find(|k| !["arms", "cells"].contains(&k.as_str())) {
+            return Err(refuse(
+                name,
+                k,
+                format!("unknown key `{k}`: a table has arms and cells"),
+            ));
+        }
+        let arms: Vec<String> = match t.get("arms").cloned().map(|v| v.try_into()) {
+            Some(Ok(a)) => a,
+            Some(Err(e)) => return Err(refuse(name, "arms", format!("expected arm names: {e}"))),
+            None => {
+                return Err(refuse(
+                    name,
+                    "arms",
+                    "missing: arms = [\"...\", ...]".into(),
                 ));
+            }
+        };
+        let Some(toml::Value::Table(raw_cells)) = t.get("cells") else {
+            return Err(refuse(
+                name,
+                "cells",
+                format!("missing: a [{name}.cells] table"),
+            ));
+        };
+        let cells_table = format!("{name}.cells");
+        let mut cells = BTreeMap::new();
+        for (col, v) in raw_cells {
+            let at = |m: String| refuse(&cells_table, col, m);
+            let pairs: Vec<[f64; 2]> = v
+                .clone()
+                .try_into()
+                .map_err(|e| at(format!("expected [[mean, SD], ...] per arm: {e}")))?;
+            if pairs.len() != arms.len() {
+                return Err(at(format!("{} cells for {} arms", pairs.len(), arms.len())));
             }
             if !crate::metrics::COLUMNS.contains(&col.as_str()) {
-                return Err(InputError::new(
-                    path,
-                    format!("{name}.cells.{col}"),
-                    "not an outcome column",
-                ));
+                return Err(at(format!(
+                    "`{col}` is not an outcome column; one of {}",
+                    crate::metrics::COLUMNS.join(", ")
+                )));
             }
+            cells.insert(col.clone(), pairs);
         }
+        tables.insert(name.clone(), PublishedTable { arms, cells });
     }
-    Ok(p)
+    Ok(Published { source, tables })
 }
 
 /// Our summary: arm -> column -> (mean, SD).

@@ -9,6 +9,7 @@
 //! Both read `traces.parquet` of a run made with `--traces`.
 
 use crate::error::InputError;
+use crate::stats::quantile_sorted as quantile;
 use crate::table::parquet::ParquetFile;
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -28,6 +29,8 @@ pub struct ArmTrace {
     pub bolus: Vec<f64>,
     /// Exercise intensity, % VO2max (0 = none).
     pub exercise: Vec<f64>,
+    /// Carbohydrate eaten in the period, g (meals and rescues).
+    pub carbs_g: Vec<f64>,
 }
 
 /// Arms in file order, each with its patients' traces.
@@ -46,6 +49,7 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
     let (arm, pid) = (file.text("arm")?, file.text("patient_id")?);
     // Traces written before exercise was modelled have no such column: no sessions.
     let exercise = num("exercise_pct_vo2max").unwrap_or_else(|_| vec![0.0; arm.len()]);
+    let carbs = num("carbs_g")?;
     let (minutes, cgm, ins, pram, bolus) = (
         num("minutes")?,
         num("cgm_mg_dl")?,
@@ -71,6 +75,7 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
         entry.pram.push(pram[i]);
         entry.bolus.push(bolus[i]);
         entry.exercise.push(exercise[i]);
+        entry.carbs_g.push(carbs[i]);
     }
     Ok(out)
 }
@@ -274,6 +279,26 @@ pub fn meal_figure(
                 format!("minute {meal_min} is outside patient `{patient}`'s trace"),
             ));
         }
+        let eaten: Vec<f64> = (0..s.minutes.len())
+            .filter(|&k| s.carbs_g[k] > 0.0)
+            .map(|k| s.minutes[k])
+            .collect();
+        if !eaten.contains(&meal_min) {
+            let listed: Vec<String> = eaten.iter().take(12).map(|m| m.to_string()).collect();
+            return Err(InputError::arg(
+                "--meal-min",
+                format!(
+                    "patient `{patient}` eats nothing at minute {meal_min} in arm `{arm}`; \
+                     meals start at minutes {}{}",
+                    listed.join(", "),
+                    if eaten.len() > listed.len() {
+                        ", ..."
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
         names.push(arm.as_str());
         series.push((s, idx));
     }
@@ -413,15 +438,6 @@ fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) 
         );
     }
     any
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let pos = q * (sorted.len() - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
 /// Figure 3-like: CGM by time of day across every patient-day, per arm.

@@ -89,6 +89,16 @@ pub struct ManifestInput {
     pub sha256: String,
 }
 
+impl From<&InputFile> for ManifestInput {
+    fn from(i: &InputFile) -> Self {
+        ManifestInput {
+            role: i.role.to_string(),
+            path: i.path.clone(),
+            sha256: i.sha256.clone(),
+        }
+    }
+}
+
 impl Manifest {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
@@ -113,14 +123,7 @@ impl Manifest {
             cohort: all,
             traces,
             outcome_signal: Default::default(),
-            inputs: inputs
-                .iter()
-                .map(|i| ManifestInput {
-                    role: i.role.to_string(),
-                    path: i.path.clone(),
-                    sha256: i.sha256.clone(),
-                })
-                .collect(),
+            inputs: inputs.iter().map(ManifestInput::from).collect(),
         }
     }
 }

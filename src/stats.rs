@@ -24,6 +24,18 @@ pub fn sd(xs: &[f64]) -> f64 {
     (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
 }
 
+/// The `q`-quantile of ascending `sorted` values by linear interpolation between order
+/// statistics (numpy's default, Hyndman and Fan's type 7); NaN for no values. The one
+/// quantile of the crate (figures, benchmarks, tests).
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
 pub fn describe(xs: &[f64]) -> Describe {
     let mut sorted = xs.to_vec();
     sorted.sort_by(f64::total_cmp);

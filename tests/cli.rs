@@ -604,7 +604,7 @@ fn plots_draw_every_arm_from_the_traces() {
         "--patient",
         "vp001",
         "--meal-min",
-        "480",
+        "660",
         "--out",
         meal.to_str().unwrap(),
     ]);

@@ -32,15 +32,12 @@ fn assert_same_tables(a: &Path, b: &Path) {
     }
 }
 
-/// The MPC smoke scenario (every arm kind, 6 patients, 3 days), with its cohort path made
-/// absolute so that the copy can live anywhere.
+/// The MPC smoke scenario (every arm kind, 6 patients, 3 days), with its relative paths
+/// (cohort, detector weights) made absolute so that the copy can live anywhere.
 fn smoke_mpc(dir: &Path, extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(root().join("scenarios/smoke_mpc.toml"))
         .unwrap()
-        .replace(
-            "\"../cohorts/smoke.csv\"",
-            &format!("{:?}", root().join("cohorts/smoke.csv").to_str().unwrap()),
-        );
+        .replace("\"../", &format!("\"{}/", root().display()));
     let p = dir.join("smoke_mpc.toml");
     std::fs::write(&p, format!("{text}\n{extra}")).unwrap();
     p
@@ -171,11 +168,10 @@ fn a_killed_run_resumes_to_the_tables_of_an_uninterrupted_one() {
     );
     // Nothing under a final name is half-written: no table yet, every part reads back.
     assert!(!out.join("patients.csv").exists());
-    for entry in std::fs::read_dir(out.join("parts")).unwrap() {
-        let path = entry.unwrap().path();
-        if !path.file_name().unwrap().to_string_lossy().starts_with('.') {
-            trial::parts::read(&path).unwrap_or_else(|e| panic!("{e}"));
-        }
+    let listed = trial::parts::list(&out.join("parts")).unwrap();
+    assert_eq!(listed.len(), kept);
+    for path in listed {
+        trial::parts::read(&path).unwrap_or_else(|e| panic!("{e}"));
     }
 
     // Without --resume the leftovers are not silently discarded.

@@ -6,7 +6,8 @@
 use crate::error::InputError;
 use crate::paper::{Published, load_published};
 use crate::scenario::settings::{self, Domain, Value};
-use crate::scenario::{self, Scenario, arms::from_toml};
+use crate::scenario::{self, ControllerConfig, Scenario, arms::from_toml};
+use crate::toml_input;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -356,10 +357,6 @@ impl Protocol {
     }
 }
 
-fn located<T>(path: &Path, text: &str, s: &Spanned<T>, field: &str, msg: String) -> InputError {
-    scenario::at(path, text, s, field, msg)
-}
-
 fn positive_count(
     path: &Path,
     text: &str,
@@ -369,7 +366,7 @@ fn positive_count(
 ) -> Result<usize, InputError> {
     let n = *v.get_ref();
     if n < min || n > 1_000_000 {
-        return Err(located(
+        return Err(toml_input::at(
             path,
             text,
             v,
@@ -391,7 +388,7 @@ fn objective(
     let Some(o) = spec else { return Ok(None) };
     let arm = o.arm.get_ref();
     if !scenario.arms.iter().any(|a| &a.name == arm) {
-        return Err(located(
+        return Err(toml_input::at(
             path,
             text,
             &o.arm,
@@ -406,7 +403,7 @@ fn objective(
         if crate::metrics::COLUMNS.contains(&c.get_ref().as_str()) {
             Ok(c.get_ref().clone())
         } else {
-            Err(located(
+            Err(toml_input::at(
                 path,
                 text,
                 c,
@@ -421,7 +418,7 @@ fn objective(
     };
     let within = *o.within.get_ref();
     if !(within.is_finite() && within > 0.0) {
-        return Err(located(
+        return Err(toml_input::at(
             path,
             text,
             &o.within,
@@ -433,7 +430,7 @@ fn objective(
     for l in &o.limits {
         let below = *l.below.get_ref();
         if !below.is_finite() {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
                 text,
                 &l.below,
@@ -471,65 +468,59 @@ fn check_on_arms(scenario: &Scenario, key: &str, span: &Span) -> Result<(), Stri
     Ok(())
 }
 
-/// Reads and checks a protocol, loading its scenarios and the published table.
-pub fn load(path: &Path) -> Result<Protocol, InputError> {
-    let text = crate::error::read_to_string(path, "(file)")?;
-    let spec: ProtocolSpec =
-        toml::from_str(&text).map_err(|e| scenario::toml_error(path, &text, &e))?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let load_scenario = |p: &Spanned<PathBuf>, field: &str| {
-        let file = scenario::resolve(base, p.get_ref());
-        if !file.is_file() {
-            return Err(located(
-                path,
-                &text,
+/// The protocol file being read: where errors point, and where its relative paths start.
+struct Src<'a> {
+    path: &'a Path,
+    text: &'a str,
+    base: &'a Path,
+}
+
+impl Src<'_> {
+    /// A file the protocol names, which must exist and be a file.
+    fn file(&self, p: &Spanned<PathBuf>, field: &str) -> Result<PathBuf, InputError> {
+        let file = scenario::resolve(self.base, p.get_ref());
+        match crate::error::not_a_file(&file) {
+            Some(why) => Err(toml_input::at(
+                self.path,
+                self.text,
                 p,
                 field,
-                format!("scenario {} does not exist", file.display()),
-            ));
+                format!("{} {why}", file.display()),
+            )),
+            None => Ok(file),
         }
-        scenario::load(&file)
-    };
-    let scenario = load_scenario(&spec.scenario, "scenario")?;
-    let published_path = match &spec.published {
-        Some(p) => {
-            let file = scenario::resolve(base, p.get_ref());
-            if !file.is_file() {
-                return Err(located(
-                    path,
-                    &text,
-                    p,
-                    "published",
-                    format!("{} does not exist", file.display()),
-                ));
-            }
-            file
-        }
-        None => scenario
-            .path
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join("published/jacobs2025.toml"),
-    };
-    let published = load_published(&published_path)?;
+    }
 
-    // Parameters.
-    if spec.parameters.get_ref().is_empty() {
-        return Err(located(
+    /// A scenario the protocol names, loaded.
+    fn scenario(&self, p: &Spanned<PathBuf>, field: &str) -> Result<Scenario, InputError> {
+        scenario::load(&self.file(p, field)?)
+    }
+}
+
+/// The `[[parameters]]`: each a sweepable setting with a range or values in its domain,
+/// through the arms' own checks.
+fn parameters(
+    src: &Src<'_>,
+    specs: &Spanned<Vec<ParameterSpec>>,
+    scenario: &Scenario,
+) -> Result<Vec<Parameter>, InputError> {
+    let (path, text) = (src.path, src.text);
+    if specs.get_ref().is_empty() {
+        return Err(toml_input::at(
             path,
-            &text,
-            &spec.parameters,
+            text,
+            specs,
             "parameters",
             "a calibration needs at least one [[parameters]]".into(),
         ));
     }
     let mut parameters: Vec<Parameter> = Vec::new();
-    for p in spec.parameters.get_ref() {
+    for p in specs.get_ref() {
         let key = p.setting.get_ref();
         let Some(setting) = settings::find(key).filter(|s| s.domain.sweepable()) else {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &p.setting,
                 "parameters.setting",
                 format!(
@@ -539,9 +530,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             ));
         };
         if parameters.iter().any(|q| &q.setting == key) {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &p.setting,
                 "parameters.setting",
                 format!("`{key}` is declared twice"),
@@ -549,18 +540,18 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         }
         let span = match (&p.range, &p.values) {
             (Some(_), Some(v)) => {
-                return Err(located(
+                return Err(toml_input::at(
                     path,
-                    &text,
+                    text,
                     v,
                     "parameters.values",
                     "give either range or values, not both".into(),
                 ));
             }
             (None, None) => {
-                return Err(located(
+                return Err(toml_input::at(
                     path,
-                    &text,
+                    text,
                     &p.setting,
                     "parameters.range",
                     format!("`{key}` needs a range = [low, high] or values = [...]"),
@@ -569,9 +560,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             (Some(r), None) => {
                 let [lo, hi] = *r.get_ref();
                 let Some((dlo, dhi)) = setting.domain.numeric_bounds() else {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         r,
                         "parameters.range",
                         format!("`{key}` takes words, not a range: use values"),
@@ -582,9 +573,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                     || !domain_ok(lo)
                     || !domain_ok(hi)
                 {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         r,
                         "parameters.range",
                         format!(
@@ -595,16 +586,16 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                 }
                 let scale = p.scale.as_ref().map_or(Scale::Linear, |s| *s.get_ref());
                 if scale == Scale::Log && lo <= 0.0 {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         r,
                         "parameters.range",
                         "a log scale needs a positive low end".into(),
                     ));
                 }
                 let grid = match &p.grid {
-                    Some(g) => positive_count(path, &text, g, "parameters.grid", 1)?,
+                    Some(g) => positive_count(path, text, g, "parameters.grid", 1)?,
                     None => 3,
                 };
                 Span::Range {
@@ -617,18 +608,18 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             }
             (None, Some(v)) => {
                 if let Some(s) = &p.scale {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         s,
                         "parameters.scale",
                         "only used with a range".into(),
                     ));
                 }
                 if v.get_ref().is_empty() {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         v,
                         "parameters.values",
                         "no values".into(),
@@ -639,18 +630,18 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                     let value = from_toml(raw)
                         .and_then(|x| setting.domain.check(&x))
                         .map_err(|m| {
-                            located(
+                            toml_input::at(
                                 path,
-                                &text,
+                                text,
                                 v,
                                 "parameters.values",
                                 format!("{m} for {key}"),
                             )
                         })?;
                     if values.contains(&value) {
-                        return Err(located(
+                        return Err(toml_input::at(
                             path,
-                            &text,
+                            text,
                             v,
                             "parameters.values",
                             format!("{value} is listed twice"),
@@ -661,9 +652,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                 Span::Values(values)
             }
         };
-        check_on_arms(&scenario, key, &span).map_err(|m| match &p.values {
-            Some(v) => located(path, &text, v, "parameters.values", m),
-            None => located(path, &text, &p.setting, "parameters.setting", m),
+        check_on_arms(scenario, key, &span).map_err(|m| match &p.values {
+            Some(v) => toml_input::at(path, text, v, "parameters.values", m),
+            None => toml_input::at(path, text, &p.setting, "parameters.setting", m),
         })?;
         parameters.push(Parameter {
             setting: key.clone(),
@@ -671,22 +662,33 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         });
     }
 
-    // Anchors, or an objective (not both: an objective protocol is anchored on no cell).
-    let objective = objective(path, &text, spec.objective.as_ref(), &scenario)?;
+    Ok(parameters)
+}
+
+/// The `[[anchors]]` (published cells the scenario computes) or the `[objective]`, not both.
+fn anchors_or_objective(
+    src: &Src<'_>,
+    spec: &ProtocolSpec,
+    scenario: &Scenario,
+    published: &Published,
+    published_path: &Path,
+) -> Result<(Vec<Anchor>, Option<Objective>), InputError> {
+    let (path, text) = (src.path, src.text);
+    let objective = objective(path, text, spec.objective.as_ref(), scenario)?;
     match (spec.anchors.get_ref().is_empty(), &spec.objective) {
         (true, None) => {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &spec.anchors,
                 "anchors",
                 "a calibration needs at least one [[anchors]] or an [objective]".into(),
             ));
         }
         (false, Some(o)) => {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &o.arm,
                 "objective",
                 "give [[anchors]] or an [objective], not both".into(),
@@ -698,9 +700,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
     for a in spec.anchors.get_ref() {
         let table_name = a.table.get_ref();
         let Some(table) = published.tables.get(table_name) else {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &a.table,
                 "anchors.table",
                 format!(
@@ -712,9 +714,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         };
         let arm = a.arm.get_ref();
         let Some(arm_pos) = table.arms.iter().position(|x| x == arm) else {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &a.arm,
                 "anchors.arm",
                 format!(
@@ -724,9 +726,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             ));
         };
         if !scenario.arms.iter().any(|x| &x.name == arm) {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &a.arm,
                 "anchors.arm",
                 format!(
@@ -736,10 +738,26 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             ));
         }
         let cell = a.cell.get_ref();
-        let Some(cells) = table.cells.get(cell) else {
-            return Err(located(
+        let has_detector = scenario.arms.iter().any(|x| {
+            &x.name == arm && matches!(&x.controller, ControllerConfig::Mpc(m) if m.mdd.is_some())
+        });
+        if cell.starts_with("mdd_") && !has_detector {
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
+                &a.cell,
+                "anchors.cell",
+                format!(
+                    "`{cell}` measures the meal detector, and arm `{arm}` of {} has none \
+                     ([arms.mdd]): the scenario cannot compute this anchor",
+                    scenario.path.display()
+                ),
+            ));
+        }
+        let Some(cells) = table.cells.get(cell) else {
+            return Err(toml_input::at(
+                path,
+                text,
                 &a.cell,
                 "anchors.cell",
                 format!(
@@ -750,9 +768,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         };
         let tolerance = *a.tolerance.get_ref();
         if !(tolerance.is_finite() && tolerance > 0.0) {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &a.tolerance,
                 "anchors.tolerance",
                 format!("{tolerance} must be a positive number (in the cell's unit)"),
@@ -769,9 +787,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             .iter()
             .any(|x| x.arm == anchor.arm && x.cell == anchor.cell)
         {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &a.cell,
                 "anchors.cell",
                 format!("{}.{} is anchored twice", anchor.arm, anchor.cell),
@@ -779,7 +797,20 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         }
         anchors.push(anchor);
     }
-    // Every parameter must act on an anchored arm, or the anchors cannot identify it.
+    Ok((anchors, objective))
+}
+
+/// Every parameter must act on an anchored arm (or the objective's), or nothing can
+/// identify it.
+fn check_identifiable(
+    src: &Src<'_>,
+    spec: &ProtocolSpec,
+    parameters: &[Parameter],
+    scenario: &Scenario,
+    anchors: &[Anchor],
+    objective: Option<&Objective>,
+) -> Result<(), InputError> {
+    let (path, text) = (src.path, src.text);
     for (p, ps) in parameters.iter().zip(spec.parameters.get_ref()) {
         let setting = settings::find(&p.setting).expect("checked");
         let acts = scenario
@@ -787,13 +818,13 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             .iter()
             .filter(|a| {
                 anchors.iter().any(|x| x.arm == a.name)
-                    || objective.as_ref().is_some_and(|o| o.arm == a.name)
+                    || objective.is_some_and(|o| o.arm == a.name)
             })
             .any(|a| setting.acts_on(a));
         if !acts {
-            return Err(located(
+            return Err(toml_input::at(
                 path,
-                &text,
+                text,
                 &ps.setting,
                 "parameters.setting",
                 format!(
@@ -804,8 +835,18 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         }
     }
 
-    let s = &spec.search;
-    let screen = positive_count(path, &text, &s.screen_patients, "search.screen_patients", 1)?;
+    Ok(())
+}
+
+/// The `[search]` table.
+fn search(
+    src: &Src<'_>,
+    s: &SearchSpec,
+    scenario: &Scenario,
+    parameters: &[Parameter],
+) -> Result<Search, InputError> {
+    let (path, text) = (src.path, src.text);
+    let screen = positive_count(path, text, &s.screen_patients, "search.screen_patients", 1)?;
     let search = Search {
         seed: s.seed,
         screen_patients: screen.min(scenario.patients.len()),
@@ -813,21 +854,21 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         prescreen: match (&s.prescreen_patients, &s.prescreen_keep) {
             (None, None) => None,
             (Some(n), Some(k)) => {
-                let n = positive_count(path, &text, n, "search.prescreen_patients", 1)?;
+                let n = positive_count(path, text, n, "search.prescreen_patients", 1)?;
                 let keep = *k.get_ref();
                 if !(keep > 0.0 && keep < 1.0) {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         k,
                         "search.prescreen_keep",
                         format!("{keep} must be a fraction in (0, 1)"),
                     ));
                 }
                 if n >= screen {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         &s.screen_patients,
                         "search.prescreen_patients",
                         format!(
@@ -838,35 +879,35 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                 Some((n, keep))
             }
             (Some(n), None) => {
-                return Err(located(
+                return Err(toml_input::at(
                     path,
-                    &text,
+                    text,
                     n,
                     "search.prescreen_keep",
                     "a prescreen needs prescreen_keep (the fraction kept)".into(),
                 ));
             }
             (None, Some(k)) => {
-                return Err(located(
+                return Err(toml_input::at(
                     path,
-                    &text,
+                    text,
                     k,
                     "search.prescreen_patients",
                     "prescreen_keep needs prescreen_patients".into(),
                 ));
             }
         },
-        random: positive_count(path, &text, &s.random, "search.random", 0)?,
+        random: positive_count(path, text, &s.random, "search.random", 0)?,
         nelder_mead_starts: positive_count(
             path,
-            &text,
+            text,
             &s.nelder_mead_starts,
             "search.nelder_mead_starts",
             0,
         )?,
         nelder_mead_evaluations: positive_count(
             path,
-            &text,
+            text,
             &s.nelder_mead_evaluations,
             "search.nelder_mead_evaluations",
             0,
@@ -874,9 +915,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         confirm_slack: {
             let v = *s.confirm_slack.get_ref();
             if !(v.is_finite() && v >= 1.0) {
-                return Err(located(
+                return Err(toml_input::at(
                     path,
-                    &text,
+                    text,
                     &s.confirm_slack,
                     "search.confirm_slack",
                     format!("{v} must be at least 1 (a multiple of each tolerance)"),
@@ -887,9 +928,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         ensemble_slack: {
             let v = *s.ensemble_slack.get_ref();
             if !(v.is_finite() && v >= 1.0) {
-                return Err(located(
+                return Err(toml_input::at(
                     path,
-                    &text,
+                    text,
                     &s.ensemble_slack,
                     "search.ensemble_slack",
                     format!("{v} must be at least 1 (a multiple of each tolerance)"),
@@ -897,13 +938,13 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             }
             v
         },
-        confirm_min: positive_count(path, &text, &s.confirm_min, "search.confirm_min", 1)?,
-        confirm_max: positive_count(path, &text, &s.confirm_max, "search.confirm_max", 1)?,
+        confirm_min: positive_count(path, text, &s.confirm_min, "search.confirm_min", 1)?,
+        confirm_max: positive_count(path, text, &s.confirm_max, "search.confirm_max", 1)?,
     };
     if search.confirm_min > search.confirm_max {
-        return Err(located(
+        return Err(toml_input::at(
             path,
-            &text,
+            text,
             &s.confirm_min,
             "search.confirm_min",
             format!(
@@ -915,9 +956,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
     if search.nelder_mead_evaluations > 0
         && (search.nelder_mead_starts == 0 || !parameters.iter().any(Parameter::is_range))
     {
-        return Err(located(
+        return Err(toml_input::at(
             path,
-            &text,
+            text,
             &s.nelder_mead_evaluations,
             "search.nelder_mead_evaluations",
             "Nelder-Mead needs nelder_mead_starts >= 1 and at least one parameter with a range"
@@ -925,21 +966,75 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         ));
     }
 
-    let predict = match &spec.predict {
+    check_batch_size(&search, parameters)
+        .map_err(|m| toml_input::at(path, text, &s.random, "search", m))?;
+    Ok(search)
+}
+
+/// The most settings a protocol's batch phases (the grid and the random draws, before any
+/// screening) may hold. Each costs a simulation of the screened patients, so a batch this
+/// large already runs for days on 2 cores; more is a mistake in the protocol (a grid of 8
+/// parameters at 10 points is 10^8), refused before any work or allocation.
+pub const MAX_BATCH_SETTINGS: usize = 100_000;
+
+fn check_batch_size(search: &Search, parameters: &[Parameter]) -> Result<(), String> {
+    let axes: Vec<usize> = parameters
+        .iter()
+        .map(|p| match &p.span {
+            Span::Range { grid, .. } => *grid,
+            Span::Values(v) => v.len(),
+        })
+        .collect();
+    let grid = if search.grid {
+        axes.iter().try_fold(1usize, |n, &a| n.checked_mul(a))
+    } else {
+        Some(0)
+    };
+    let total = grid.and_then(|g| g.checked_add(search.random));
+    match total {
+        Some(n) if n <= MAX_BATCH_SETTINGS => Ok(()),
+        _ => Err(format!(
+            "the batch holds {} settings (grid {} plus {} random), above the limit of \
+             {MAX_BATCH_SETTINGS}: lower parameters.grid, list fewer values, set \
+             [search] grid = false, or draw fewer random settings",
+            total.map_or("more than 2^64".to_string(), |n| n.to_string()),
+            if search.grid {
+                axes.iter()
+                    .map(|a| a.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" x ")
+            } else {
+                "off".to_string()
+            },
+            search.random
+        )),
+    }
+}
+
+/// The `[predict]` table: scenarios on the base scenario's cohort, published tables whose
+/// every arm one of them has.
+fn predict(
+    src: &Src<'_>,
+    spec: Option<&PredictSpec>,
+    scenario: &Scenario,
+    published: &Published,
+) -> Result<Option<Predict>, InputError> {
+    let (path, text) = (src.path, src.text);
+    let predict = match spec {
         None => None,
         Some(p) => {
             let mut scenarios = Vec::new();
             for s in p.scenarios.get_ref() {
-                let sc = load_scenario(s, "predict.scenarios")?;
+                let sc = src.scenario(s, "predict.scenarios")?;
                 if sc
                     .patients
                     .iter()
                     .map(|x| &x.id)
                     .ne(scenario.patients.iter().map(|x| &x.id))
                 {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         s,
                         "predict.scenarios",
                         format!(
@@ -954,9 +1049,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             let mut tables = Vec::new();
             for t in p.tables.get_ref() {
                 let Some(table) = published.tables.get(t.get_ref()) else {
-                    return Err(located(
+                    return Err(toml_input::at(
                         path,
-                        &text,
+                        text,
                         t,
                         "predict.tables",
                         format!("no published table `{}`", t.get_ref()),
@@ -967,9 +1062,9 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                         .iter()
                         .any(|s| s.arms.iter().any(|a| &a.name == arm))
                     {
-                        return Err(located(
+                        return Err(toml_input::at(
                             path,
-                            &text,
+                            text,
                             t,
                             "predict.tables",
                             format!(
@@ -982,7 +1077,7 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
                 tables.push(t.get_ref().clone());
             }
             let max_members = match &p.max_members {
-                Some(m) => Some(positive_count(path, &text, m, "predict.max_members", 1)?),
+                Some(m) => Some(positive_count(path, text, m, "predict.max_members", 1)?),
                 None => None,
             };
             Some(Predict {
@@ -992,6 +1087,107 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
             })
         }
     };
+    Ok(predict)
+}
+
+/// The `[sensitivity]` table (Morris), which runs on the prediction arms.
+fn sensitivity(
+    src: &Src<'_>,
+    spec: Option<&SensitivitySpec>,
+    has_predict: bool,
+    n_parameters: usize,
+) -> Result<Option<Sensitivity>, InputError> {
+    let (path, text) = (src.path, src.text);
+    let sensitivity = match (spec, has_predict) {
+        (None, _) => None,
+        (Some(s), false) => {
+            return Err(toml_input::at(
+                path,
+                text,
+                &s.trajectories,
+                "sensitivity",
+                "a sensitivity screening runs on the prediction arms: add [predict]".into(),
+            ));
+        }
+        (Some(s), true) => {
+            let levels = positive_count(path, text, &s.levels, "sensitivity.levels", 2)?;
+            if levels % 2 != 0 {
+                return Err(toml_input::at(
+                    path,
+                    text,
+                    &s.levels,
+                    "sensitivity.levels",
+                    format!("{levels} must be even (the step is half the levels)"),
+                ));
+            }
+            let trajectories =
+                positive_count(path, text, &s.trajectories, "sensitivity.trajectories", 2)?;
+            // Each trajectory is one setting per parameter, plus its start.
+            let settings = trajectories.saturating_mul(n_parameters + 1);
+            if settings > MAX_BATCH_SETTINGS {
+                return Err(toml_input::at(
+                    path,
+                    text,
+                    &s.trajectories,
+                    "sensitivity.trajectories",
+                    format!(
+                        "{trajectories} trajectories of {} settings each are {settings} \
+                         settings, above the limit of {MAX_BATCH_SETTINGS}",
+                        n_parameters + 1
+                    ),
+                ));
+            }
+            Some(Sensitivity {
+                trajectories,
+                patients: positive_count(path, text, &s.patients, "sensitivity.patients", 1)?,
+                levels,
+                seed: s.seed,
+            })
+        }
+    };
+    Ok(sensitivity)
+}
+
+/// Reads and checks a protocol, loading its scenarios and the published table.
+pub fn load(path: &Path) -> Result<Protocol, InputError> {
+    let text = crate::error::read_to_string(path, "(file)")?;
+    let spec: ProtocolSpec =
+        toml::from_str(&text).map_err(|e| scenario::toml_error(path, &text, &e))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let src = Src {
+        path,
+        text: &text,
+        base,
+    };
+    let scenario = src.scenario(&spec.scenario, "scenario")?;
+    let published_path = match &spec.published {
+        Some(p) => src.file(p, "published")?,
+        None => scenario
+            .path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("published/jacobs2025.toml"),
+    };
+    let published = load_published(&published_path)?;
+    let parameters = parameters(&src, &spec.parameters, &scenario)?;
+    let (anchors, objective) =
+        anchors_or_objective(&src, &spec, &scenario, &published, &published_path)?;
+    check_identifiable(
+        &src,
+        &spec,
+        &parameters,
+        &scenario,
+        &anchors,
+        objective.as_ref(),
+    )?;
+    let search = search(&src, &spec.search, &scenario, &parameters)?;
+    let predict = predict(&src, spec.predict.as_ref(), &scenario, &published)?;
+    let sensitivity = sensitivity(
+        &src,
+        spec.sensitivity.as_ref(),
+        predict.is_some(),
+        parameters.len(),
+    )?;
     let name = spec.name.clone().unwrap_or_else(|| {
         path.file_stem()
             .map_or("calibration".into(), |s| s.to_string_lossy().to_string())
@@ -1016,42 +1212,7 @@ pub fn load(path: &Path) -> Result<Protocol, InputError> {
         anchors,
         objective,
         search,
-        sensitivity: match (&spec.sensitivity, &predict) {
-            (None, _) => None,
-            (Some(s), None) => {
-                return Err(located(
-                    path,
-                    &text,
-                    &s.trajectories,
-                    "sensitivity",
-                    "a sensitivity screening runs on the prediction arms: add [predict]".into(),
-                ));
-            }
-            (Some(s), Some(_)) => {
-                let levels = positive_count(path, &text, &s.levels, "sensitivity.levels", 2)?;
-                if levels % 2 != 0 {
-                    return Err(located(
-                        path,
-                        &text,
-                        &s.levels,
-                        "sensitivity.levels",
-                        format!("{levels} must be even (the step is half the levels)"),
-                    ));
-                }
-                Some(Sensitivity {
-                    trajectories: positive_count(
-                        path,
-                        &text,
-                        &s.trajectories,
-                        "sensitivity.trajectories",
-                        2,
-                    )?,
-                    patients: positive_count(path, &text, &s.patients, "sensitivity.patients", 1)?,
-                    levels,
-                    seed: s.seed,
-                })
-            }
-        },
+        sensitivity,
         predict,
         sha256: scenario::sha256_hex(text.as_bytes()),
     })

@@ -57,10 +57,25 @@ fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
         ColumnData::Int(rows.iter().map(|e| e.failed as i64).collect()),
     );
     for (k, param) in p.parameters.iter().enumerate() {
-        t.push(
-            &param.setting,
-            ColumnData::Text(rows.iter().map(|e| e.setting[k].to_string()).collect()),
-        );
+        // Numbers as numbers (a Parquet double; the CSV text is the same either way); a
+        // parameter with words among its values (`none`, a sensor kind) stays text.
+        let numeric = match &param.span {
+            Span::Range { .. } => true,
+            Span::Values(v) => v.iter().all(|x| matches!(x, settings::Value::Number(_))),
+        };
+        let data = if numeric {
+            ColumnData::Float(
+                rows.iter()
+                    .map(|e| match e.setting[k] {
+                        settings::Value::Number(v) => Some(v),
+                        _ => None,
+                    })
+                    .collect(),
+            )
+        } else {
+            ColumnData::Text(rows.iter().map(|e| e.setting[k].to_string()).collect())
+        };
+        t.push(&param.setting, data);
     }
     for (k, a) in p.anchors.iter().enumerate() {
         t.push(

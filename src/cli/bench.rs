@@ -56,7 +56,7 @@ fn median(xs: Vec<f64>) -> f64 {
 
 fn quantile(mut xs: Vec<f64>, q: f64) -> f64 {
     xs.sort_by(f64::total_cmp);
-    xs[((xs.len() - 1) as f64 * q).round() as usize]
+    crate::stats::quantile_sorted(&xs, q)
 }
 
 /// An MPC whose every step is timed.

@@ -2,9 +2,10 @@
 //! calibration protocol (`crate::calibrate`), written to one directory.
 
 use super::Failure;
+use crate::atomic;
 use crate::calibrate::{self, evaluate::Evaluator, protocol, report};
 use crate::journal;
-use crate::table::{atomic, csv_out, parquet};
+use crate::table::{csv_out, parquet};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -81,6 +81,18 @@ pub fn run(cmd: CohortCommand) -> Result<ExitCode, Failure> {
             id_prefix,
         } => {
             check_output_file("--out", &out)?;
+            for input in std::iter::once(&file).chain(&quest) {
+                if same_file(input, &out) {
+                    return Err(InputError::arg(
+                        "--out",
+                        format!(
+                            "{} is an input of this import: write elsewhere",
+                            out.display()
+                        ),
+                    )
+                    .into());
+                }
+            }
             let patients = match &quest {
                 Some(q) => cohort::uva_padova::import_simglucose(&file, q)?,
                 None => import::import(&file, &id_prefix)?,
@@ -99,5 +111,13 @@ pub fn run(cmd: CohortCommand) -> Result<ExitCode, Failure> {
             print!("{}", summary::render(&patients));
             Ok(ExitCode::SUCCESS)
         }
+    }
+}
+
+/// Do two paths name one existing file (after resolving links and `..`)?
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
     }
 }

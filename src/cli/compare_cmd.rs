@@ -1,8 +1,9 @@
 //! `trial compare RUN [RUN2] [--arms A,B] [--metrics ...] [--out DIR]`.
 
 use super::Failure;
+use crate::atomic;
 use crate::compare::{self, DEFAULT_METRICS, Run};
-use crate::table::{atomic, csv_out};
+use crate::table::csv_out;
 use anyhow::Context;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -2,6 +2,7 @@
 //! detector, and score it on a held-out scenario.
 
 use super::{Failure, check_output_file};
+use crate::atomic;
 use crate::closed_loop::meal_detector::network::Network;
 use crate::engine::{self, RunOptions, Status};
 use crate::error::InputError;
@@ -10,7 +11,7 @@ use crate::mdd::train::{self, TrainSettings};
 use crate::metrics::COLUMNS;
 use crate::rng::patient_seed;
 use crate::scenario::{self, ControllerConfig, settings, sha256_hex};
-use crate::table::{atomic, parquet};
+use crate::table::parquet;
 use anyhow::Context;
 use clap::Subcommand;
 use std::path::PathBuf;

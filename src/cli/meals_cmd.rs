@@ -1,9 +1,9 @@
 //! `trial meals t1dexi`: a meal CSV for a cohort from T1DEXI's SDTM transport files.
 
 use super::{Failure, check_output_file};
+use crate::atomic;
 use crate::cohort;
 use crate::meals::t1dexi;
-use crate::table::atomic;
 use anyhow::Context;
 use clap::Subcommand;
 use std::path::PathBuf;

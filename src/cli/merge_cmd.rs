@@ -5,8 +5,7 @@ use super::Failure;
 use super::run_cmd::report_failures;
 use crate::engine::Status;
 use crate::shard;
-use crate::table::{atomic, run_dir};
-use anyhow::Context;
+use crate::table::run_dir;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -40,20 +39,26 @@ pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
         .iter()
         .filter(|r| r.status != Status::Ok)
         .count();
-    let run_json = serde_json::json!({
-        "trial_version": env!("CARGO_PKG_VERSION"),
-        "scenario": m.scenario,
-        "outcome_signal": m.outcome_signal.name(),
-        "fingerprint": m.fingerprint,
-        "merged_shards": args.parts,
-        "arms": m.arms,
-        "patients": m.cohort.len(),
-        "failed": failed,
-        "inputs": m.inputs,
-        "outputs": written,
-    });
-    let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
-    atomic::write(&args.out.join("run.json"), &json).context("writing run.json")?;
+    crate::run::record::RunRecord {
+        trial_version: env!("CARGO_PKG_VERSION").into(),
+        scenario: m.scenario.clone(),
+        seed: None,
+        outcome_signal: m.outcome_signal,
+        fingerprint: m.fingerprint.clone(),
+        shard: None,
+        merged_shards: args.parts.clone(),
+        threads: None,
+        arms: m.arms.clone(),
+        patients: m.cohort.len(),
+        patient_days: merged.results.iter().map(|r| u64::from(r.days)).sum(),
+        failed,
+        resumed_results: 0,
+        inputs: m.inputs.clone(),
+        warnings: Vec::new(),
+        outputs: written,
+        timings_s: None,
+    }
+    .write(&args.out)?;
     if !args.quiet {
         println!("{markdown}");
         println!(

@@ -2,8 +2,8 @@
 //! RUN/<table>.md, our cells beside the paper's and, per calibration, its prediction bands.
 
 use super::Failure;
+use crate::atomic;
 use crate::paper;
-use crate::table::atomic;
 use anyhow::Context;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -1,9 +1,9 @@
 //! `trial plot RUN --figure meal|profile [--arms A,B] [--patient ID --meal-min M] --out FILE.svg`.
 
 use super::{Failure, check_output_file};
+use crate::atomic;
 use crate::error::InputError;
 use crate::plot;
-use crate::table::atomic;
 use anyhow::Context;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -162,7 +162,14 @@ fn import_mat(path: &Path, prefix: &str) -> Result<Vec<VirtualPatient>, InputErr
                 weights.data[c],
                 tdir.map(|t| t.data[c]),
             )
-            .map_err(|(field, msg)| InputError::new(path, format!("YmSbjt/{field}"), msg))
+            .map_err(|(field, msg)| {
+                // The weight is its own variable of the file; the rest are YmSbjt's rows.
+                let variable = match field.as_str() {
+                    "weight" => "Weights".to_string(),
+                    f => format!("YmSbjt/{f}"),
+                };
+                InputError::new(path, variable, msg)
+            })
         })
         .collect()
 }
@@ -230,6 +237,20 @@ mod tests {
         assert_eq!(pts[1].physiology.weight_kg(), 80.0);
         let tdir = therapy::tdir_u_per_day(pts[0].physiology.ohsu().unwrap()).unwrap();
         assert_eq!(pts[0].therapy.tdir_u_per_day, tdir);
+    }
+
+    /// Regression: a bad weight was reported as `YmSbjt/weight`, a variable the file does
+    /// not have; it is the `Weights` variable.
+    #[test]
+    fn a_bad_weight_names_the_weights_variable() {
+        let ym = params_for([0.002, 0.0003, 0.02]);
+        let bytes = mat_file(&[("YmSbjt", 15, 1, &ym), ("Weights", 1, 1, &[-70.0])], true);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("pop.mat");
+        std::fs::write(&path, bytes).unwrap();
+        let e = import(&path, "x").unwrap_err();
+        assert_eq!(e.field, "Weights", "{e}");
+        assert!(e.message.contains("must be > 0"), "{e}");
     }
 
     #[test]

@@ -52,14 +52,8 @@ impl Physiology {
     }
 }
 
-/// An OHSU patient's own parameters.
-#[derive(Clone, Debug, PartialEq)]
-pub struct OhsuPhysiology {
-    pub weight_kg: f64,
-    pub sf1_per_min_per_mu_l: f64,
-    pub sf2_per_min_per_mu_l: f64,
-    pub sf3_per_mu_l: f64,
-}
+/// An OHSU patient's own parameters: the plant's type, which a cohort holds.
+pub use crate::plant::ohsu::OhsuPhysiology;
 
 /// What a clinic knows of a patient: the settings a pump would be programmed with.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -246,5 +240,5 @@ pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()>
         }
         text.push('\n');
     }
-    crate::table::atomic::write(out, text.as_bytes())
+    crate::atomic::write(out, text.as_bytes())
 }

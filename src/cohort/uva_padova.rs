@@ -164,7 +164,7 @@ pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()>
         }
         text.push('\n');
     }
-    crate::table::atomic::write(out, text.as_bytes())
+    crate::atomic::write(out, text.as_bytes())
 }
 
 /// Converts simglucose's `vpatient_params.csv` (one row per patient, `Name` and the model's
@@ -185,7 +185,13 @@ pub fn import_simglucose(params: &Path, quest: &Path) -> Result<Vec<VirtualPatie
             q.positive_at(row, cr)?,
             q.positive_at(row, cf)?,
         ];
-        clinic.insert(row.fields[qn].clone(), values);
+        if clinic.insert(row.fields[qn].clone(), values).is_some() {
+            return Err(q.error(
+                row,
+                qn,
+                format!("patient `{}` appears twice", row.fields[qn]),
+            ));
+        }
     }
     let csv = CsvFile::read(params)?;
     let name = csv.require("Name")?;

@@ -30,6 +30,8 @@ pub struct Run {
     pub arms: Vec<String>,
     /// The glucose its outcome rows are on (its run.json).
     pub signal: crate::closed_loop::OutcomeSignal,
+    /// The cohort file it ran, (path, SHA-256), from its run.json.
+    pub cohort: Option<(String, String)>,
     values: BTreeMap<String, BTreeMap<(String, String), f64>>,
 }
 
@@ -61,6 +63,7 @@ impl Run {
         Ok(Run {
             arms,
             signal: crate::run::recorded_outcome_signal(dir),
+            cohort: crate::run::record::RunRecord::read(dir).and_then(|r| r.input("cohort")),
             values,
         })
     }
@@ -154,6 +157,20 @@ pub fn plan(
         };
         if common.is_empty() {
             return Err(InputError::arg("RUN2", "the two runs share no arm name"));
+        }
+        // Patients are paired by id, so the ids must name the same patients.
+        if let (Some((p0, h0)), Some((p1, h1))) = (&runs[0].cohort, &runs[1].cohort)
+            && h0 != h1
+        {
+            return Err(InputError::arg(
+                "RUN2",
+                format!(
+                    "the two runs used different cohort files ({p0}, sha256 {}..., and {p1}, \
+                     sha256 {}...): a patient id does not name the same patient in both",
+                    &h0[..12.min(h0.len())],
+                    &h1[..12.min(h1.len())]
+                ),
+            ));
         }
         for a in &common {
             check_arm(0, a)?;

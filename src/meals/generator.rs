@@ -168,9 +168,7 @@ pub fn generate(settings: GeneratorSettings, rng: &mut Rng) -> MealSchedule {
 mod tests {
     use super::*;
 
-    fn percentile(sorted: &[f64], q: f64) -> f64 {
-        sorted[((sorted.len() - 1) as f64 * q).round() as usize]
-    }
+    use crate::stats::quantile_sorted as percentile;
 
     fn many_days() -> (Vec<f64>, Vec<usize>) {
         let settings = GeneratorSettings {

@@ -9,8 +9,16 @@
 use super::exercise::Multipliers;
 use super::pramlintide::{self, GutSlowing};
 use super::{CarbRoute, Plant, PlantError, integrator};
-use crate::cohort::OhsuPhysiology;
 use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U};
+
+/// An OHSU patient's own parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OhsuPhysiology {
+    pub weight_kg: f64,
+    pub sf1_per_min_per_mu_l: f64,
+    pub sf2_per_min_per_mu_l: f64,
+    pub sf3_per_mu_l: f64,
+}
 
 /// Number of plant states.
 pub const N_STATES: usize = 15;

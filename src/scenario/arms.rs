@@ -116,11 +116,11 @@ pub(super) fn build(
             return Err(src.error(model, "arms.mdd.model", "expected a file path".into()));
         };
         let model_path = resolve(base_dir, Path::new(file));
-        if !model_path.is_file() {
+        if let Some(why) = crate::error::not_a_file(&model_path) {
             return Err(src.error(
                 model,
                 "arms.mdd.model",
-                format!("weights file {} does not exist", model_path.display()),
+                format!("weights file {} {why}", model_path.display()),
             ));
         }
         let network = Arc::new(Network::load(&model_path)?);

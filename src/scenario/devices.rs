@@ -12,9 +12,10 @@ use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
 use crate::cohort::{self, VirtualPatient};
-use crate::error::{InputError, line_column};
+use crate::error::InputError;
 use crate::plant::circadian::Circadian;
 use crate::plant::{IntegratorKind, PlantSettings};
+use crate::toml_input::error_at;
 use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
@@ -79,14 +80,15 @@ pub fn loop_settings(
         ),
     ];
     if exact && let Some((key, Some((_, span)))) = pump_keys.iter().find(|(_, v)| v.is_some()) {
-        let (line, column) = line_column(text, span.start);
-        return Err(InputError::new(
+        return Err(error_at(
             path,
-            *key,
+            text,
+            span.clone(),
+            key,
             "exact pumps (pumps.exact or preset = \"ohsu_code\") have no increment and no \
-             limit: remove this key or set pumps.exact = false",
-        )
-        .at(line, column));
+             limit: remove this key or set pumps.exact = false"
+                .into(),
+        ));
     }
     let pump = |k: usize| pump_keys[k].1.as_ref().map_or(DEFAULT_PUMPS[k], |v| v.0);
     let limits = |increment: usize, max: usize| -> Result<PumpLimits, InputError> {
@@ -168,8 +170,13 @@ fn uva_padova_conventions(
         return Ok(());
     }
     let refuse = |field: &str, span: Range<usize>, why: &str| {
-        let e = InputError::new(path, field, format!("a UVA/Padova cohort: {why}"));
-        e.at_line(line_column(text, span.start).0)
+        error_at(
+            path,
+            text,
+            span,
+            field,
+            format!("a UVA/Padova cohort: {why}"),
+        )
     };
     if settings.plant.integrator == IntegratorKind::Euler5 {
         let span = match (&spec.simulation.integrator, &spec.preset) {
@@ -230,11 +237,8 @@ fn circadian(
     if out.is_on() {
         for patient in patients {
             if let Err(m) = out.phase_rad(&patient.id, 0) {
-                let e = InputError::new(path, "circadian.phase", m);
-                return Err(match &c.phase {
-                    Some(p) => e.at_line(line_column(text, p.span().start).0),
-                    None => e,
-                });
+                let span = c.phase.as_ref().map_or(0..0, |p| p.span());
+                return Err(error_at(path, text, span, "circadian.phase", m));
             }
         }
     }

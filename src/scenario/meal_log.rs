@@ -77,13 +77,13 @@ pub fn meals(
                 ));
             };
             let meal_path = resolve(c.base, p.get_ref());
-            if !meal_path.is_file() {
+            if let Some(why) = crate::error::not_a_file(&meal_path) {
                 return Err(at(
                     c.path,
                     c.text,
                     p,
                     "meals.path",
-                    format!("meal log {} does not exist", meal_path.display()),
+                    format!("meal log {} {why}", meal_path.display()),
                 ));
             }
             let mut events = import::read_csv(&meal_path)?;

@@ -17,17 +17,17 @@ use crate::closed_loop::controller::{
 };
 use crate::closed_loop::{AnnounceSettings, LoopSettings};
 use crate::cohort::{self, VirtualPatient};
-use crate::error::{InputError, line_column};
+use crate::error::InputError;
 use crate::meals::generator::{self, GeneratorSettings};
 use crate::meals::{MealEvent, MealSchedule};
 use crate::rng::{Rng, Stream};
+pub(crate) use crate::toml_input::{at, toml_error};
 use crate::units::MIN_PER_DAY;
 use sha2::{Digest, Sha256};
 pub use spec::FaultKind;
 use spec::{FaultSpec, ScenarioSpec};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use toml::Spanned;
 
 /// A file the run read, with its hash (recorded in run.json).
 #[derive(Clone, Debug, serde::Serialize)]
@@ -237,94 +237,6 @@ pub(crate) fn hashed(role: &'static str, path: &Path) -> Result<InputFile, Input
     })
 }
 
-/// The dotted key at a byte offset of a TOML text: the key on that line, under the nearest
-/// table header above it.
-pub(crate) fn key_at(text: &str, offset: usize) -> String {
-    let (line_no, _) = line_column(text, offset);
-    let lines: Vec<&str> = text.lines().collect();
-    let line = lines.get(line_no - 1).copied().unwrap_or("").trim();
-    let header = |l: &str| {
-        l.trim()
-            .trim_start_matches('[')
-            .trim_end_matches(']')
-            .trim()
-            .to_string()
-    };
-    if line.starts_with('[') {
-        return header(line);
-    }
-    let key = line
-        .split('=')
-        .next()
-        .unwrap_or("")
-        .trim()
-        .trim_matches('"')
-        .to_string();
-    let table = lines[..line_no.saturating_sub(1)]
-        .iter()
-        .rev()
-        .find(|l| l.trim_start().starts_with('['))
-        .map(|l| header(l));
-    match table {
-        Some(t) if !key.is_empty() => format!("{t}.{key}"),
-        Some(t) => t,
-        None if key.is_empty() => "(document)".to_string(),
-        None => key,
-    }
-}
-
-/// A TOML parse or type error, located: the line and column, and the dotted key at fault.
-/// A missing key is named as such (`meals.source`, or `arms` at the top level) rather than
-/// as whatever key happens to start the table it is missing from.
-pub(crate) fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> InputError {
-    let message = e.message().to_string();
-    let mut err = InputError::new(path, "(syntax)", message.clone());
-    let missing = message
-        .strip_prefix("missing field `")
-        .and_then(|m| m.split('`').next())
-        .map(str::to_string);
-    let Some(span) = e.span() else {
-        if let Some(m) = missing {
-            err.field = m;
-        }
-        return err;
-    };
-    match missing {
-        // The whole document: no line to point at.
-        Some(m) if span.start == 0 => err.field = m,
-        Some(m) => {
-            let (l, c) = line_column(text, span.start);
-            let table = key_at(text, span.start);
-            err = err.at(l, c);
-            err.field = format!("{table}.{m}");
-        }
-        None => {
-            let (l, c) = line_column(text, span.start);
-            err = err.at(l, c);
-            err.field = key_at(text, span.start);
-        }
-    }
-    err
-}
-
-/// Locates a spanned value for an error (`field` given explicitly).
-pub(crate) fn at<T>(
-    path: &Path,
-    text: &str,
-    spanned: &Spanned<T>,
-    field: &str,
-    message: String,
-) -> InputError {
-    let e = InputError::new(path, field, message);
-    let span = spanned.span();
-    if span.end == 0 {
-        // A default value: nothing to point at.
-        return e;
-    }
-    let (l, c) = line_column(text, span.start);
-    e.at(l, c)
-}
-
 pub(crate) fn resolve(base: &Path, p: &Path) -> PathBuf {
     if p.is_absolute() {
         p.to_path_buf()
@@ -349,22 +261,24 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
 
     // Cohort.
     let cohort_path = match cohort {
-        Some(c) if !c.is_file() => {
-            return Err(InputError::arg(
-                "--cohort",
-                format!("cohort file {} does not exist", c.display()),
-            ));
+        Some(c) => {
+            if let Some(why) = crate::error::not_a_file(c) {
+                return Err(InputError::arg(
+                    "--cohort",
+                    format!("cohort file {} {why}", c.display()),
+                ));
+            }
+            c.to_path_buf()
         }
-        Some(c) => c.to_path_buf(),
         None => resolve(base, spec.cohort.get_ref()),
     };
-    if !cohort_path.is_file() {
+    if let Some(why) = crate::error::not_a_file(&cohort_path) {
         return Err(at(
             path,
             &text,
             &spec.cohort,
             "cohort",
-            format!("cohort file {} does not exist", cohort_path.display()),
+            format!("cohort file {} {why}", cohort_path.display()),
         ));
     }
     let patients = cohort::load(&cohort_path)?;
@@ -530,18 +444,4 @@ fn faults(
         });
     }
     Ok(faults)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn key_at_finds_dotted_keys() {
-        let t = "seed = 1\n[meals]\nsource = \"generate\"\nmin_days = 0\n";
-        let off = t.find("min_days").unwrap();
-        assert_eq!(key_at(t, off), "meals.min_days");
-        assert_eq!(key_at(t, 0), "seed");
-        assert_eq!(key_at(t, t.find("[meals]").unwrap()), "meals");
-    }
 }

@@ -2,7 +2,6 @@
 //! writers beside it, so that every format carries the same columns and values. The schemas
 //! of the run tables (patients, summary, traces) are defined once, in [`schema`].
 
-pub mod atomic;
 pub mod csv_out;
 pub mod markdown;
 pub mod parquet;

@@ -2,7 +2,8 @@
 //! produce the same files from the same results: patients and summary (CSV and Parquet),
 //! summary.md, and traces.parquet when traces were kept. Each file is written atomically.
 
-use super::{atomic, csv_out, parquet, schema};
+use super::{csv_out, parquet, schema};
+use crate::atomic;
 use crate::engine::PatientResult;
 use anyhow::Context;
 use std::path::Path;

@@ -10,8 +10,12 @@ use crate::out_lock::{LockError, OutLock};
 use crate::parts;
 use crate::scenario::{self, Scenario};
 use crate::shard::{self, ShardSpec};
-use crate::table::{atomic, run_dir};
+pub mod record;
+
+use crate::atomic;
+use crate::table::run_dir;
 use anyhow::Context;
+use record::RunRecord;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -186,31 +190,37 @@ pub fn execute(
 
     let failed = results.iter().filter(|r| r.status != Status::Ok).count();
     let patient_days: u64 = results.iter().map(|r| u64::from(r.days)).sum();
-    let run_json = serde_json::json!({
-        "trial_version": env!("CARGO_PKG_VERSION"),
-        "scenario": scenario.name,
-        "seed": scenario.seed,
-        "outcome_signal": scenario.settings.outcome_signal.name(),
-        "fingerprint": fingerprint,
-        "shard": manifest.as_ref().map(|m| format!("{}/{}", m.shard, m.shards)),
-        "threads": threads,
-        "arms": scenario.arms.iter().map(|a| a.name.clone()).collect::<Vec<_>>(),
-        "patients": scenario.patients.len(),
-        "patient_days": patient_days,
-        "failed": failed,
-        "resumed_results": resumed,
-        "inputs": scenario.inputs,
-        "warnings": scenario.warnings,
-        "outputs": written,
-        "timings_s": {
-            "load": load_s,
-            "simulate": simulate_s,
-            "write": write_s,
-            "total": t0.elapsed().as_secs_f64(),
-        },
-    });
-    let json = serde_json::to_vec_pretty(&run_json).context("encoding run.json")?;
-    atomic::write(&out.join("run.json"), &json).context("writing run.json")?;
+    RunRecord {
+        trial_version: env!("CARGO_PKG_VERSION").into(),
+        scenario: scenario.name.clone(),
+        seed: Some(scenario.seed),
+        outcome_signal: scenario.settings.outcome_signal,
+        fingerprint: fingerprint.clone(),
+        shard: manifest
+            .as_ref()
+            .map(|m| format!("{}/{}", m.shard, m.shards)),
+        merged_shards: Vec::new(),
+        threads: Some(threads),
+        arms: scenario.arms.iter().map(|a| a.name.clone()).collect(),
+        patients: scenario.patients.len(),
+        patient_days,
+        failed,
+        resumed_results: resumed,
+        inputs: scenario
+            .inputs
+            .iter()
+            .map(shard::ManifestInput::from)
+            .collect(),
+        warnings: scenario.warnings.clone(),
+        outputs: written.clone(),
+        timings_s: Some(record::Timings {
+            load: load_s,
+            simulate: simulate_s,
+            write: write_s,
+            total: t0.elapsed().as_secs_f64(),
+        }),
+    }
+    .write(out)?;
     if manifest.is_none() && !req.keep_parts {
         journal::remove(&parts_dir).with_context(|| format!("removing {}", parts_dir.display()))?;
     }
@@ -303,9 +313,7 @@ fn previous_results(
 /// The outcome signal a run directory recorded in its run.json (CGM when it names none: runs
 /// before the setting existed were on CGM).
 pub fn recorded_outcome_signal(dir: &Path) -> crate::closed_loop::OutcomeSignal {
-    std::fs::read(dir.join("run.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .and_then(|v| serde_json::from_value(v.get("outcome_signal")?.clone()).ok())
+    RunRecord::read(dir)
+        .map(|r| r.outcome_signal)
         .unwrap_or_default()
 }
