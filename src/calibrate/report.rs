@@ -529,28 +529,9 @@ fn band_text(values: impl Iterator<Item = f64>, digits: usize) -> String {
     }
 }
 
-/// `calibration.md`.
-pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> String {
-    let mut md = format!("# Calibration `{}`\n\n", p.name);
-    if let Some(d) = &p.description {
-        md.push_str(d.trim());
-        md.push_str("\n\n");
-    }
-    let s = &p.search;
-    md.push_str(&format!(
-        "Protocol `{protocol_display}` (SHA-256 `{}`). Base scenario `{}`: {} patients, arms {}. \
-         Published cells: {}.\n\n",
-        &p.sha256[..16],
-        p.scenario.name,
-        p.scenario.patients.len(),
-        p.anchor_arms()
-            .iter()
-            .map(|&i| format!("`{}`", p.scenario.arms[i].name))
-            .collect::<Vec<_>>()
-            .join(", "),
-        p.published.source
-    ));
-
+/// `## Free parameters`: each with its range or values and its default.
+fn parameters_section(p: &Protocol) -> String {
+    let mut md = String::new();
     md.push_str("## Free parameters\n\nApplied to every arm they act on (anchored and predicted alike).\n\n");
     let defaults = crate::scenario::default_arms();
     let world = settings::default_loop_settings();
@@ -574,12 +555,12 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         &rows,
     ));
 
-    let best = o.best.map(|id| &o.evaluations[id - 1]);
-    let members: Vec<&Evaluation> = o
-        .ensemble
-        .iter()
-        .map(|&id| &o.evaluations[id - 1])
-        .collect();
+    md
+}
+
+/// `## Anchors`: each anchored cell, the best setting's value and the ensemble's band.
+fn anchors_section(p: &Protocol, best: Option<&Evaluation>, members: &[&Evaluation]) -> String {
+    let mut md = String::new();
     if !p.anchors.is_empty() {
         md.push_str("\n## Anchors\n\nThe only published cells any constant was fitted to; loss = sum of ((ours - published) / tolerance)^2.\n\n");
         let rows: Vec<Vec<String>> = p
@@ -615,10 +596,18 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             &rows,
         ));
     }
-    if let Some(obj) = &p.objective {
-        md.push_str(&objective_section(p, obj, o));
-    }
+    md
+}
 
+/// `## Search`: what each phase evaluated, the best setting and the ensemble.
+fn search_section(
+    p: &Protocol,
+    o: &Outcome,
+    best: Option<&Evaluation>,
+    members: &[&Evaluation],
+) -> String {
+    let mut md = String::new();
+    let s = &p.search;
     let count = |ph: Phase| o.evaluations.iter().filter(|e| e.phase == ph).count();
     md.push_str(&format!(
         "\n## Search\n\nScreening cohort: {} patients spread evenly over the id-sorted cohort ({}). \
@@ -720,9 +709,12 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
         md.push_str(&markdown::table(&header, &rows));
     }
 
-    md.push_str(&pramlintide_section(o));
-    md.push_str(&sensitivity_section(p, o));
+    md
+}
 
+/// `## Predictions`: every published cell that is not an anchor, against its band.
+fn predictions_section(o: &Outcome) -> String {
+    let mut md = String::new();
     if !o.predictions.is_empty() {
         let predicted: Vec<&super::Prediction> =
             o.predictions.iter().filter(|x| !x.anchor).collect();
@@ -776,5 +768,44 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
             &rows,
         ));
     }
+    md
+}
+
+/// `calibration.md`.
+pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> String {
+    let mut md = format!("# Calibration `{}`\n\n", p.name);
+    if let Some(d) = &p.description {
+        md.push_str(d.trim());
+        md.push_str("\n\n");
+    }
+    md.push_str(&format!(
+        "Protocol `{protocol_display}` (SHA-256 `{}`). Base scenario `{}`: {} patients, arms {}. \
+         Published cells: {}.\n\n",
+        &p.sha256[..16],
+        p.scenario.name,
+        p.scenario.patients.len(),
+        p.anchor_arms()
+            .iter()
+            .map(|&i| format!("`{}`", p.scenario.arms[i].name))
+            .collect::<Vec<_>>()
+            .join(", "),
+        p.published.source
+    ));
+
+    md.push_str(&parameters_section(p));
+    let best = o.best.map(|id| &o.evaluations[id - 1]);
+    let members: Vec<&Evaluation> = o
+        .ensemble
+        .iter()
+        .map(|&id| &o.evaluations[id - 1])
+        .collect();
+    md.push_str(&anchors_section(p, best, &members));
+    if let Some(obj) = &p.objective {
+        md.push_str(&objective_section(p, obj, o));
+    }
+    md.push_str(&search_section(p, o, best, &members));
+    md.push_str(&pramlintide_section(o));
+    md.push_str(&sensitivity_section(p, o));
+    md.push_str(&predictions_section(o));
     md
 }
