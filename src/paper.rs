@@ -1,4 +1,4 @@
-//! `trial paper`: our run beside the seed's published tables. For each cell: ours (mean and
+//! `trial paper`: our run beside the paper's published tables. For each cell: ours (mean and
 //! SD), the paper's, and the difference; per arm, a one-line verdict on the direction and rank
 //! of its TIR relative to the table's first (reference) arm. Published numbers are data
 //! (`scenarios/published/jacobs2025.toml`), never constants in code.

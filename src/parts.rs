@@ -15,7 +15,7 @@
 //! error (recomputed on `--resume`, refused by `trial merge`) rather than a silent wrong
 //! outcome. A part is written to a hidden temporary name and
 //! renamed into place, so no part is ever half-written under its final name. The
-//! fingerprint (SHA-256 of the program version, the seed and every input file's SHA-256)
+//! fingerprint (SHA-256 of the program version, the trial seed and every input file's SHA-256)
 //! ties a part to the exact inputs that produced it.
 
 use crate::closed_loop::Trace;

@@ -1,10 +1,10 @@
-//! `trial plot`: the seed's two kinds of figure as SVG, drawn by a small writer here (plain
+//! `trial plot`: the paper's two kinds of figure as SVG, drawn by a small writer here (plain
 //! SVG lines, polygons and text; no font embedding, no plotting crate to build):
 //! - `meal`: one patient's response to one meal under each arm: CGM, insulin and pramlintide
-//!   delivered, the detector's boluses (like the seed's Figure 2) and exercise sessions
+//!   delivered, the detector's boluses (like the paper's Figure 2) and exercise sessions
 //!   (shaded);
 //! - `profile`: glucose by time of day across all patients and days, median with 25-75% and
-//!   5-95% bands, arms overlaid (like the seed's Figure 3).
+//!   5-95% bands, arms overlaid (like the paper's Figure 3).
 //!
 //! Both read `traces.parquet` of a run made with `--traces`.
 

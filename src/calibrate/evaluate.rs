@@ -89,6 +89,8 @@ pub struct Evaluator {
     pub resumed: usize,
     /// Results computed by this run.
     pub computed: usize,
+    /// Damaged parts found in the journal and recomputed (for the command to report).
+    pub recomputed: Vec<String>,
     progress: bool,
 }
 
@@ -100,6 +102,7 @@ impl Evaluator {
             cache: BTreeMap::new(),
             resumed: 0,
             computed: 0,
+            recomputed: Vec::new(),
             progress,
         }
     }
@@ -145,7 +148,7 @@ impl Evaluator {
                     ));
                 }
                 Err(e) => {
-                    eprintln!("warning: {e}; recomputing it");
+                    self.recomputed.push(format!("{e}; recomputing it"));
                     let _ = std::fs::remove_file(&path);
                 }
             }

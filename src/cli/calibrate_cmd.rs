@@ -104,6 +104,9 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     if let Some(shard) = &args.shard {
         let (settings, computed) =
             pool.install(|| calibrate::run_shard(&protocol, &mut evaluator, shard))?;
+        for w in &evaluator.recomputed {
+            eprintln!("warning: {w}");
+        }
         if !args.quiet {
             eprintln!(
                 "calibrate: shard {}/{}: {settings} batch settings, {computed} results in {}; \
@@ -121,6 +124,9 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
     };
     let t1 = Instant::now();
     let outcome = pool.install(|| calibrate::run(&protocol, &mut evaluator, &progress))?;
+    for w in &evaluator.recomputed {
+        eprintln!("warning: {w}");
+    }
     let simulate_s = t1.elapsed().as_secs_f64();
     let phases_s = progress.phase_seconds(Instant::now());
 

@@ -59,7 +59,7 @@ pub enum Command {
     Settings(settings_cmd::SettingsArgs),
     /// Paired per-patient comparisons between arms or runs (t-test, Wilcoxon, Bonferroni).
     Compare(compare_cmd::CompareArgs),
-    /// A run beside the seed's published table (ours, paper, difference, ordering verdicts).
+    /// A run beside the paper's published table (ours, paper, difference, ordering verdicts).
     Paper(paper_cmd::PaperArgs),
     /// Figures (SVG) from a run made with --traces: one meal under each arm, or glucose profiles.
     Plot(plot_cmd::PlotArgs),

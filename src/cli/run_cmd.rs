@@ -84,6 +84,9 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         progress: !args.quiet,
     };
     let r = run::execute(scenario, &request, &pool, t0)?;
+    for w in &r.recomputed {
+        eprintln!("warning: {w}");
+    }
     if let Some(e) = &r.journal_warning {
         eprintln!("warning: {e}; this run cannot be resumed, its tables are unaffected");
     }

@@ -13,13 +13,20 @@ pub struct RescueSettings {
     pub recheck_min: u32,
 }
 
+impl RescueSettings {
+    /// Minutes from the low reading to eating (a constant: the scenario reader needs it
+    /// before a preset may change it).
+    pub const DEFAULT_DELAY_MIN: u32 = 20;
+}
+
+/// The rule's defaults, stated here once (the scenario's `[rescue]` table reads them).
 impl Default for RescueSettings {
     fn default() -> Self {
         RescueSettings {
             enabled: true,
             threshold_mg_dl: 70.0,
             carbs_g: 20.0,
-            delay_min: 20,
+            delay_min: Self::DEFAULT_DELAY_MIN,
             recheck_min: 40,
         }
     }

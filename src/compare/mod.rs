@@ -13,7 +13,7 @@ use crate::table::{ColumnData, Table, markdown};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// The outcome columns compared by default (the seed's headline rows).
+/// The outcome columns compared by default (the paper's headline rows).
 pub const DEFAULT_METRICS: [&str; 8] = [
     "pct_70_180",
     "pct_below_70",

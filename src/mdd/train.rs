@@ -5,7 +5,7 @@
 //!
 //! Loss per row: BCE(meal logit, label) in its stable form max(z, 0) - z y + ln(1 + e^-|z|),
 //! plus `carb_weight` x label x (carb output - grams / carb_scale)^2 (the carbohydrate head
-//! learns only from rows with a meal). Weights start Xavier-uniform from the seed's RNG.
+//! learns only from rows with a meal). Weights start Xavier-uniform from the training seed's RNG.
 
 use super::dataset::Rows;
 use crate::closed_loop::meal_detector::features::N_FEATURES;

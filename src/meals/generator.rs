@@ -6,7 +6,7 @@
 //!
 //! | quantity | distribution | why |
 //! |---|---|---|
-//! | days simulated | uniform integer in [min_days, max_days] | the seed's scenarios last 3-12 days |
+//! | days simulated | uniform integer in [min_days, max_days] | the paper's scenarios last 3-12 days |
 //! | habitual meal time (per patient) | breakfast N(465, 50^2) in [330, 630]; lunch N(750, 40^2) in [660, 870]; dinner N(1125, 50^2) in [990, 1290] | 07:45, 12:30, 18:45: usual adult meal clock, with person-to-person spread |
 //! | daily meal time | habit + N(0, 30^2) | day-to-day variation of about half an hour |
 //! | meal skipped | breakfast 0.30, lunch 0.20, dinner 0.10 | breakfast is the most often skipped meal; logged data also miss entries |

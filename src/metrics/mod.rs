@@ -1,4 +1,4 @@
-//! Outcomes of one patient in one arm (the seed's Table 3 rows), one definition per column
+//! Outcomes of one patient in one arm (the paper's Table 3 rows), one definition per column
 //! (docs/model.md, "Outcomes"). Column names are an interface: users script against them.
 //!
 //! On CGM samples g_i on a 5-min grid, n valid samples (missing ones excluded from n):

@@ -13,7 +13,46 @@ pub mod pramlintide;
 pub mod steady_state;
 pub mod uva_padova;
 
-pub use ohsu::{IntegratorKind, OhsuParams, OhsuPlant, PlantSettings};
+pub use ohsu::{OhsuParams, OhsuPlant};
+use pramlintide::GutSlowing;
+
+/// Integration method of the plant.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntegratorKind {
+    /// The OHSU code's scheme (for comparison with their numbers): forward Euler with h = 5
+    /// min on the glucose, insulin and pramlintide states, the meal and rescue guts advanced
+    /// exactly over each step (their rates frozen at its start), so that the appearance
+    /// entering glucose is the closed form sampled every 5 min, as the authors compute it.
+    Euler5,
+    /// Classical RK4 on substeps of `rk4_substep_min` (default 1 min): the accurate default.
+    Rk4,
+}
+
+/// Plant options that a scenario may set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantSettings {
+    pub integrator: IntegratorKind,
+    /// RK4 substep, minutes; must divide the 5-min control period.
+    pub rk4_substep_min: f64,
+    /// Clip endogenous production EGP0*(1 - x3) at zero (the OHSU code does not).
+    pub clip_egp: bool,
+    pub gut_slowing: GutSlowing,
+    /// Time-to-peak of the rescue-carbohydrate gut, minutes (OHSU: 20).
+    pub rescue_tmax_min: f64,
+}
+
+impl Default for PlantSettings {
+    fn default() -> Self {
+        PlantSettings {
+            integrator: IntegratorKind::Rk4,
+            rk4_substep_min: 1.0,
+            clip_egp: false,
+            gut_slowing: GutSlowing::Seed,
+            rescue_tmax_min: 20.0,
+        }
+    }
+}
 
 /// Where eaten carbohydrate is absorbed from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -7,8 +7,8 @@
 //! actions 1/min (x1, x2) and unitless (x3), gut contents mmol/kg of glucose, pramlintide pg/kg.
 
 use super::exercise::Multipliers;
-use super::pramlintide::{self, GutSlowing};
-use super::{CarbRoute, Plant, PlantError, integrator};
+use super::pramlintide;
+use super::{CarbRoute, IntegratorKind, Plant, PlantError, PlantSettings, integrator};
 use crate::units::{G_PER_MMOL_GLUCOSE, MG_DL_PER_MMOL_L, MU_PER_U};
 
 /// An OHSU patient's own parameters.
@@ -43,44 +43,6 @@ pub mod idx {
     pub const NAMES: [&str; super::N_STATES] = [
         "Q1", "Q2", "S1", "S2", "I", "x1", "x2", "x3", "D1", "D2", "R1", "R2", "QP1", "QP2", "QP3",
     ];
-}
-
-/// Integration method of the plant.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum IntegratorKind {
-    /// The OHSU code's scheme (for comparison with their numbers): forward Euler with h = 5
-    /// min on the glucose, insulin and pramlintide states, the meal and rescue guts advanced
-    /// exactly over each step (their rates frozen at its start), so that the appearance
-    /// entering glucose is the closed form sampled every 5 min, as the authors compute it.
-    Euler5,
-    /// Classical RK4 on substeps of `rk4_substep_min` (default 1 min): the accurate default.
-    Rk4,
-}
-
-/// Plant options that a scenario may set.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PlantSettings {
-    pub integrator: IntegratorKind,
-    /// RK4 substep, minutes; must divide the 5-min control period.
-    pub rk4_substep_min: f64,
-    /// Clip endogenous production EGP0*(1 - x3) at zero (the OHSU code does not).
-    pub clip_egp: bool,
-    pub gut_slowing: GutSlowing,
-    /// Time-to-peak of the rescue-carbohydrate gut, minutes (OHSU: 20).
-    pub rescue_tmax_min: f64,
-}
-
-impl Default for PlantSettings {
-    fn default() -> Self {
-        PlantSettings {
-            integrator: IntegratorKind::Rk4,
-            rk4_substep_min: 1.0,
-            clip_egp: false,
-            gut_slowing: GutSlowing::Seed,
-            rescue_tmax_min: 20.0,
-        }
-    }
 }
 
 /// Parameters of one virtual patient: the Hovorka constants shared by everyone (Hovorka 2004;

@@ -35,13 +35,13 @@ pub fn concentration_pg_per_ml(qp2_pg_per_kg: f64, qp3_pg_per_kg: f64) -> f64 {
     (qp2_pg_per_kg + qp3_pg_per_kg) / VP_ML_PER_KG
 }
 
-/// Which pramlintide sensitivity slows which gut transfer. The seed's Eqs 1-2 put SfP1 on
+/// Which pramlintide sensitivity slows which gut transfer. The paper's Eqs 1-2 put SfP1 on
 /// gut -> second compartment and SfP2 on second compartment -> plasma; the sources leave the
 /// reading open, so the alternatives are a scenario setting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GutSlowing {
-    /// SfP1 on D1 -> D2, SfP2 on D2 -> plasma (seed Eqs 1-2).
+    /// SfP1 on D1 -> D2, SfP2 on D2 -> plasma (the paper's Eqs 1-2).
     #[default]
     Seed,
     /// SfP2 on D1 -> D2, SfP1 on D2 -> plasma.

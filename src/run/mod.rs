@@ -96,6 +96,8 @@ pub struct RunReport {
     pub parts_dir: PathBuf,
     /// A journal that could not be written (the tables are unaffected; no resume).
     pub journal_warning: Option<String>,
+    /// Damaged parts of an interrupted run that were recomputed (with --resume).
+    pub recomputed: Vec<String>,
 }
 
 /// Runs `scenario` into `req.out` on `pool`; `t0` is when the command started (run.json).
@@ -126,7 +128,7 @@ pub fn execute(
         let mine: HashSet<&String> = m.patients.iter().collect();
         scenario.patients.retain(|p| mine.contains(&p.id));
     }
-    let kept = previous_results(
+    let (kept, recomputed) = previous_results(
         req,
         out,
         &parts_dir,
@@ -236,6 +238,7 @@ pub fn execute(
         patient_days,
         parts_dir,
         journal_warning,
+        recomputed,
     })
 }
 
@@ -250,12 +253,12 @@ fn previous_results(
     fingerprint: &str,
     manifest: Option<&shard::Manifest>,
     scenario: &Scenario,
-) -> Result<Vec<PatientResult>, Failure> {
+) -> Result<(Vec<PatientResult>, Vec<String>), Failure> {
     let mode = journal::Mode::from_flags(req.resume, req.restart);
     let owner = journal::Owner::new("run", &scenario.name, &scenario.path, fingerprint);
     journal::open(parts_dir, out, &owner, mode)?;
     if mode != journal::Mode::Resume {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), Vec::new()));
     }
     let found = parts::list(parts_dir).context("listing the part files")?;
     if let (Some(m), Ok(old)) = (manifest, shard::read_manifest(out))
@@ -273,12 +276,12 @@ fn previous_results(
     }
     parts::remove_temporaries(parts_dir).context("removing temporary part files")?;
     let patients: HashSet<&String> = scenario.patients.iter().map(|p| &p.id).collect();
-    let mut kept = Vec::new();
+    let (mut kept, mut recomputed) = (Vec::new(), Vec::new());
     for path in found {
         let part = match parts::read(&path) {
             Ok(p) => p,
             Err(e) => {
-                eprintln!("warning: {e}; recomputing it");
+                recomputed.push(format!("{e}; recomputing it"));
                 std::fs::remove_file(&path)
                     .with_context(|| format!("removing {}", path.display()))?;
                 continue;
@@ -307,7 +310,7 @@ fn previous_results(
             kept.push(r);
         }
     }
-    Ok(kept)
+    Ok((kept, recomputed))
 }
 
 /// The outcome signal a run directory recorded in its run.json (CGM when it names none: runs

@@ -119,7 +119,7 @@ pub enum PramlintideArm {
     FixedRatio {
         mcg_per_u: f64,
     },
-    /// mcg/h per U/h of the patient's basal insulin rate (the seed's "x IIR").
+    /// mcg/h per U/h of the patient's basal insulin rate (the paper's "x IIR").
     Basal {
         mcg_per_h_per_u_h: f64,
     },
@@ -128,7 +128,7 @@ pub enum PramlintideArm {
 
 impl PramlintideArm {
     /// The plan for one patient. IIR, the insulin infusion rate that basal pramlintide scales
-    /// with, is the patient's programmed basal rate (U/h), as in the seed.
+    /// with, is the patient's programmed basal rate (U/h), as in the paper.
     pub fn plan(&self, patient: &VirtualPatient) -> PramlintidePlan {
         match *self {
             PramlintideArm::None => PramlintidePlan::None,

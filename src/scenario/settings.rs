@@ -956,7 +956,7 @@ fn refused_in_an_arm(_: &mut Arm, _: &Value) -> Result<(), String> {
 /// A noisy sensor's reporting range unless the scenario gives one, mg/dL.
 pub const DEFAULT_CLIP_MG_DL: (f64, f64) = (40.0, 400.0);
 
-/// The seed's co-formulation ratio, the default of `pramlintide.mcg_per_u`.
+/// The paper's co-formulation ratio, the default of `pramlintide.mcg_per_u`.
 const CO_FORMULATION: f64 = crate::closed_loop::controller::mpc::CO_FORMULATION_MCG_PER_U;
 
 /// The scenario-wide settings a scenario has when it says nothing of them.

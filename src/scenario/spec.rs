@@ -3,6 +3,7 @@
 //! error carries the value's line and column); checks across values are in `validate`.
 
 use crate::closed_loop::cgm::SensorKind;
+use crate::closed_loop::rescue::RescueSettings;
 use crate::plant::IntegratorKind;
 use crate::plant::pramlintide::GutSlowing;
 use serde::{Deserialize, Deserializer};
@@ -262,21 +263,22 @@ pub struct PumpsSpec {
 /// increment and most per period (mcg).
 pub const DEFAULT_PUMPS: [f64; 4] = [0.05, 25.0, 0.3, 150.0];
 
-/// `[rescue]` (the OHSU rule; on by default)
+/// `[rescue]` (the OHSU rule; on by default). Every default is `RescueSettings::default()`'s
+/// (src/closed_loop/rescue.rs), stated there once.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RescueSpec {
     #[serde(default = "default_true")]
     pub enabled: bool,
-    /// CGM below this triggers a rescue, mg/dL (default 70).
+    /// CGM below this triggers a rescue, mg/dL.
     #[serde(default = "default_rescue_threshold")]
     pub threshold_mg_dl: Bounded<40, 120>,
-    /// Carbohydrate per rescue, g (default 20).
+    /// Carbohydrate per rescue, g.
     #[serde(default = "default_rescue_carbs")]
     pub carbs_g: Bounded<1, 100>,
-    /// Minutes from the low reading to eating (default 20; 15 under the `ohsu_code` preset).
+    /// Minutes from the low reading to eating (15 under the `ohsu_code` preset).
     pub delay_min: Option<Minutes>,
-    /// Minutes after a rescue is eaten before glucose is checked again (default 40).
+    /// Minutes after a rescue is eaten before glucose is checked again.
     #[serde(default = "default_rescue_recheck")]
     pub recheck_min: Minutes,
     /// Time-to-peak of rescue absorption, min (default 20).
@@ -301,15 +303,15 @@ fn default_true() -> bool {
     true
 }
 fn default_rescue_threshold() -> Bounded<40, 120> {
-    Bounded(70.0)
+    Bounded(RescueSettings::default().threshold_mg_dl)
 }
 fn default_rescue_carbs() -> Bounded<1, 100> {
-    Bounded(20.0)
+    Bounded(RescueSettings::default().carbs_g)
 }
 /// Default of `rescue.delay_min`, minutes.
-pub const DEFAULT_RESCUE_DELAY_MIN: u32 = 20;
+pub const DEFAULT_RESCUE_DELAY_MIN: u32 = RescueSettings::DEFAULT_DELAY_MIN;
 fn default_rescue_recheck() -> Minutes {
-    Minutes(40)
+    Minutes(RescueSettings::default().recheck_min)
 }
 fn default_rescue_tmax() -> Bounded<1, 120> {
     Bounded(20.0)

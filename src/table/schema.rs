@@ -138,7 +138,7 @@ pub fn summary(results: &[PatientResult]) -> Table {
     t
 }
 
-/// Human labels of the outcome columns, in the seed's Table 3 wording.
+/// Human labels of the outcome columns, in the paper's Table 3 wording.
 pub fn label(column: &str) -> &'static str {
     match column {
         "pct_below_54" => "Very low (<54 mg/dL), %",

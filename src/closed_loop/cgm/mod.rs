@@ -5,7 +5,7 @@
 //! Models (docs/model.md, "Devices"): `ideal` (reads plasma glucose exactly, as the OHSU code does),
 //! `breton2008` (Breton and Kovatchev 2008, the Dexcom row of simglucose), `dexcom_g6`
 //! (Vettoretti et al. 2019) and `ohsu` (the OHSU group's own simulator's CGM, `ohsu.rs`). Noisy sensors optionally see interstitial glucose through a
-//! first-order lag (`lag_min`, default 0: the seed's simulator has none) and clip their
+//! first-order lag (`lag_min`, default 0: the paper's simulator has none) and clip their
 //! readings to a reporting range (default 40-400 mg/dL).
 
 mod breton2008;

@@ -1,5 +1,5 @@
 //! Meal dosing for a detected meal (docs/model.md, "Meal detection and dosing"). With
-//! `DetectionDose::Twin`, a digital twin (Mosquera-Lopez et al. 2023, as used by the seed): for a
+//! `DetectionDose::Twin`, a digital twin (Mosquera-Lopez et al. 2023, as used by the paper): for a
 //! detected meal, candidate boluses from 0 to carbs / ICR in tenths are replayed on the MPC's
 //! own personalised process model from its current estimate (so insulin and pramlintide on
 //! board are accounted for), 4 h ahead, with basal insulin after the bolus and the arm's
@@ -9,7 +9,7 @@
 //! the smaller dose winning ties; the safety layer drops every candidate whose predicted
 //! glucose goes below 70 mg/dL (0 U is always allowed).
 //!
-//! Two readings of the seed's one sentence ("a digital twin replays various meal doses") are
+//! Two readings of the paper's one sentence ("a digital twin replays various meal doses") are
 //! settings (docs/model.md, "Meal dosing readings"): where the twin starts (`TwinStart`: the
 //! MPC's current estimate, or the state the patient would have on basal alone, i.e. the
 //! estimate's glucose and pramlintide with insulin at basal steady state and only the
@@ -26,7 +26,7 @@ use crate::units::CONTROL_PERIOD_MIN;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TwinModel {
     /// The MPC's process model without pramlintide: the meal detection and dosing
-    /// component as a separate algorithm that knows nothing of pramlintide, as the seed's
+    /// component as a separate algorithm that knows nothing of pramlintide, as the paper's
     /// evidence suggests (its MDD doses nearly the same units per day in the pram-aware and
     /// pram-unaware arms, 4.75 and 4.92).
     InsulinOnly,
@@ -38,7 +38,7 @@ pub enum TwinModel {
 /// Does a detection come with a bolus, and how is it chosen?
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DetectionDose {
-    /// The twin chooses a meal bolus (the seed's MDD).
+    /// The twin chooses a meal bolus (the paper's MDD).
     Twin,
     /// carbs / ICR x `ratio_fraction`, less insulin on board (at least 0).
     Ratio,
@@ -101,7 +101,7 @@ impl Default for DosingSettings {
             floor_mg_dl: 70.0,
             target_high_mg_dl: 226.0, // protocol A (calibration/results/protocol_a/best.toml)
             twin_model: TwinModel::InsulinOnly,
-            // Protocol A's best reading of the seed's dosing sentence: the plain rule.
+            // Protocol A's best reading of the paper's dosing sentence: the plain rule.
             dose: DetectionDose::Ratio,
             twin_start: TwinStart::Estimate,
             // Half the full bolus: a choice, stated (docs/model.md), free in calibrations.

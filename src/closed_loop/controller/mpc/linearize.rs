@@ -1,6 +1,6 @@
 //! Linearisation of the process model about the current estimate and exact discretisation.
 //!
-//! - `foh`: first-order Taylor (seed Eqs 17-18), A = DxF(x*), c = F(x*) - A x*;
+//! - `foh`: first-order Taylor (the paper's Eqs 17-18), A = DxF(x*), c = F(x*) - A x*;
 //! - `zoh`: frozen coefficients (see [`ProcessModel::frozen`]), c = F(x*) - A x*.
 //!
 //! Both give dx/dt = A x + B u + c, discretised at Ts = 5 min exactly (inputs held over the

@@ -5,7 +5,7 @@
 //! active-set method of [`box_qp`] (clarabel, [`qp`], is the reference it is checked
 //! against, and a library option, `MpcSettings::qp_solver`); then a safety layer.
 //!
-//! Choices where the seed is open (docs/model.md, "The MPC"), each a scenario setting:
+//! Choices where the paper is open (docs/model.md, "The MPC"), each a scenario setting:
 //! - reference: from the current estimate, a straight line to the 110 mg/dL target across the
 //!   horizon when above it, an exponential approach with `reference_tau_min` when below;
 //! - control horizon: moves held over blocks of 1, 1, 2, 4 and 52 periods (5 variables per
@@ -126,7 +126,7 @@ pub struct QpCheck {
     pub objective_excess: f64,
 }
 
-/// The seed's co-formulation ratio, mcg of pramlintide per U of insulin.
+/// The paper's co-formulation ratio, mcg of pramlintide per U of insulin.
 pub const CO_FORMULATION_MCG_PER_U: f64 = 6.0;
 
 /// How pramlintide reaches the patient in this arm, as the controller must know it.

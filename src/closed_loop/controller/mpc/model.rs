@@ -31,7 +31,7 @@ pub mod ix {
     pub const D: usize = 10;
 }
 
-/// Table 2 of the seed.
+/// Table 2 of the paper.
 pub const P1: f64 = 0.0122;
 pub const Q1B_MG_PER_KG: f64 = 260.0;
 pub const P2: f64 = 0.035;
@@ -169,7 +169,7 @@ impl ProcessModel {
         a
     }
 
-    /// The Jacobian DxF at `x` ("FOH", seed Eq 17-18): the frozen form below plus the
+    /// The Jacobian DxF at `x` ("FOH", the paper's Eq 17-18): the frozen form below plus the
     /// derivatives it leaves out, of X Q1 in Q1 and of the pramlintide slowing in P.
     pub fn jacobian(&self, x: &[f64; N]) -> [[f64; N]; N] {
         let mut a = self.frozen(x);
