@@ -7,16 +7,8 @@
 //! input and a duplicate patient; calibration parameters are numbers in Parquet.
 
 mod common;
-use common::{root, run_scenario, stderr, trial};
+use common::{assert_refused, root, run_scenario, stderr, trial, trial_on};
 use std::path::{Path, PathBuf};
-
-fn refused(args: &[&str], wanted: &[&str]) {
-    let o = trial(args);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-    for w in wanted {
-        assert!(stderr(&o).contains(w), "no `{w}` in: {}", stderr(&o));
-    }
-}
 
 /// `text` with every relative path `"../x"` made absolute from the repository root.
 fn rooted(text: &str) -> String {
@@ -51,12 +43,12 @@ fn a_directory_where_a_file_is_expected_says_so() {
             &format!("{d:?}"),
         ),
     );
-    refused(
-        &["run", s.to_str().unwrap(), "--out", o],
+    assert_refused(
+        &trial(&["run", s.to_str().unwrap(), "--out", o]),
         &["field `cohort`", is_dir],
     );
-    refused(
-        &["run", "scenarios/smoke.toml", "--cohort", d, "--out", o],
+    assert_refused(
+        &trial(&["run", "scenarios/smoke.toml", "--cohort", d, "--out", o]),
         &["--cohort", is_dir],
     );
     let meals = rooted(&read("scenarios/smoke.toml")).replace(
@@ -65,8 +57,8 @@ fn a_directory_where_a_file_is_expected_says_so() {
     );
     let meals = meals.replace("source = \"generate\"\n", "");
     let s = write(tmp.path(), "meals.toml", &meals);
-    refused(
-        &["run", s.to_str().unwrap(), "--out", o],
+    assert_refused(
+        &trial(&["run", s.to_str().unwrap(), "--out", o]),
         &["meals.path", is_dir],
     );
     let s = write(
@@ -77,8 +69,8 @@ fn a_directory_where_a_file_is_expected_says_so() {
             &format!("{d:?}"),
         ),
     );
-    refused(
-        &["run", s.to_str().unwrap(), "--out", o],
+    assert_refused(
+        &trial(&["run", s.to_str().unwrap(), "--out", o]),
         &["arms.mdd.model", is_dir],
     );
     let protocol = rooted(&read("calibration/smoke.toml"));
@@ -93,8 +85,8 @@ fn a_directory_where_a_file_is_expected_says_so() {
             &format!("scenario = {d:?}"),
         ),
     );
-    refused(
-        &["calibrate", p.to_str().unwrap(), "--out", o],
+    assert_refused(
+        &trial(&["calibrate", p.to_str().unwrap(), "--out", o]),
         &["field `scenario`", is_dir],
     );
     let p = write(
@@ -108,8 +100,8 @@ fn a_directory_where_a_file_is_expected_says_so() {
             &format!("published = {d:?}"),
         ),
     );
-    refused(
-        &["calibrate", p.to_str().unwrap(), "--out", o],
+    assert_refused(
+        &trial(&["calibrate", p.to_str().unwrap(), "--out", o]),
         &["field `published`", is_dir],
     );
 }
@@ -124,15 +116,15 @@ fn a_crlf_cohort_reports_the_line_an_editor_shows() {
     lines[3] = fields.join(",");
     let c = write(tmp.path(), "crlf.csv", &(lines.join("\r\n") + "\r\n"));
     let out = tmp.path().join("out");
-    refused(
-        &[
+    assert_refused(
+        &trial(&[
             "run",
             "scenarios/smoke.toml",
             "--cohort",
             c.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-        ],
+        ]),
         &["crlf.csv:4:", "`heavy` is not a number"],
     );
 }
@@ -192,15 +184,7 @@ fn published_cells_errors_name_the_line_and_the_key() {
         );
         let p = write(tmp.path(), &format!("p_{name}"), &protocol);
         let out = tmp.path().join("out");
-        refused(
-            &[
-                "calibrate",
-                p.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ],
-            &[name, &wanted],
-        );
+        assert_refused(&trial_on("calibrate", &p, &out), &[name, &wanted]);
     }
 }
 
@@ -211,8 +195,8 @@ fn a_meal_figure_at_a_minute_without_a_meal_is_refused() {
     let o = run_scenario(&root().join("scenarios/smoke.toml"), &run, &["--traces"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let svg = tmp.path().join("m.svg");
-    refused(
-        &[
+    assert_refused(
+        &trial(&[
             "plot",
             run.to_str().unwrap(),
             "--figure",
@@ -223,7 +207,7 @@ fn a_meal_figure_at_a_minute_without_a_meal_is_refused() {
             "17",
             "--out",
             svg.to_str().unwrap(),
-        ],
+        ]),
         &[
             "--meal-min",
             "eats nothing at minute 17",
@@ -248,13 +232,8 @@ fn calibration_batches_are_bounded_before_any_work() {
     }
     let p = write(tmp.path(), "huge.toml", &protocol);
     let out = tmp.path().join("out");
-    refused(
-        &[
-            "calibrate",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
+    assert_refused(
+        &trial_on("calibrate", &p, &out),
         &[
             "huge.toml:",
             "above the limit of 100000",
@@ -290,13 +269,8 @@ fn an_anchor_on_the_detector_of_an_arm_without_one_is_refused() {
     );
     let p = write(tmp.path(), "mdd_anchor.toml", &protocol);
     let out = tmp.path().join("out");
-    refused(
-        &[
-            "calibrate",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
+    assert_refused(
+        &trial_on("calibrate", &p, &out),
         &[
             "anchors.cell",
             "`mdd_sensitivity` measures the meal detector",
@@ -330,8 +304,8 @@ fn compare_refuses_runs_of_two_cohort_files_with_the_same_ids() {
         &["--cohort", c.to_str().unwrap()],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    refused(
-        &["compare", a.to_str().unwrap(), b.to_str().unwrap()],
+    assert_refused(
+        &trial(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]),
         &[
             "RUN2",
             "different cohort files",
@@ -344,14 +318,14 @@ fn compare_refuses_runs_of_two_cohort_files_with_the_same_ids() {
 fn cohort_import_refuses_to_overwrite_its_input_and_a_duplicate_patient() {
     let tmp = tempfile::tempdir().unwrap();
     let cohort = write(tmp.path(), "c.csv", &read("cohorts/smoke.csv"));
-    refused(
-        &[
+    assert_refused(
+        &trial(&[
             "cohort",
             "import",
             cohort.to_str().unwrap(),
             "--out",
             cohort.to_str().unwrap(),
-        ],
+        ]),
         &["--out", "is an input of this import"],
     );
     assert_eq!(
@@ -369,8 +343,8 @@ fn cohort_import_refuses_to_overwrite_its_input_and_a_duplicate_patient() {
     let q = write(tmp.path(), "Quest.csv", &format!("{quest}{second}\n"));
     let out = tmp.path().join("uva.csv");
     let last_line = quest.lines().count() + 1;
-    refused(
-        &[
+    assert_refused(
+        &trial(&[
             "cohort",
             "import",
             params.to_str().unwrap(),
@@ -378,7 +352,7 @@ fn cohort_import_refuses_to_overwrite_its_input_and_a_duplicate_patient() {
             q.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-        ],
+        ]),
         &[
             &format!("Quest.csv:{last_line}"),
             "field `Name`",

@@ -4,7 +4,7 @@
 //! removes only the files it wrote.
 
 mod common;
-use common::{run_scenario, stderr, trial};
+use common::{assert_refused, run_scenario, stderr, trial};
 use std::path::Path;
 
 /// Every part file under `dir`, at any depth.
@@ -43,13 +43,6 @@ fn calibration_journal(out: &Path) -> usize {
     n
 }
 
-fn refused(o: &std::process::Output, wanted: &[&str]) {
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
-    for w in wanted {
-        assert!(stderr(o).contains(w), "no `{w}` in: {}", stderr(o));
-    }
-}
-
 #[test]
 fn a_run_refuses_an_unfinished_calibration_and_leaves_its_journal() {
     let tmp = tempfile::tempdir().unwrap();
@@ -57,7 +50,7 @@ fn a_run_refuses_an_unfinished_calibration_and_leaves_its_journal() {
     let n = calibration_journal(&out);
     for flags in [&[][..], &["--resume"], &["--restart"]] {
         let o = run_scenario(Path::new("scenarios/smoke.toml"), &out, flags);
-        refused(
+        assert_refused(
             &o,
             &[
                 "`trial calibrate` of protocol `smoke`",
@@ -84,7 +77,7 @@ fn a_calibration_refuses_another_protocols_journal_and_a_runs() {
             "-q",
         ];
         args.extend_from_slice(flags);
-        refused(&trial(&args), &["of protocol `smoke`", "not of this"]);
+        assert_refused(&trial(&args), &["of protocol `smoke`", "not of this"]);
     }
     assert_eq!(parts_under(&out.join("parts")), n);
 
@@ -101,7 +94,7 @@ fn a_calibration_refuses_another_protocols_journal_and_a_runs() {
             "-q",
         ];
         args.extend_from_slice(flags);
-        refused(
+        assert_refused(
             &trial(&args),
             &["`trial run` of scenario", "trial run scenarios/smoke.toml"],
         );
@@ -117,7 +110,7 @@ fn a_users_own_parts_directory_is_never_removed() {
     std::fs::write(out.join("parts/notes.txt"), "mine").unwrap();
     for flags in [&[][..], &["--resume"], &["--restart"]] {
         let o = run_scenario(Path::new("scenarios/smoke.toml"), &out, flags);
-        refused(&o, &["no trial journal claims", "parts"]);
+        assert_refused(&o, &["no trial journal claims", "parts"]);
     }
     assert_eq!(
         std::fs::read_to_string(out.join("parts/notes.txt")).unwrap(),

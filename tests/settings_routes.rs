@@ -4,29 +4,18 @@
 //! cannot run as written is refused (exit 2, file, line and field) instead of running wrong.
 
 mod common;
-use common::{root, stderr, trial};
-use std::path::{Path, PathBuf};
+use common::{assert_refused, rooted_copy, trial, trial_on};
+use std::path::Path;
 
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+fn fragment(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p
 }
 
-/// Exit 2, every `wanted` fragment in the message, and no output directory written.
-fn refused(args: &[&str], wanted: &[&str], out: Option<&Path>) {
-    let o = trial(args);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-    for w in wanted {
-        assert!(stderr(&o).contains(w), "no `{w}` in: {}", stderr(&o));
-    }
-    if let Some(out) = out {
-        assert!(!out.join("summary.csv").exists(), "partial output");
-    }
-}
-
-fn run_with_settings(scenario: &str, fragment: &Path, out: &Path) -> Vec<String> {
-    [
+/// `trial run SCENARIO --settings FRAGMENT`, refused with `wanted`, and nothing written.
+fn refused_with_settings(scenario: &str, fragment: &Path, out: &Path, wanted: &[&str]) {
+    let o = trial(&[
         "run",
         scenario,
         "--settings",
@@ -34,13 +23,14 @@ fn run_with_settings(scenario: &str, fragment: &Path, out: &Path) -> Vec<String>
         "--out",
         out.to_str().unwrap(),
         "-q",
-    ]
-    .map(String::from)
-    .to_vec()
+    ]);
+    assert_refused(&o, wanted);
+    assert!(!out.join("summary.csv").exists(), "partial output");
 }
 
-fn strs(v: &[String]) -> Vec<&str> {
-    v.iter().map(String::as_str).collect()
+/// A sweep or parameter entry appended to a committed file.
+fn with_entry(dir: &Path, rel: &str, name: &str, entry: &str) -> std::path::PathBuf {
+    rooted_copy(dir, rel, name, |t| t, entry)
 }
 
 #[test]
@@ -48,84 +38,70 @@ fn basal_delivery_without_a_rate_is_refused_by_every_route() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     // --settings: every pram-aware arm would deliver no insulin (before, exit 0).
-    let f = write(
+    let f = fragment(
         tmp.path(),
         "basal.toml",
         "[arms.pramlintide]\ndelivery = \"basal\"\n",
     );
-    let args = run_with_settings("scenarios/smoke_mpc.toml", &f, &out);
-    refused(
-        &strs(&args),
+    refused_with_settings(
+        "scenarios/smoke_mpc.toml",
+        &f,
+        &out,
         &[
             "basal.toml:2:",
             "arms.pramlintide.delivery",
             "needs pramlintide.mcg_per_h_per_u_h",
         ],
-        Some(&out),
     );
-    // [[sweeps]]
-    let text = std::fs::read_to_string(root().join("scenarios/smoke_sweep.toml"))
-        .unwrap()
-        .replace("\"../", &format!("\"{}/", root().display()))
-        + "\n[[sweeps]]\narm = \"insulin_only\"\nsetting = \"pramlintide.delivery\"\nvalues = [\"basal\"]\n";
-    let s = write(tmp.path(), "sweep.toml", &text);
-    refused(
-        &[
-            "run",
-            s.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "-q",
-        ],
+    let s = with_entry(
+        tmp.path(),
+        "scenarios/smoke_sweep.toml",
+        "sweep.toml",
+        "\n[[sweeps]]\narm = \"insulin_only\"\nsetting = \"pramlintide.delivery\"\nvalues = [\"basal\"]\n",
+    );
+    assert_refused(
+        &trial_on("run", &s, &out),
         &[
             "sweep.toml:",
             "sweeps.setting",
             "needs pramlintide.mcg_per_h_per_u_h",
         ],
-        Some(&out),
     );
-    // A calibration parameter.
-    let protocol = std::fs::read_to_string(root().join("calibration/smoke.toml"))
-        .unwrap()
-        .replace("../scenarios/", &format!("{}/scenarios/", root().display()))
-        + "\n[[parameters]]\nsetting = \"pramlintide.delivery\"\nvalues = [\"fixed_ratio\", \"basal\"]\n";
-    let p = write(tmp.path(), "protocol.toml", &protocol);
-    refused(
-        &[
-            "calibrate",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "-q",
-        ],
+    assert!(!out.exists(), "partial output");
+    let p = with_entry(
+        tmp.path(),
+        "calibration/smoke.toml",
+        "protocol.toml",
+        "\n[[parameters]]\nsetting = \"pramlintide.delivery\"\nvalues = [\"fixed_ratio\", \"basal\"]\n",
+    );
+    assert_refused(
+        &trial_on("calibrate", &p, &out),
         &[
             "protocol.toml:",
             "parameters.values",
             "pramlintide.delivery = basal on arm",
         ],
-        None,
     );
-    assert!(!out.join("parts").exists(), "refused before any work");
+    assert!(!out.exists(), "refused before any work");
 }
 
 #[test]
 fn an_unaware_model_on_the_independent_arm_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("out");
-    let f = write(
+    let f = fragment(
         tmp.path(),
         "unaware.toml",
         "[arms.mpc]\nmodel = \"unaware\"\n",
     );
-    let args = run_with_settings("scenarios/smoke_mpc.toml", &f, &out);
-    refused(
-        &strs(&args),
+    refused_with_settings(
+        "scenarios/smoke_mpc.toml",
+        &f,
+        &tmp.path().join("out"),
         &[
             "unaware.toml:2:",
             "arm `independent`",
             "needs controller = \"mpc\" with mpc.model",
         ],
-        Some(&out),
     );
 }
 
@@ -133,67 +109,46 @@ fn an_unaware_model_on_the_independent_arm_is_refused() {
 fn a_swept_key_cannot_be_set_again_by_another_route() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
-    let f = write(
+    let f = fragment(
         tmp.path(),
         "ratio.toml",
         "[arms.pramlintide]\nmcg_per_u = 9.0\n",
     );
-    let args = run_with_settings("scenarios/smoke_sweep.toml", &f, &out);
-    refused(
-        &strs(&args),
+    refused_with_settings(
+        "scenarios/smoke_sweep.toml",
+        &f,
+        &out,
         &["ratio.toml:2:", "is swept on arm `fixed_ratio_aware_4`"],
-        Some(&out),
     );
     // A second sweep of the same key on an expanded arm.
-    let text = std::fs::read_to_string(root().join("scenarios/smoke_sweep.toml"))
-        .unwrap()
-        .replace("\"../", &format!("\"{}/", root().display()))
-        + "\n[[sweeps]]\narm = \"fixed_ratio_aware_4\"\nsetting = \"pramlintide.mcg_per_u\"\nvalues = [5.0]\n";
-    let s = write(tmp.path(), "twice.toml", &text);
-    refused(
-        &[
-            "run",
-            s.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "-q",
-        ],
+    let s = with_entry(
+        tmp.path(),
+        "scenarios/smoke_sweep.toml",
+        "twice.toml",
+        "\n[[sweeps]]\narm = \"fixed_ratio_aware_4\"\nsetting = \"pramlintide.mcg_per_u\"\nvalues = [5.0]\n",
+    );
+    assert_refused(
+        &trial_on("run", &s, &out),
         &["twice.toml:", "is swept on arm `fixed_ratio_aware_4`"],
-        Some(&out),
     );
     // A calibration parameter over a swept key.
-    let protocol = std::fs::read_to_string(root().join("calibration/smoke.toml"))
-        .unwrap()
-        .replace(
-            "../scenarios/smoke_mpc.toml",
-            &format!("{}/scenarios/smoke_sweep.toml", root().display()),
-        )
-        .replace("../scenarios/", &format!("{}/scenarios/", root().display()))
-        + "\n[[parameters]]\nsetting = \"pramlintide.mcg_per_u\"\nrange = [3.0, 9.0]\n";
-    let p = write(tmp.path(), "protocol.toml", &protocol);
-    refused(
-        &[
-            "calibrate",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "-q",
-        ],
+    let p = rooted_copy(
+        tmp.path(),
+        "calibration/smoke.toml",
+        "protocol.toml",
+        |t| t.replace("scenarios/smoke_mpc.toml", "scenarios/smoke_sweep.toml"),
+        "\n[[parameters]]\nsetting = \"pramlintide.mcg_per_u\"\nrange = [3.0, 9.0]\n",
+    );
+    assert_refused(
+        &trial_on("calibrate", &p, &out),
         &["protocol.toml:", "parameters.setting", "is swept on arm"],
-        None,
     );
 }
 
 #[test]
 fn mdd_eval_flags_go_through_the_registry() {
-    for (flag, value, wanted) in [
-        ("--lockout-min", "5000", "--lockout-min"),
-        ("--threshold", "1.5", "--threshold"),
-    ] {
-        refused(
-            &["mdd", "eval", "scenarios/mdd_arms.toml", flag, value],
-            &[wanted, "outside [0, "],
-            None,
-        );
+    for (flag, value) in [("--lockout-min", "5000"), ("--threshold", "1.5")] {
+        let o = trial(&["mdd", "eval", "scenarios/mdd_arms.toml", flag, value]);
+        assert_refused(&o, &[flag, "outside [0, "]);
     }
 }

@@ -167,6 +167,26 @@ pub struct Outcome {
     pub sensitivity: Vec<sensitivity::Effect>,
 }
 
+impl Outcome {
+    /// The evaluation of id `id` (ids count from 1).
+    pub fn evaluation(&self, id: usize) -> &Evaluation {
+        &self.evaluations[id - 1]
+    }
+
+    /// The best confirmation evaluation.
+    pub fn best_evaluation(&self) -> Option<&Evaluation> {
+        self.best.map(|id| self.evaluation(id))
+    }
+
+    /// The ensemble's evaluations, best first.
+    pub fn members(&self) -> Vec<&Evaluation> {
+        self.ensemble
+            .iter()
+            .map(|&id| self.evaluation(id))
+            .collect()
+    }
+}
+
 /// What the caller wants told while it runs.
 pub trait Progress {
     fn phase(&self, message: &str);

@@ -22,12 +22,7 @@ pub fn evaluations(p: &Protocol, o: &Outcome) -> Table {
 
 /// `ensemble`: the ensemble's confirmation rows, best first.
 pub fn ensemble(p: &Protocol, o: &Outcome) -> Table {
-    let rows: Vec<&Evaluation> = o
-        .ensemble
-        .iter()
-        .map(|&id| &o.evaluations[id - 1])
-        .collect();
-    table_of(p, &rows)
+    table_of(p, &o.members())
 }
 
 fn table_of(p: &Protocol, rows: &[&Evaluation]) -> Table {
@@ -293,7 +288,7 @@ pub fn predictions(o: &Outcome) -> Table {
 
 /// The best setting as a fragment to paste into a scenario's arms.
 pub fn best_toml(p: &Protocol, o: &Outcome) -> String {
-    let Some(best) = o.best.map(|id| &o.evaluations[id - 1]) else {
+    let Some(best) = o.best_evaluation() else {
         return format!(
             "# Calibration `{}`: no setting was evaluated without failures.\n",
             p.name
@@ -467,12 +462,8 @@ fn objective_section(p: &Protocol, obj: &super::protocol::Objective, o: &Outcome
         super::LIMIT_PENALTY,
         obj.within
     );
-    let best = o.best.map(|id| &o.evaluations[id - 1]);
-    let members: Vec<&Evaluation> = o
-        .ensemble
-        .iter()
-        .map(|&id| &o.evaluations[id - 1])
-        .collect();
+    let best = o.best_evaluation();
+    let members = o.members();
     let goals = std::iter::once("maximise".to_string())
         .chain(obj.limits.iter().map(|(_, b)| format!("< {b}")));
     let rows: Vec<Vec<String>> = obj
@@ -793,12 +784,8 @@ pub fn markdown_report(p: &Protocol, o: &Outcome, protocol_display: &str) -> Str
     ));
 
     md.push_str(&parameters_section(p));
-    let best = o.best.map(|id| &o.evaluations[id - 1]);
-    let members: Vec<&Evaluation> = o
-        .ensemble
-        .iter()
-        .map(|&id| &o.evaluations[id - 1])
-        .collect();
+    let best = o.best_evaluation();
+    let members = o.members();
     md.push_str(&anchors_section(p, best, &members));
     if let Some(obj) = &p.objective {
         md.push_str(&objective_section(p, obj, o));

@@ -28,6 +28,22 @@ pub enum Physiology {
 }
 
 impl Physiology {
+    /// The model's name in prose.
+    pub fn model_name(&self) -> &'static str {
+        match self {
+            Physiology::Ohsu(_) => "OHSU",
+            Physiology::UvaPadova(_) => "UVA/Padova",
+        }
+    }
+
+    /// The scenario settings this patient's plant model cannot take.
+    pub fn scenario_refusals(&self) -> &'static [crate::plant::Refusal] {
+        match self {
+            Physiology::Ohsu(_) => &[],
+            Physiology::UvaPadova(_) => crate::plant::uva_padova::SCENARIO_REFUSALS,
+        }
+    }
+
     pub fn weight_kg(&self) -> f64 {
         match self {
             Physiology::Ohsu(p) => p.weight_kg,

@@ -16,6 +16,17 @@ pub mod uva_padova;
 pub use ohsu::{OhsuParams, OhsuPlant};
 use pramlintide::GutSlowing;
 
+/// A scenario setting a plant model cannot take: the key (as the scenario names it), and why.
+/// Each model lists its own ([`uva_padova::SCENARIO_REFUSALS`]); the scenario reader refuses
+/// a scenario that sets one, naming the key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Refusal {
+    /// `simulation.integrator` (refused when it is `euler5`, the OHSU code's scheme),
+    /// `simulation.start_glucose_mg_dl` or `exercise`.
+    pub key: &'static str,
+    pub why: &'static str,
+}
+
 /// Integration method of the plant.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]

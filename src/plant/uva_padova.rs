@@ -13,6 +13,24 @@ use super::exercise::Multipliers;
 use super::pramlintide::{self, GutSlowing};
 use super::{CarbRoute, Plant, PlantError, integrator};
 
+/// What a UVA/Padova scenario cannot set: the OHSU code's integrator, exercise (not part of
+/// the 2008 model) and a start glucose (each patient starts at its own steady state, its Gb).
+pub const SCENARIO_REFUSALS: &[super::Refusal] = &[
+    super::Refusal {
+        key: "simulation.integrator",
+        why: "its plant integrates by RK4 on (at most) 1-min substeps; euler5 (and the \
+              ohsu_code preset) are the OHSU code's scheme",
+    },
+    super::Refusal {
+        key: "exercise",
+        why: "the UVA/Padova 2008 model has no exercise; [[exercise]] needs the OHSU plant",
+    },
+    super::Refusal {
+        key: "simulation.start_glucose_mg_dl",
+        why: "every patient starts at its own basal steady state (its Gb); remove the key",
+    },
+];
+
 /// Number of plant states: the 13 of the model and 3 of pramlintide.
 pub const N_STATES: usize = 16;
 

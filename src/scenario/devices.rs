@@ -11,7 +11,7 @@ use crate::closed_loop::LoopSettings;
 use crate::closed_loop::cgm::{SensorKind, SensorSettings};
 use crate::closed_loop::pump::PumpLimits;
 use crate::closed_loop::rescue::RescueSettings;
-use crate::cohort::{self, VirtualPatient};
+use crate::cohort::VirtualPatient;
 use crate::error::InputError;
 use crate::plant::circadian::Circadian;
 use crate::plant::{IntegratorKind, PlantSettings};
@@ -149,61 +149,51 @@ pub fn loop_settings(
         outcome_signal: spec.outcomes.signal,
     };
 
-    uva_padova_conventions(path, text, spec, patients, &settings)?;
+    plant_refusals(path, text, spec, patients, &settings)?;
     Ok(settings)
 }
 
-/// What a UVA/Padova cohort cannot take: the OHSU code's integrator, exercise (not part of the
-/// model) and a start glucose (each patient starts at its own published steady state). Each
-/// refusal names the key at fault, or the `[[exercise]]` table.
-fn uva_padova_conventions(
+/// Refuses what the cohort's plant model declares it cannot take
+/// ([`crate::plant::Refusal`]), naming the key at fault (or the `[[exercise]]` table).
+fn plant_refusals(
     path: &Path,
     text: &str,
     spec: &ScenarioSpec,
     patients: &[VirtualPatient],
     settings: &LoopSettings,
 ) -> Result<(), InputError> {
-    if !matches!(
-        patients.first().map(|p| &p.physiology),
-        Some(cohort::Physiology::UvaPadova(_))
-    ) {
+    let Some(first) = patients.first() else {
         return Ok(());
-    }
-    let refuse = |field: &str, span: Range<usize>, why: &str| {
-        error_at(
-            path,
-            text,
-            span,
-            field,
-            format!("a UVA/Padova cohort: {why}"),
-        )
     };
-    if settings.plant.integrator == IntegratorKind::Euler5 {
-        let span = match (&spec.simulation.integrator, &spec.preset) {
-            (Some(i), _) => i.span(),
-            (None, Some(p)) => p.span(),
-            (None, None) => unreachable!("euler5 comes from the file or the preset"),
+    let model = first.physiology.model_name();
+    for r in first.physiology.scenario_refusals() {
+        // Where the scenario sets the key, if it does.
+        let span = match r.key {
+            "simulation.integrator" if settings.plant.integrator == IntegratorKind::Euler5 => {
+                match (&spec.simulation.integrator, &spec.preset) {
+                    (Some(i), _) => Some(i.span()),
+                    (None, Some(p)) => Some(p.span()),
+                    (None, None) => unreachable!("euler5 comes from the file or the preset"),
+                }
+            }
+            "simulation.integrator" => None,
+            "exercise" => spec.exercise.first().map(|e| e.span()),
+            "simulation.start_glucose_mg_dl" => spec
+                .simulation
+                .start_glucose_mg_dl
+                .as_ref()
+                .map(|g| g.span()),
+            other => unreachable!("a plant refuses `{other}`, which the reader does not know"),
         };
-        return Err(refuse(
-            "simulation.integrator",
-            span,
-            "its plant integrates by RK4 on (at most) 1-min substeps; euler5 (and the \
-             ohsu_code preset) are the OHSU code's scheme",
-        ));
-    }
-    if let Some(first) = spec.exercise.first() {
-        return Err(refuse(
-            "exercise",
-            first.span(),
-            "the UVA/Padova 2008 model has no exercise; [[exercise]] needs the OHSU plant",
-        ));
-    }
-    if let Some(g) = &spec.simulation.start_glucose_mg_dl {
-        return Err(refuse(
-            "simulation.start_glucose_mg_dl",
-            g.span(),
-            "every patient starts at its own basal steady state (its Gb); remove the key",
-        ));
+        if let Some(span) = span {
+            return Err(error_at(
+                path,
+                text,
+                span,
+                r.key,
+                format!("a {model} cohort: {}", r.why),
+            ));
+        }
     }
     Ok(())
 }

@@ -108,3 +108,39 @@ pub fn t1dexi_import(fa: &Path, ml: Option<&Path>, map: Option<&Path>, out: &Pat
     ]);
     trial(&args)
 }
+
+/// A copy of the repository file `rel` in `dir` under `name`, its relative paths (`"../x"`)
+/// made absolute so that the copy works anywhere, with `edit` applied and `extra` appended.
+pub fn rooted_copy(
+    dir: &Path,
+    rel: &str,
+    name: &str,
+    edit: impl Fn(String) -> String,
+    extra: &str,
+) -> PathBuf {
+    let text = std::fs::read_to_string(root().join(rel))
+        .unwrap()
+        .replace("\"../", &format!("\"{}/", root().display()));
+    let p = dir.join(name);
+    std::fs::write(&p, edit(text) + extra).unwrap();
+    p
+}
+
+/// `trial COMMAND FILE --out OUT -q`.
+pub fn trial_on(command: &str, file: &Path, out: &Path) -> Output {
+    trial(&[
+        command,
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ])
+}
+
+/// Asserts a refusal: exit 2, and every fragment of `wanted` in the message.
+pub fn assert_refused(o: &Output, wanted: &[&str]) {
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
+    for w in wanted {
+        assert!(stderr(o).contains(w), "no `{w}` in: {}", stderr(o));
+    }
+}
