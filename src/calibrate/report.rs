@@ -375,7 +375,7 @@ fn pramlintide_section(o: &Outcome) -> String {
     let mut md = format!(
         "\n## Does pramlintide help?\n\nEach arm's time in range minus insulin-only's, member by member \
          (percentage points): the best setting's, and [min, max] over the {} member{} run. The \
-         clinical direction (Haidar et al. 2020 in people, the seed, Pons Torres et al. 2025 in \
+         clinical direction (Haidar et al. 2020 in people, the paper, Pons Torres et al. 2025 in \
          silico) is +.\n\n",
         o.predicted_members.len(),
         if o.predicted_members.len() == 1 {
@@ -419,7 +419,7 @@ fn pramlintide_section(o: &Outcome) -> String {
         md.push_str(&format!(
             "\nWhich insulin-only cells separate the members where the `{}` arm gains TIR ({helps}) \
              from those where it does not ({not}): each cell's mean in both groups, beside the \
-             seed's value (anchors marked *).\n\n",
+             paper's value (anchors marked *).\n\n",
             analysis::SPLIT_ARM.1
         ));
         let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
@@ -443,7 +443,7 @@ fn pramlintide_section(o: &Outcome) -> String {
                 "insulin-only cell".into(),
                 "pramlintide helps".into(),
                 "does not".into(),
-                "seed".into(),
+                "paper".into(),
             ],
             &rows,
         ));

@@ -462,7 +462,7 @@ pub static SETTINGS: &[Setting] = &[
         scope: Scope::Arm,
         domain: positive(100.0),
         unit: "mcg/h per U/h",
-        doc: "basal: pramlintide rate per unit of the patient's basal insulin rate (the seed's \
+        doc: "basal: pramlintide rate per unit of the patient's basal insulin rate (the paper's \
               \"x IIR\"); required with delivery = \"basal\"",
         get: |a| match a.pramlintide {
             PramlintideArm::Basal { mcg_per_h_per_u_h } => Some(Value::Number(mcg_per_h_per_u_h)),
@@ -494,7 +494,7 @@ pub static SETTINGS: &[Setting] = &[
         scope: Scope::Arm,
         domain: Domain::Word(&["foh", "zoh"]),
         unit: "",
-        doc: "`foh`: Jacobian (seed Eqs 17-18); `zoh`: frozen coefficients",
+        doc: "`foh`: Jacobian (the paper's Eqs 17-18); `zoh`: frozen coefficients",
         get: |a| {
             mpc(a).map(|m| {
                 Value::Word(
@@ -821,7 +821,7 @@ pub static SETTINGS: &[Setting] = &[
         domain: Domain::Word(&["insulin_only", "controller"]),
         unit: "",
         doc: "with `dose = \"twin\"`: model the dosing twin replays on: `insulin_only` (no \
-              pramlintide, a separate MDD component as in the seed) or `controller` (the MPC's \
+              pramlintide, a separate MDD component as in the paper) or `controller` (the MPC's \
               own, pram-aware in aware arms)",
         get: |a| {
             mdd(a).map(|m| {
