@@ -4,8 +4,8 @@
 
 use crate::closed_loop::cgm::SensorKind;
 use crate::closed_loop::rescue::RescueSettings;
-use crate::plant::IntegratorKind;
 use crate::plant::pramlintide::GutSlowing;
+use crate::plant::{IntegratorKind, PlantSettings};
 use serde::{Deserialize, Deserializer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -168,10 +168,10 @@ pub struct SimulationSpec {
     #[serde(default = "default_substep")]
     pub rk4_substep_min: Substep,
     /// Clip endogenous glucose production at zero (default false, as OHSU).
-    #[serde(default)]
+    #[serde(default = "default_clip_egp")]
     pub clip_egp: bool,
     /// Which pramlintide sensitivity slows which gut transfer: `seed` (default), `swapped`, `none`.
-    #[serde(default)]
+    #[serde(default = "default_gut_slowing")]
     pub pramlintide_gut: GutSlowing,
 }
 
@@ -181,16 +181,23 @@ impl Default for SimulationSpec {
             start_glucose_mg_dl: None,
             integrator: None,
             rk4_substep_min: default_substep(),
-            clip_egp: false,
-            pramlintide_gut: GutSlowing::Seed,
+            clip_egp: default_clip_egp(),
+            pramlintide_gut: default_gut_slowing(),
         }
     }
 }
 
 /// Default of `simulation.start_glucose_mg_dl`, mg/dL.
 pub const DEFAULT_START_GLUCOSE_MG_DL: f64 = 160.0;
+// The plant's own defaults (`PlantSettings::default()`, stated there once).
 fn default_substep() -> Substep {
-    Substep(1.0)
+    Substep(PlantSettings::default().rk4_substep_min)
+}
+fn default_clip_egp() -> bool {
+    PlantSettings::default().clip_egp
+}
+fn default_gut_slowing() -> GutSlowing {
+    PlantSettings::default().gut_slowing
 }
 
 /// `[sensor]`
@@ -204,22 +211,26 @@ pub struct SensorSpec {
     /// Reporting range [low, high], mg/dL. Default: none for `ideal`, [40, 400] otherwise.
     pub clip_mg_dl: Option<Spanned<[f64; 2]>>,
     /// Blood-to-interstitial lag time constant, minutes (default 0: none).
-    #[serde(default)]
+    #[serde(default = "default_lag")]
     pub lag_min: Bounded<0, 60>,
 }
 
 impl Default for SensorSpec {
     fn default() -> Self {
         SensorSpec {
-            kind: SensorKind::Ideal,
+            kind: default_sensor(),
             clip_mg_dl: None,
-            lag_min: Bounded(0.0),
+            lag_min: default_lag(),
         }
     }
 }
 
+// The defaults of a scenario that says nothing (`settings::default_loop_settings`).
 fn default_sensor() -> SensorKind {
-    SensorKind::Ideal
+    super::settings::default_loop_settings().sensor.kind
+}
+fn default_lag() -> Bounded<0, 60> {
+    Bounded(super::settings::default_loop_settings().sensor.lag_min)
 }
 
 /// `[circadian]`: insulin sensitivity x (1 + amplitude sin(2 pi t / 24 h + phase)).
@@ -314,7 +325,7 @@ fn default_rescue_recheck() -> Minutes {
     Minutes(RescueSettings::default().recheck_min)
 }
 fn default_rescue_tmax() -> Bounded<1, 120> {
-    Bounded(20.0)
+    Bounded(PlantSettings::default().rescue_tmax_min)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
