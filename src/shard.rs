@@ -27,22 +27,126 @@ pub struct ShardSpec {
 
 impl std::str::FromStr for ShardSpec {
     type Err = String;
+    /// `I/N` (I counts from 1), `index0=I/N` (I counts from 0, as HTCondor's `$(Process)`), or
+    /// `auto/N` (the index the scheduler gives the task: [`SCHEDULERS`]). See README, "Shards".
     fn from_str(s: &str) -> Result<Self, String> {
+        Self::parse_with(s, &|k| std::env::var(k).ok())
+    }
+}
+
+/// The task index each scheduler gives an array task, in the environment, and how it counts.
+pub struct SchedulerIndex {
+    pub scheduler: &'static str,
+    pub variable: &'static str,
+    /// The variable holding the array's first index (Slurm), subtracted; `None`: from 0.
+    pub first: Option<&'static str>,
+}
+
+/// What `--shard auto/N` reads. Exactly one must be set.
+pub const SCHEDULERS: [SchedulerIndex; 3] = [
+    SchedulerIndex {
+        scheduler: "Slurm",
+        variable: "SLURM_ARRAY_TASK_ID",
+        first: Some("SLURM_ARRAY_TASK_MIN"),
+    },
+    SchedulerIndex {
+        scheduler: "PBS Pro (qsub -J 0-<N-1>)",
+        variable: "PBS_ARRAY_INDEX",
+        first: None,
+    },
+    SchedulerIndex {
+        scheduler: "a Kubernetes indexed Job",
+        variable: "JOB_COMPLETION_INDEX",
+        first: None,
+    },
+];
+
+impl ShardSpec {
+    /// [`FromStr`](std::str::FromStr) with the environment given (for tests).
+    pub fn parse_with(s: &str, env: &dyn Fn(&str) -> Option<String>) -> Result<Self, String> {
         let (i, n) = s
             .split_once('/')
-            .ok_or_else(|| format!("expected I/N (e.g. 2/4), got `{s}`"))?;
-        let parse = |v: &str, what: &str| {
+            .ok_or_else(|| format!("expected I/N (e.g. 2/4), auto/N or index0=I/N, got `{s}`"))?;
+        let whole = |v: &str, what: &str| {
             v.trim()
                 .parse::<usize>()
                 .map_err(|_| format!("{what} `{v}` is not a whole number"))
         };
-        let (index, count) = (parse(i, "shard index")?, parse(n, "shard count")?);
-        if count == 0 || index == 0 || index > count {
+        let count = whole(n, "shard count")?;
+        if count == 0 {
+            return Err("the shard count must be at least 1".into());
+        }
+        let index0 = if i.trim() == "auto" {
+            Self::scheduler_index(env)?
+        } else if let Some(zero_based) = i.trim().strip_prefix("index0=") {
+            whole(zero_based, "shard index")?
+        } else {
+            let index = whole(i, "shard index")?;
+            if index == 0 {
+                return Err(format!(
+                    "need 1 <= I <= N, got 0/{count} (shards count from 1; write \
+                     index0=I/N for an index that counts from 0)"
+                ));
+            }
+            index - 1
+        };
+        if index0 >= count {
             return Err(format!(
-                "need 1 <= I <= N, got {index}/{count} (shards count from 1)"
+                "shard {} of {count} does not exist (need 1 <= I <= N; the index counted from \
+                 0 is {index0})",
+                index0 + 1
             ));
         }
-        Ok(ShardSpec { index, count })
+        Ok(ShardSpec {
+            index: index0 + 1,
+            count,
+        })
+    }
+
+    /// The 0-based task index from the one scheduler variable that is set.
+    fn scheduler_index(env: &dyn Fn(&str) -> Option<String>) -> Result<usize, String> {
+        let set: Vec<&SchedulerIndex> = SCHEDULERS
+            .iter()
+            .filter(|s| env(s.variable).is_some())
+            .collect();
+        let names = || {
+            SCHEDULERS
+                .iter()
+                .map(|s| s.variable)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let s = match set.as_slice() {
+            [one] => *one,
+            [] => return Err(format!("--shard auto/N needs one of {} set", names())),
+            many => {
+                return Err(format!(
+                    "--shard auto/N found more than one scheduler index set ({}): give I/N",
+                    many.iter()
+                        .map(|s| s.variable)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+        };
+        let read = |var: &str| -> Result<usize, String> {
+            let v = env(var).unwrap_or_default();
+            v.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("{var} = `{v}` ({}) is not a whole number", s.scheduler))
+        };
+        let id = read(s.variable)?;
+        let first = match s.first {
+            Some(var) if env(var).is_some() => read(var)?,
+            Some(var) => return Err(format!("{} is set but {var} is not", s.variable)),
+            None => 0,
+        };
+        id.checked_sub(first).ok_or_else(|| {
+            format!(
+                "{} = {id} is below the array's first index {first}",
+                s.variable
+            )
+        })
     }
 }
 
@@ -335,8 +439,109 @@ mod tests {
             "2/4".parse::<ShardSpec>(),
             Ok(ShardSpec { index: 2, count: 4 })
         );
-        for bad in ["0/4", "5/4", "1/0", "x/2", "3", "-1/2"] {
+        for bad in ["0/4", "5/4", "1/0", "x/2", "3", "-1/2", "index0=4/4"] {
             assert!(bad.parse::<ShardSpec>().is_err(), "{bad}");
+        }
+        assert_eq!(
+            "index0=0/4".parse::<ShardSpec>(),
+            Ok(ShardSpec { index: 1, count: 4 })
+        );
+    }
+
+    fn env_of(pairs: &[(&str, &str)]) -> impl Fn(&str) -> Option<String> {
+        let map: std::collections::BTreeMap<String, String> = pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        move |k| map.get(k).cloned()
+    }
+
+    #[test]
+    fn auto_reads_each_schedulers_index_and_refuses_a_missing_or_bad_one() {
+        let auto = |pairs: &[(&str, &str)]| ShardSpec::parse_with("auto/4", &env_of(pairs));
+        let shard = |index| Ok(ShardSpec { index, count: 4 });
+        // Slurm counts from the array's first index, whatever it is.
+        for first in [0, 1, 7] {
+            for k in 0..4 {
+                let (id, min) = ((first + k).to_string(), first.to_string());
+                let e = [
+                    ("SLURM_ARRAY_TASK_ID", id.as_str()),
+                    ("SLURM_ARRAY_TASK_MIN", &min),
+                ];
+                assert_eq!(auto(&e), shard(k + 1));
+            }
+        }
+        assert_eq!(auto(&[("PBS_ARRAY_INDEX", "0")]), shard(1));
+        assert_eq!(auto(&[("JOB_COMPLETION_INDEX", "3")]), shard(4));
+        for bad in [
+            &[][..],
+            &[("JOB_COMPLETION_INDEX", "4")],
+            &[("JOB_COMPLETION_INDEX", "x")],
+            &[("PBS_ARRAY_INDEX", "1"), ("JOB_COMPLETION_INDEX", "1")],
+            &[("SLURM_ARRAY_TASK_ID", "2")],
+            &[("SLURM_ARRAY_TASK_ID", "0"), ("SLURM_ARRAY_TASK_MIN", "1")],
+        ] {
+            assert!(auto(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    /// The `--shard` argument each committed recipe passes, with the values its scheduler
+    /// substitutes or sets for task k of 4, names shard k + 1: the recipes and the parser agree.
+    #[test]
+    fn every_committed_recipe_passes_each_task_its_own_shard() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        type Values = fn(usize) -> Vec<(&'static str, String)>;
+        // (file, the argument as written, what the scheduler substitutes in it, what it
+        // sets in the environment), for a 4-task array.
+        let cases: [(&str, &str, Values, Values); 4] = [
+            (
+                "contrib/slurm/trial-array.sbatch",
+                "\"$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\"",
+                |k| {
+                    // submit.sh submits --array=1-N.
+                    vec![
+                        ("$SLURM_ARRAY_TASK_ID", (k + 1).to_string()),
+                        ("$SLURM_ARRAY_TASK_COUNT", "4".into()),
+                    ]
+                },
+                |_| vec![],
+            ),
+            (
+                "contrib/pbs/trial-array.pbs",
+                "\"auto/$TRIAL_SHARDS\"",
+                |_| vec![("$TRIAL_SHARDS", "4".into())],
+                |k| vec![("PBS_ARRAY_INDEX", k.to_string())],
+            ),
+            (
+                "contrib/kubernetes/trial-indexed-job.yaml",
+                "\"auto/4\"",
+                |_| vec![],
+                |k| vec![("JOB_COMPLETION_INDEX", k.to_string())],
+            ),
+            (
+                "contrib/htcondor/trial.sub",
+                "index0=$(Process)/$(shards)",
+                |k| vec![("$(Process)", k.to_string()), ("$(shards)", "4".into())],
+                |_| vec![],
+            ),
+        ];
+        for (file, written, substituted, environment) in cases {
+            let text = std::fs::read_to_string(root.join(file)).unwrap();
+            assert!(
+                text.contains(&format!("--shard {written}")),
+                "{file} passes --shard {written}"
+            );
+            let mut seen = Vec::new();
+            for k in 0..4 {
+                let mut arg = written.trim_matches('"').to_string();
+                for (from, to) in substituted(k) {
+                    arg = arg.replace(from, &to);
+                }
+                let env = environment(k);
+                let lookup = |v: &str| env.iter().find(|(a, _)| *a == v).map(|(_, b)| b.clone());
+                seen.push(ShardSpec::parse_with(&arg, &lookup).unwrap().index);
+            }
+            assert_eq!(seen, [1, 2, 3, 4], "{file}");
         }
     }
 }

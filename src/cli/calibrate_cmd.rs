@@ -33,7 +33,8 @@ pub struct CalibrateArgs {
     pub keep_parts: bool,
     /// Compute only shard I of N of the batch phases (grid and Latin hypercube) into
     /// OUT/parts and stop; merge every shard's parts directory into one --out and run the
-    /// protocol there with --resume (calibration/README.md, "Shards").
+    /// protocol there with --resume (calibration/README.md, "Shards"). `auto/N` and
+    /// `index0=I/N` as for `trial run --shard`.
     #[arg(long, conflicts_with_all = ["resume", "keep_parts"])]
     pub shard: Option<crate::shard::ShardSpec>,
     /// No progress and no report on stdout.

@@ -39,7 +39,8 @@ pub struct RunArgs {
     #[arg(long, short)]
     pub quiet: bool,
     /// Run only shard I of N (patients by sorted id, round robin) and leave part files for
-    /// `trial merge`. I counts from 1, as Slurm array ids do with --array=1-N.
+    /// `trial merge`. I counts from 1; `auto/N` takes the index from Slurm, PBS Pro or a
+    /// Kubernetes indexed Job, `index0=I/N` counts from 0 (HTCondor's $(Process)).
     #[arg(long, value_name = "I/N")]
     pub shard: Option<ShardSpec>,
     /// Continue an interrupted run in the same --out: keep its finished (arm, patient)
