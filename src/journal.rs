@@ -134,7 +134,16 @@ pub fn open(dir: &Path, out: &Path, owner: &Owner, mode: Mode) -> Result<(), Inp
             }
         }
         None => {
-            if std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some()) {
+            // A command killed while it wrote journal.json leaves only its temporary: that is
+            // trial's own, and the journal was never started.
+            let entries: Vec<PathBuf> = std::fs::read_dir(dir)
+                .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+                .unwrap_or_default();
+            if !entries.is_empty() && entries.iter().all(|p| is_temporary(p)) {
+                for p in &entries {
+                    std::fs::remove_file(p).map_err(|e| io_error(p, e))?;
+                }
+            } else if !entries.is_empty() {
                 return Err(InputError::new(
                     dir,
                     "(directory)",
@@ -162,8 +171,16 @@ fn is_ours(path: &Path) -> bool {
         return false;
     };
     let part = !name.starts_with('.') && name.ends_with(&format!(".{}", crate::parts::EXTENSION));
-    let temporary = name.starts_with('.') && name.contains(".tmp-");
-    part || temporary || name == OWNER_FILE
+    part || is_temporary(path) || name == OWNER_FILE
+}
+
+/// A hidden temporary of trial's writers (`.<name>.tmp-<pid>[-<n>]`), never a final file.
+fn is_temporary(path: &Path) -> bool {
+    path.is_file()
+        && path
+            .file_name()
+            .map(|n| n.to_string_lossy())
+            .is_some_and(|n| n.starts_with('.') && n.contains(".tmp-"))
 }
 
 /// Every part file under `dir`, at any depth (a calibration keeps one directory per setting).
@@ -246,6 +263,23 @@ mod tests {
             assert!(e.message.contains("no trial journal claims"), "{e}");
         }
         assert!(j.join("my_notes.txt").exists());
+    }
+
+    /// Regression (a flake of the lock test): a command killed while it wrote journal.json
+    /// left only the owner file's temporary, and the next command refused the directory as
+    /// holding foreign files.
+    #[test]
+    fn a_journal_killed_while_being_started_is_not_foreign() {
+        let dir = tempfile::tempdir().unwrap();
+        let j = dir.path().join("parts");
+        std::fs::create_dir_all(&j).unwrap();
+        std::fs::write(j.join(".journal.json.tmp-4194304000"), "{").unwrap();
+        open(&j, dir.path(), &owner("run", "s"), Mode::Fresh).unwrap();
+        let left: Vec<_> = std::fs::read_dir(&j)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, [OWNER_FILE]);
     }
 
     #[test]
