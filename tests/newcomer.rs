@@ -78,6 +78,14 @@ fn a_second_run_into_an_out_in_use_is_refused_and_a_stale_lock_is_taken_over() {
         stderr(&o)
     );
     assert!(t.elapsed().as_secs() < 20, "the refusal was not immediate");
+    // Kill it once its journal is started, so that what the next commands find is known.
+    while !out.join("parts/journal.json").exists() {
+        assert!(
+            started.elapsed().as_secs() < 60,
+            "the first run never started its journal"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
     first.kill().unwrap();
     first.wait().unwrap();
     assert!(lock.exists(), "a killed run leaves its lock");
