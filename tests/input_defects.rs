@@ -7,18 +7,11 @@
 //! input and a duplicate patient; calibration parameters are numbers in Parquet.
 
 mod common;
-use common::{assert_refused, root, run_scenario, stderr, trial, trial_on};
-use std::path::{Path, PathBuf};
+use common::{assert_refused, root, run_scenario, stderr, trial, trial_on, write_file};
 
 /// `text` with every relative path `"../x"` made absolute from the repository root.
 fn rooted(text: &str) -> String {
     text.replace("\"../", &format!("\"{}/", root().display()))
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 fn read(rel: &str) -> String {
@@ -35,7 +28,7 @@ fn a_directory_where_a_file_is_expected_says_so() {
     let o = out.to_str().unwrap();
     let is_dir = "is a directory, not a file";
 
-    let s = write(
+    let s = write_file(
         tmp.path(),
         "cohort.toml",
         &rooted(&read("scenarios/smoke.toml")).replace(
@@ -56,12 +49,12 @@ fn a_directory_where_a_file_is_expected_says_so() {
         &format!("[meals]\nsource = \"csv\"\npath = {d:?}\n"),
     );
     let meals = meals.replace("source = \"generate\"\n", "");
-    let s = write(tmp.path(), "meals.toml", &meals);
+    let s = write_file(tmp.path(), "meals.toml", &meals);
     assert_refused(
         &trial(&["run", s.to_str().unwrap(), "--out", o]),
         &["meals.path", is_dir],
     );
-    let s = write(
+    let s = write_file(
         tmp.path(),
         "model.toml",
         &rooted(&read("scenarios/mdd_arms.toml")).replace(
@@ -74,7 +67,7 @@ fn a_directory_where_a_file_is_expected_says_so() {
         &["arms.mdd.model", is_dir],
     );
     let protocol = rooted(&read("calibration/smoke.toml"));
-    let p = write(
+    let p = write_file(
         tmp.path(),
         "p1.toml",
         &protocol.replace(
@@ -89,7 +82,7 @@ fn a_directory_where_a_file_is_expected_says_so() {
         &trial(&["calibrate", p.to_str().unwrap(), "--out", o]),
         &["field `scenario`", is_dir],
     );
-    let p = write(
+    let p = write_file(
         tmp.path(),
         "p2.toml",
         &protocol.replace(
@@ -114,7 +107,7 @@ fn a_crlf_cohort_reports_the_line_an_editor_shows() {
     let mut fields: Vec<String> = lines[3].split(',').map(String::from).collect();
     fields[1] = "heavy".into();
     lines[3] = fields.join(",");
-    let c = write(tmp.path(), "crlf.csv", &(lines.join("\r\n") + "\r\n"));
+    let c = write_file(tmp.path(), "crlf.csv", &(lines.join("\r\n") + "\r\n"));
     let out = tmp.path().join("out");
     assert_refused(
         &trial(&[
@@ -174,7 +167,7 @@ fn published_cells_errors_name_the_line_and_the_key() {
             ),
         ),
     ] {
-        let f = write(tmp.path(), name, &text);
+        let f = write_file(tmp.path(), name, &text);
         let protocol = rooted(&read("calibration/smoke.toml")).replace(
             &format!(
                 "\"{}/scenarios/published/jacobs2025.toml\"",
@@ -182,7 +175,7 @@ fn published_cells_errors_name_the_line_and_the_key() {
             ),
             &format!("{:?}", f.to_str().unwrap()),
         );
-        let p = write(tmp.path(), &format!("p_{name}"), &protocol);
+        let p = write_file(tmp.path(), &format!("p_{name}"), &protocol);
         let out = tmp.path().join("out");
         assert_refused(&trial_on("calibrate", &p, &out), &[name, &wanted]);
     }
@@ -230,7 +223,7 @@ fn calibration_batches_are_bounded_before_any_work() {
         protocol +=
             &format!("\n[[parameters]]\nsetting = \"{key}\"\nrange = [2.0, 9.0]\ngrid = 40\n");
     }
-    let p = write(tmp.path(), "huge.toml", &protocol);
+    let p = write_file(tmp.path(), "huge.toml", &protocol);
     let out = tmp.path().join("out");
     assert_refused(
         &trial_on("calibrate", &p, &out),
@@ -259,7 +252,7 @@ fn an_anchor_on_the_detector_of_an_arm_without_one_is_refused() {
         ),
         "",
     );
-    let s = write(tmp.path(), "no_detector.toml", &scenario);
+    let s = write_file(tmp.path(), "no_detector.toml", &scenario);
     let protocol = protocol.replace(
         &format!(
             "scenario = \"{}/scenarios/smoke_mpc.toml\"",
@@ -267,7 +260,7 @@ fn an_anchor_on_the_detector_of_an_arm_without_one_is_refused() {
         ),
         &format!("scenario = {:?}", s.to_str().unwrap()),
     );
-    let p = write(tmp.path(), "mdd_anchor.toml", &protocol);
+    let p = write_file(tmp.path(), "mdd_anchor.toml", &protocol);
     let out = tmp.path().join("out");
     assert_refused(
         &trial_on("calibrate", &p, &out),
@@ -297,7 +290,7 @@ fn compare_refuses_runs_of_two_cohort_files_with_the_same_ids() {
         f[1] = (f[1].parse::<f64>().unwrap() + 1.0).to_string();
         other += &(f.join(",") + "\n");
     }
-    let c = write(tmp.path(), "other.csv", &other);
+    let c = write_file(tmp.path(), "other.csv", &other);
     let o = run_scenario(
         &root().join("scenarios/smoke.toml"),
         &b,
@@ -317,7 +310,7 @@ fn compare_refuses_runs_of_two_cohort_files_with_the_same_ids() {
 #[test]
 fn cohort_import_refuses_to_overwrite_its_input_and_a_duplicate_patient() {
     let tmp = tempfile::tempdir().unwrap();
-    let cohort = write(tmp.path(), "c.csv", &read("cohorts/smoke.csv"));
+    let cohort = write_file(tmp.path(), "c.csv", &read("cohorts/smoke.csv"));
     assert_refused(
         &trial(&[
             "cohort",
@@ -340,7 +333,7 @@ fn cohort_import_refuses_to_overwrite_its_input_and_a_duplicate_patient() {
     };
     let quest = std::fs::read_to_string(params.with_file_name("Quest.csv")).unwrap();
     let second = quest.lines().nth(1).unwrap();
-    let q = write(tmp.path(), "Quest.csv", &format!("{quest}{second}\n"));
+    let q = write_file(tmp.path(), "Quest.csv", &format!("{quest}{second}\n"));
     let out = tmp.path().join("uva.csv");
     let last_line = quest.lines().count() + 1;
     assert_refused(

@@ -4,14 +4,8 @@
 //! cannot run as written is refused (exit 2, file, line and field) instead of running wrong.
 
 mod common;
-use common::{assert_refused, rooted_copy, trial, trial_on};
+use common::{assert_refused, rooted_copy, trial, trial_on, write_file};
 use std::path::Path;
-
-fn fragment(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 /// `trial run SCENARIO --settings FRAGMENT`, refused with `wanted`, and nothing written.
 fn refused_with_settings(scenario: &str, fragment: &Path, out: &Path, wanted: &[&str]) {
@@ -38,7 +32,7 @@ fn basal_delivery_without_a_rate_is_refused_by_every_route() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     // --settings: every pram-aware arm would deliver no insulin (before, exit 0).
-    let f = fragment(
+    let f = write_file(
         tmp.path(),
         "basal.toml",
         "[arms.pramlintide]\ndelivery = \"basal\"\n",
@@ -88,7 +82,7 @@ fn basal_delivery_without_a_rate_is_refused_by_every_route() {
 #[test]
 fn an_unaware_model_on_the_independent_arm_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let f = fragment(
+    let f = write_file(
         tmp.path(),
         "unaware.toml",
         "[arms.mpc]\nmodel = \"unaware\"\n",
@@ -109,7 +103,7 @@ fn an_unaware_model_on_the_independent_arm_is_refused() {
 fn a_swept_key_cannot_be_set_again_by_another_route() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
-    let f = fragment(
+    let f = write_file(
         tmp.path(),
         "ratio.toml",
         "[arms.pramlintide]\nmcg_per_u = 9.0\n",

@@ -60,10 +60,15 @@ impl Run {
             }
             values.insert(m.clone(), map);
         }
+        // run.json once: the signal its tables are on (CGM when it names none) and its cohort.
+        let record = crate::run::record::RunRecord::read(dir);
         Ok(Run {
             arms,
-            signal: crate::run::recorded_outcome_signal(dir),
-            cohort: crate::run::record::RunRecord::read(dir).and_then(|r| r.input("cohort")),
+            signal: record
+                .as_ref()
+                .map(|r| r.outcome_signal)
+                .unwrap_or_default(),
+            cohort: record.and_then(|r| r.input("cohort")),
             values,
         })
     }

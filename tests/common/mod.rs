@@ -144,3 +144,10 @@ pub fn assert_refused(o: &Output, wanted: &[&str]) {
         assert!(stderr(o).contains(w), "no `{w}` in: {}", stderr(o));
     }
 }
+
+/// Writes `text` to `dir/name` and returns the path.
+pub fn write_file(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
