@@ -283,6 +283,48 @@ pub fn read(path: &Path) -> Result<Part, InputError> {
     decode(path, &bytes)
 }
 
+/// Why a part on disk cannot be used.
+#[derive(Debug)]
+pub enum PartError {
+    /// Unreadable, truncated or edited (its checksum fails): a resume recomputes it.
+    Damaged(InputError),
+    /// Intact but not this command's: another fingerprint, or an arm and patient other than
+    /// its file name says. Never recomputed over: the command refuses.
+    Foreign(InputError),
+}
+
+impl From<PartError> for InputError {
+    fn from(e: PartError) -> Self {
+        match e {
+            PartError::Damaged(e) | PartError::Foreign(e) => e,
+        }
+    }
+}
+
+/// Reads a part and checks that it is the one its reader wants: its fingerprint is
+/// `fingerprint`, and its arm index and patient are those of its file name. `foreign` is
+/// the message for a part of another fingerprint (what it is, and what to do).
+pub fn read_checked(path: &Path, fingerprint: &str, foreign: &str) -> Result<Part, PartError> {
+    let part = read(path).map_err(PartError::Damaged)?;
+    let refuse =
+        |field: &str, why: String| Err(PartError::Foreign(InputError::new(path, field, why)));
+    if part.fingerprint != fingerprint {
+        return refuse("fingerprint", foreign.to_string());
+    }
+    let r = &part.result;
+    let named = path.file_name().map(|n| n.to_string_lossy().into_owned());
+    if named.as_deref() != Some(file_name(r.arm_index, &r.patient_id).as_str()) {
+        return refuse(
+            "patient_id",
+            format!(
+                "holds arm {} and patient `{}`, which is not what its file name says",
+                r.arm_index, r.patient_id
+            ),
+        );
+    }
+    Ok(part)
+}
+
 /// Writes a part under its final name by way of a hidden temporary file and a rename. No
 /// fsync: a rename after a complete write survives the process being killed (the case this
 /// journal is for); after a power loss a damaged part is detected on reading and recomputed.

@@ -378,22 +378,16 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, InputError> {
                         ),
                     ));
                 }
-                let part = parts::read(&path)?;
+                // Its index and patient are checked against its name, which was built from
+                // the manifest's.
+                let part = parts::read_checked(
+                    &path,
+                    &m.fingerprint,
+                    "differs from the shard's manifest (written by another run)",
+                )?;
                 let wrong = |field: &str, msg: String| Err(InputError::new(&path, field, msg));
-                if part.fingerprint != m.fingerprint {
-                    return wrong(
-                        "fingerprint",
-                        "differs from the shard's manifest (written by another run)".into(),
-                    );
-                }
-                if part.result.arm_index != arm_index || &part.result.arm != arm {
+                if &part.result.arm != arm {
                     return wrong("arm", format!("is `{}`, expected `{arm}`", part.result.arm));
-                }
-                if &part.result.patient_id != id {
-                    return wrong(
-                        "patient_id",
-                        format!("is `{}`, expected `{id}`", part.result.patient_id),
-                    );
                 }
                 if m.traces && part.result.trace.is_none() {
                     return wrong(

@@ -1,7 +1,8 @@
-//! One way in for every setting (src/scenario/settings.rs): a value that reaches an arm by
-//! `--settings`, `[[sweeps]]`, a calibration parameter or `trial mdd eval`'s flags is checked
-//! by the registry and by the arm's whole-arm checks exactly as in `[[arms]]`, so an arm that
-//! cannot run as written is refused (exit 2, file, line and field) instead of running wrong.
+//! One way in for every setting (src/scenario/settings.rs, world_settings.rs): a value that
+//! reaches an arm or the scenario's shared world by `--settings`, `[[sweeps]]`, a calibration
+//! parameter or `trial mdd eval`'s flags is checked by the registry and by the whole-arm and
+//! whole-world checks exactly as in the scenario's own tables, so a scenario that cannot run
+//! as written is refused (exit 2, file, line and field) instead of running wrong.
 
 mod common;
 use common::{assert_refused, rooted_copy, trial, trial_on, write_file};
@@ -145,4 +146,130 @@ fn mdd_eval_flags_go_through_the_registry() {
         let o = trial(&["mdd", "eval", "scenarios/mdd_arms.toml", flag, value]);
         assert_refused(&o, &[flag, "outside [0, "]);
     }
+}
+
+#[test]
+fn scenario_wide_tables_are_refused_the_same_way_by_every_route() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    // (scenario, fragment, what the refusal says)
+    let cases: [(&str, &str, &[&str]); 6] = [
+        // The ohsu_code preset's exact pumps have no increment (before: silently ignored).
+        (
+            "scenarios/ohsu/test_population.toml",
+            "[pumps]\ninsulin_increment_u = 0.1\n",
+            &["pumps.insulin_increment_u", "set pumps.exact = false"],
+        ),
+        // The whole-world check: the default increment 0.05 U above a new maximum.
+        (
+            "scenarios/smoke.toml",
+            "[pumps]\ninsulin_max_per_step_u = 0.01\n",
+            &[
+                "pumps.insulin_increment_u",
+                "exceeds the maximum per step 0.01 U",
+            ],
+        ),
+        // What the cohort's plant model refuses.
+        (
+            "scenarios/uva_padova_arms.toml",
+            "[simulation]\nstart_glucose_mg_dl = 120\n",
+            &["simulation.start_glucose_mg_dl", "a UVA/Padova cohort"],
+        ),
+        (
+            "scenarios/smoke.toml",
+            "[sensor]\nlag_min = 5\nkind = \"ohsu\"\n",
+            &["sensor.lag_min", "own interstitial step"],
+        ),
+        (
+            "scenarios/smoke.toml",
+            "[rescue]\nthreshold_mg_dl = 300\n",
+            &["rescue.threshold_mg_dl", "300 is outside [40, 120]"],
+        ),
+        (
+            "scenarios/smoke.toml",
+            "[rescue]\nthresold_mg_dl = 60\n",
+            &[
+                "unknown key `thresold_mg_dl` of [rescue]",
+                "threshold_mg_dl",
+            ],
+        ),
+    ];
+    for (i, (scenario, fragment, wanted)) in cases.into_iter().enumerate() {
+        let name = format!("fragment{i}.toml");
+        let f = write_file(tmp.path(), &name, fragment);
+        let mut all = vec![format!("{name}:2:")];
+        all.extend(wanted.iter().map(|w| w.to_string()));
+        let all: Vec<&str> = all.iter().map(String::as_str).collect();
+        refused_with_settings(scenario, &f, &out, &all);
+        // The same table in the scenario file itself is refused for the same reason (with
+        // the ohsu_code preset given to the smoke scenario; the file's own [sensor] goes).
+        let preset = if scenario.contains("ohsu") {
+            "preset = \"ohsu_code\"\n"
+        } else {
+            ""
+        };
+        let in_file = if scenario.contains("uva_padova") {
+            scenario
+        } else {
+            "scenarios/smoke.toml"
+        };
+        let s = rooted_copy(
+            tmp.path(),
+            in_file,
+            &format!("scenario{i}.toml"),
+            |t| {
+                format!(
+                    "{preset}{}",
+                    t.replace("[sensor]\nkind = \"dexcom_g6\"\n", "")
+                )
+            },
+            &format!("\n{fragment}"),
+        );
+        assert_refused(&trial_on("run", &s, &out), &all[1..]);
+        assert!(!out.exists(), "partial output");
+    }
+    // A calibration parameter takes the same check, before any work.
+    let p = with_entry(
+        tmp.path(),
+        "calibration/smoke.toml",
+        "protocol.toml",
+        "\n[[parameters]]\nsetting = \"pumps.insulin_max_per_step_u\"\nvalues = [25.0, 0.01]\n",
+    );
+    assert_refused(
+        &trial_on("calibrate", &p, &out),
+        &[
+            "protocol.toml:",
+            "parameters.values",
+            "exceeds the maximum per step 0.01 U",
+        ],
+    );
+    assert!(!out.exists(), "refused before any work");
+}
+
+#[test]
+fn a_scenario_wide_setting_from_a_fragment_takes_effect() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |fragment: Option<&str>, out: &str| {
+        let out = tmp.path().join(out);
+        let mut args = vec![
+            "run".to_string(),
+            "scenarios/smoke.toml".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "-q".into(),
+        ];
+        if let Some(text) = fragment {
+            let f = write_file(tmp.path(), "rescue.toml", text);
+            args.extend(["--settings".into(), f.to_str().unwrap().into()]);
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = trial(&args);
+        assert!(o.status.success(), "{}", common::stderr(&o));
+        std::fs::read_to_string(out.join("patients.csv")).unwrap()
+    };
+    let base = run(None, "base");
+    let same = run(Some("[rescue]\nthreshold_mg_dl = 70\n"), "same");
+    let higher = run(Some("[rescue]\nthreshold_mg_dl = 110\n"), "higher");
+    assert_eq!(base, same, "the default value, given, changes nothing");
+    assert_ne!(base, higher, "a higher rescue threshold changed nothing");
 }

@@ -53,7 +53,7 @@ fn the_parity_scenario_drives_the_plant_as_a_hand_written_loop() {
         let Physiology::UvaPadova(params) = &p.physiology else {
             panic!("{} is not a UVA/Padova patient", p.id)
         };
-        let mut plant = UvaPadovaPlant::new((**params).clone(), GutSlowing::Seed, 0.25);
+        let mut plant = UvaPadovaPlant::new((**params).clone(), GutSlowing::Paper, 0.25);
         let basal_u = params.basal_u_per_h() / 12.0;
         let trace = r.trace.as_ref().unwrap();
         for k in 0..288u32 {

@@ -14,8 +14,8 @@ use crate::closed_loop::LoopSettings;
 use crate::engine::{self, PatientResult, RunOptions, Status};
 use crate::error::InputError;
 use crate::parts;
-use crate::scenario::settings;
 use crate::scenario::{Arm, Scenario, sha256_hex};
+use crate::scenario::{settings, world_settings};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -42,18 +42,31 @@ pub fn apply(arm: &Arm, keys: &[String], setting: &Setting) -> Result<Arm, Strin
     Ok(a)
 }
 
-/// The scenario-wide settings with every scenario-wide parameter of `setting` applied.
+/// The scenario's world with every scenario-wide parameter of `setting` applied, checked as
+/// a whole (`world_settings::check_world`) as a scenario's own tables are.
 pub fn apply_world(
-    world: &LoopSettings,
+    scenario: &Scenario,
     keys: &[String],
     setting: &Setting,
 ) -> Result<LoopSettings, String> {
-    let mut w = world.clone();
+    let mut w = scenario.settings.clone();
+    let mut any = false;
     for (key, value) in keys.iter().zip(setting) {
         if settings::find(key).is_some_and(|s| s.is_scenario_wide()) {
             settings::apply_scenario(&mut w, key, value)
                 .map_err(|e| format!("{key} = {value}: {e}"))?;
+            any = true;
         }
+    }
+    if any {
+        world_settings::check_world(&w, &scenario.patients).map_err(|f| {
+            format!(
+                "{}: {} (with {})",
+                f.keys[0],
+                f.why,
+                canonical(keys, setting).trim_end().replace('\n', ", ")
+            )
+        })?;
     }
     Ok(w)
 }
@@ -133,21 +146,16 @@ impl Evaluator {
         let listing = parts::list(&dir)
             .map_err(|e| InputError::new(&dir, "(directory)", format!("cannot list: {e}")))?;
         for path in listing {
-            match parts::read(&path) {
-                Ok(part) if part.fingerprint == fingerprint => {
+            let foreign = "belongs to another setting or other inputs; use --restart to \
+                           discard the old results";
+            match parts::read_checked(&path, &fingerprint, foreign) {
+                Ok(part) => {
                     let r = part.result;
                     found.insert((r.arm_index, r.patient_id.clone()), r);
                     self.resumed += 1;
                 }
-                Ok(_) => {
-                    return Err(InputError::new(
-                        &path,
-                        "fingerprint",
-                        "belongs to another setting or other inputs; use --restart to discard \
-                         the old results",
-                    ));
-                }
-                Err(e) => {
+                Err(parts::PartError::Foreign(e)) => return Err(e),
+                Err(parts::PartError::Damaged(e)) => {
                     self.recomputed.push(format!("{e}; recomputing it"));
                     let _ = std::fs::remove_file(&path);
                 }
@@ -209,7 +217,7 @@ impl Evaluator {
                 continue;
             }
             let have = &self.cache[&(scenario_index, text.clone())];
-            let world = apply_world(&scenario.settings, &self.keys, setting)
+            let world = apply_world(scenario, &self.keys, setting)
                 .map_err(|e| anyhow::anyhow!("applying a setting: {e}"))?;
             for &a in arms {
                 let todo: Vec<usize> = patients

@@ -6,7 +6,7 @@
 use crate::error::InputError;
 use crate::paper::{Published, load_published};
 use crate::scenario::settings::{self, Domain, Value};
-use crate::scenario::{self, ControllerConfig, Scenario, arms::from_toml};
+use crate::scenario::{self, ControllerConfig, Scenario, world_settings};
 use crate::toml_input;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -449,11 +449,28 @@ fn objective(
 }
 
 /// A parameter goes through the arms' own checks: it may not change a key a sweep set on an
-/// arm, and each of its listed values must leave every arm it acts on complete.
+/// arm, and each of its listed values (or a range's ends) must leave every arm it acts on
+/// complete; a scenario-wide one must leave the scenario's world whole.
 fn check_on_arms(scenario: &Scenario, key: &str, span: &Span) -> Result<(), String> {
     let Some(setting) = settings::find(key) else {
         return Ok(());
     };
+    if setting.is_scenario_wide() {
+        let values = match span {
+            Span::Values(values) => values.clone(),
+            Span::Range { lo, hi, .. } => vec![Value::Number(*lo), Value::Number(*hi)],
+        };
+        for v in &values {
+            let mut w = scenario.settings.clone();
+            settings::apply_scenario(&mut w, key, v)
+                .map_err(|m| format!("{key} = {v}: {m}"))
+                .and_then(|()| {
+                    world_settings::check_world(&w, &scenario.patients)
+                        .map_err(|f| format!("{key} = {v}: {}: {}", f.keys[0], f.why))
+                })?;
+        }
+        return Ok(());
+    }
     for arm in scenario.arms.iter().filter(|a| (setting.get)(a).is_some()) {
         arm.check_not_swept(key)?;
         if let Span::Values(values) = span {
@@ -627,7 +644,7 @@ fn parameters(
                 }
                 let mut values = Vec::new();
                 for raw in v.get_ref() {
-                    let value = from_toml(raw)
+                    let value = settings::Value::from_toml(raw)
                         .and_then(|x| setting.domain.check(&x))
                         .map_err(|m| {
                             toml_input::at(

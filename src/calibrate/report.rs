@@ -319,9 +319,7 @@ pub fn best_toml(p: &Protocol, o: &Outcome) -> String {
         }
     );
     for (table, lines) in tables {
-        let scenario_wide = settings::SETTINGS
-            .iter()
-            .any(|s| s.table() == table && s.is_scenario_wide());
+        let scenario_wide = settings::all().any(|s| s.table() == table && s.is_scenario_wide());
         out.push_str(&if scenario_wide {
             format!("[{table}]\n")
         } else {
@@ -525,7 +523,7 @@ fn parameters_section(p: &Protocol) -> String {
     let mut md = String::new();
     md.push_str("## Free parameters\n\nApplied to every arm they act on (anchored and predicted alike).\n\n");
     let defaults = crate::scenario::default_arms();
-    let world = settings::default_loop_settings();
+    let world = crate::closed_loop::LoopSettings::default();
     let rows: Vec<Vec<String>> = p
         .parameters
         .iter()

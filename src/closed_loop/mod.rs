@@ -21,7 +21,11 @@ use controller::{Announcement, Controller, DeviceHistory, Observation, Pramlinti
 use pump::{Pump, PumpLimits};
 use rescue::{RescueSettings, Rescuer};
 
-/// Settings shared by every arm of a scenario.
+/// Where every patient starts unless the scenario says (OHSU: 160 mg/dL), mg/dL.
+pub const DEFAULT_START_GLUCOSE_MG_DL: f64 = 160.0;
+
+/// Settings shared by every arm of a scenario. `Default` is a scenario that says nothing of
+/// them; each part states its own defaults where it is defined.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LoopSettings {
     /// The plant starts at its steady state for this glucose (OHSU: 160 mg/dL).
@@ -36,6 +40,22 @@ pub struct LoopSettings {
     pub circadian: Circadian,
     /// Which glucose the outcome metrics are computed on.
     pub outcome_signal: OutcomeSignal,
+}
+
+impl Default for LoopSettings {
+    fn default() -> Self {
+        LoopSettings {
+            start_glucose_mg_dl: DEFAULT_START_GLUCOSE_MG_DL,
+            plant: PlantSettings::default(),
+            sensor: cgm::SensorSettings::default(),
+            insulin_pump: PumpLimits::DEFAULT_INSULIN,
+            pramlintide_pump: PumpLimits::DEFAULT_PRAMLINTIDE,
+            rescue: RescueSettings::default(),
+            exercise: ExercisePlan::default(),
+            circadian: Circadian::default(),
+            outcome_signal: OutcomeSignal::default(),
+        }
+    }
 }
 
 /// The glucose signal behind the outcome metrics (TIR, LBGI, mean, ...; docs/model.md,

@@ -20,6 +20,24 @@ impl PumpLimits {
         increment: 0.0,
         max_per_period: f64::INFINITY,
     };
+
+    /// The insulin pump of a scenario that says nothing, U: 0.05-U increments, at most 25 U
+    /// (a maximum bolus) in one period.
+    pub const DEFAULT_INSULIN: PumpLimits = PumpLimits {
+        increment: 0.05,
+        max_per_period: 25.0,
+    };
+
+    /// The pramlintide pump's, mcg: 0.3 mcg (0.05 U of a 6 mcg/U co-formulation), at most
+    /// 150 mcg (25 U x 6 mcg/U) in one period.
+    pub const DEFAULT_PRAMLINTIDE: PumpLimits = PumpLimits {
+        increment: 0.3,
+        max_per_period: 150.0,
+    };
+
+    pub fn is_exact(&self) -> bool {
+        *self == Self::EXACT
+    }
 }
 
 #[derive(Clone, Debug)]

@@ -1,6 +1,7 @@
 //! Rescue carbohydrate, the OHSU rule (`GetRescueCarb`; docs/model.md, "Devices"): when the CGM
-//! reads below 70 mg/dL, 20 g is eaten 20 minutes later (absorbed by the plant's fast rescue
-//! gut), and glucose is checked again 40 minutes after the rescue is eaten. "40 min after a
+//! reads below the threshold, a fixed amount is eaten after a delay (absorbed by the plant's
+//! fast rescue gut), and glucose is checked again some minutes after the rescue is eaten; the
+//! OHSU numbers (70 mg/dL, 20 g, 20 and 40 min) are the defaults below. "40 min after a
 //! rescue" is read as after the eating, so that the first rescue can act before a second one
 //! is decided. The OHSU code's intended insulin cut never reached its plant and is not modelled.
 
@@ -13,20 +14,15 @@ pub struct RescueSettings {
     pub recheck_min: u32,
 }
 
-impl RescueSettings {
-    /// Minutes from the low reading to eating (a constant: the scenario reader needs it
-    /// before a preset may change it).
-    pub const DEFAULT_DELAY_MIN: u32 = 20;
-}
-
-/// The rule's defaults, stated here once (the scenario's `[rescue]` table reads them).
+/// The rule's defaults, stated here once (the `[rescue]` keys of the settings registry read
+/// them back).
 impl Default for RescueSettings {
     fn default() -> Self {
         RescueSettings {
             enabled: true,
             threshold_mg_dl: 70.0,
             carbs_g: 20.0,
-            delay_min: Self::DEFAULT_DELAY_MIN,
+            delay_min: 20,
             recheck_min: 40,
         }
     }

@@ -40,6 +40,18 @@ pub enum IntegratorKind {
     Rk4,
 }
 
+impl IntegratorKind {
+    pub const ALL: [IntegratorKind; 2] = [IntegratorKind::Rk4, IntegratorKind::Euler5];
+
+    /// The name as a scenario writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorKind::Rk4 => "rk4",
+            IntegratorKind::Euler5 => "euler5",
+        }
+    }
+}
+
 /// Plant options that a scenario may set.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlantSettings {
@@ -59,7 +71,7 @@ impl Default for PlantSettings {
             integrator: IntegratorKind::Rk4,
             rk4_substep_min: 1.0,
             clip_egp: false,
-            gut_slowing: GutSlowing::Seed,
+            gut_slowing: GutSlowing::Paper,
             rescue_tmax_min: 20.0,
         }
     }

@@ -43,7 +43,7 @@ pub fn concentration_pg_per_ml(qp2_pg_per_kg: f64, qp3_pg_per_kg: f64) -> f64 {
 pub enum GutSlowing {
     /// SfP1 on D1 -> D2, SfP2 on D2 -> plasma (the paper's Eqs 1-2).
     #[default]
-    Seed,
+    Paper,
     /// SfP2 on D1 -> D2, SfP1 on D2 -> plasma.
     Swapped,
     /// Pramlintide has no effect on the gut (a control experiment).
@@ -51,10 +51,22 @@ pub enum GutSlowing {
 }
 
 impl GutSlowing {
+    /// Every reading, in the README's order.
+    pub const ALL: [GutSlowing; 3] = [GutSlowing::Paper, GutSlowing::Swapped, GutSlowing::None];
+
+    /// The name as a scenario writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            GutSlowing::Paper => "paper",
+            GutSlowing::Swapped => "swapped",
+            GutSlowing::None => "none",
+        }
+    }
+
     /// Sensitivities applied to the (first, second) gut transfers.
     pub fn sensitivities(self) -> (f64, f64) {
         match self {
-            GutSlowing::Seed => (SF_P1, SF_P2),
+            GutSlowing::Paper => (SF_P1, SF_P2),
             GutSlowing::Swapped => (SF_P2, SF_P1),
             GutSlowing::None => (0.0, 0.0),
         }

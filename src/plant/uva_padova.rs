@@ -380,7 +380,7 @@ mod tests {
     }
 
     fn plant(p: &UvaPadovaParams, substep: f64) -> UvaPadovaPlant {
-        UvaPadovaPlant::new(p.clone(), GutSlowing::Seed, substep)
+        UvaPadovaPlant::new(p.clone(), GutSlowing::Paper, substep)
     }
 
     fn basal_u_per_period(p: &UvaPadovaParams) -> f64 {

@@ -278,24 +278,18 @@ fn previous_results(
     let patients: HashSet<&String> = scenario.patients.iter().map(|p| &p.id).collect();
     let (mut kept, mut recomputed) = (Vec::new(), Vec::new());
     for path in found {
-        let part = match parts::read(&path) {
+        let foreign = "was written by a run with other inputs, seed or trial version; use \
+                       --restart to discard the old results";
+        let part = match parts::read_checked(&path, fingerprint, foreign) {
             Ok(p) => p,
-            Err(e) => {
+            Err(parts::PartError::Damaged(e)) => {
                 recomputed.push(format!("{e}; recomputing it"));
                 std::fs::remove_file(&path)
                     .with_context(|| format!("removing {}", path.display()))?;
                 continue;
             }
+            Err(parts::PartError::Foreign(e)) => return Err(e.into()),
         };
-        if part.fingerprint != fingerprint {
-            return Err(InputError::new(
-                &path,
-                "fingerprint",
-                "was written by a run with other inputs, seed or trial version; \
-                 use --restart to discard the old results",
-            )
-            .into());
-        }
         let mut r = part.result;
         let wanted = scenario
             .arms

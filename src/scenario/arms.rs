@@ -6,7 +6,7 @@
 
 use super::settings::{self, Value};
 use super::spec::{ArmSpec, ControllerKind, SweepSpec};
-use super::{Arm, ControllerConfig, PramlintideArm, at, hashed, resolve};
+use super::{Arm, ControllerConfig, PramlintideArm, at, hashed, resolve, world_settings};
 use crate::closed_loop::AnnounceSettings;
 use crate::closed_loop::controller::mpc::MddSettings;
 use crate::closed_loop::controller::{MpcSettings, StandardTherapySettings};
@@ -26,19 +26,6 @@ pub(super) struct Source<'a> {
 impl Source<'_> {
     fn error<T>(&self, spanned: &Spanned<T>, field: &str, message: String) -> InputError {
         at(self.path, self.text, spanned, field, message)
-    }
-}
-
-/// A TOML value as a setting value.
-pub fn from_toml(v: &toml::Value) -> Result<Value, String> {
-    match v {
-        toml::Value::Integer(i) => Ok(Value::Number(*i as f64)),
-        toml::Value::Float(f) => Ok(Value::Number(*f)),
-        toml::Value::String(s) => Ok(Value::Word(s.clone())),
-        toml::Value::Boolean(b) => Ok(Value::Flag(*b)),
-        other => Err(format!(
-            "`{other}`: expected a number, a word or true/false"
-        )),
     }
 }
 
@@ -179,7 +166,7 @@ fn apply(
     let full = format!("{table}.{key}");
     let field = format!("arms.{full}");
     let Some(setting) = settings::find(&full) else {
-        let known: Vec<&str> = settings::SETTINGS
+        let known: Vec<&str> = settings::ARM_SETTINGS
             .iter()
             .filter(|s| s.table() == table)
             .map(|s| s.name())
@@ -193,7 +180,7 @@ fn apply(
             ),
         ));
     };
-    from_toml(value.get_ref())
+    Value::from_toml(value.get_ref())
         .and_then(|v| settings::apply(arm, setting.key, &v))
         .map_err(|m| src.error(value, &field, m))
 }
@@ -232,7 +219,7 @@ pub(super) fn expand_sweep(
     }
     let mut expanded: Vec<Arm> = Vec::new();
     for raw in sweep.values.get_ref() {
-        let v = from_toml(raw)
+        let v = Value::from_toml(raw)
             .and_then(|v| setting.domain.check(&v))
             .map_err(|m| src.error(&sweep.values, "sweeps.values", format!("{m} for {key}")))?;
         let mut arm = arms[index].clone();
@@ -281,39 +268,56 @@ pub fn default_arms() -> Vec<Arm> {
 }
 
 /// A settings fragment (`best.toml` of a calibration): `[arms.<table>] key = value` lines,
-/// and the scenario-wide tables a calibration may free (`[sensor]`, `[circadian]`,
-/// `[outcomes]`).
+/// and the scenario-wide tables (`[simulation]`, `[sensor]`, `[pumps]`, `[rescue]`,
+/// `[circadian]`, `[outcomes]`).
 #[derive(Debug, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SettingsFile {
     #[serde(default)]
     arms: std::collections::BTreeMap<String, super::spec::SettingsTable>,
+    simulation: Option<super::spec::SettingsTable>,
     sensor: Option<super::spec::SettingsTable>,
+    pumps: Option<super::spec::SettingsTable>,
+    rescue: Option<super::spec::SettingsTable>,
     circadian: Option<super::spec::SettingsTable>,
     outcomes: Option<super::spec::SettingsTable>,
 }
 
 /// Applies a settings fragment to every arm each setting acts on; a setting that acts on no
-/// arm of the scenario is an error (it would silently do nothing). The file joins the run's
-/// inputs, so its results are fingerprinted with it.
+/// arm of the scenario is an error (it would silently do nothing). Scenario-wide values go
+/// through the same registry and whole-world check as the scenario's own tables. The file
+/// joins the run's inputs, so its results are fingerprinted with it.
 pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Result<(), InputError> {
     let text = crate::error::read_to_string(path, "(file)")?;
     let spec: SettingsFile =
         toml::from_str(&text).map_err(|e| super::toml_error(path, &text, &e))?;
     let src = Source { path, text: &text };
     let scenario_wide = [
+        ("simulation", &spec.simulation),
         ("sensor", &spec.sensor),
+        ("pumps", &spec.pumps),
+        ("rescue", &spec.rescue),
         ("circadian", &spec.circadian),
         ("outcomes", &spec.outcomes),
     ];
+    let mut given: Vec<(&'static str, &Spanned<toml::Value>)> = Vec::new();
     for (table, entries) in scenario_wide {
         let Some(entries) = entries else { continue };
-        for (key, value) in entries.get_ref() {
-            let full = format!("{table}.{key}");
-            from_toml(value.get_ref())
-                .and_then(|v| settings::apply_scenario(&mut scenario.settings, &full, &v))
-                .map_err(|m| src.error(value, &full, m))?;
-        }
+        let set = world_settings::apply_table(&mut scenario.settings, table, entries.get_ref())
+            .map_err(|(entry, field, why)| src.error(entry, &field, why))?;
+        given.extend(set);
+    }
+    if let Some(&(_, first)) = given.first() {
+        world_settings::check_world(&scenario.settings, &scenario.patients).map_err(|fault| {
+            // At the fragment's entry for a key at fault, else at its first scenario-wide
+            // entry (the fragment made the world fail).
+            let at = fault
+                .keys
+                .iter()
+                .find_map(|k| given.iter().find(|(g, _)| g == k))
+                .map_or(first, |&(_, e)| e);
+            src.error(at, fault.keys[0], fault.why)
+        })?;
     }
     // Per arm, the first entry that acted on it: where a failed whole-arm check points.
     let mut first_entry: Vec<Option<(&Spanned<toml::Value>, String)>> =
@@ -331,7 +335,7 @@ pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Resul
                         format!("`{full}` is not a setting that can be set here"),
                     )
                 })?;
-            let v = from_toml(value.get_ref()).map_err(|m| src.error(value, &field, m))?;
+            let v = Value::from_toml(value.get_ref()).map_err(|m| src.error(value, &field, m))?;
             let mut acted = false;
             for (arm, first) in scenario.arms.iter_mut().zip(&mut first_entry) {
                 if (setting.get)(arm).is_some() {

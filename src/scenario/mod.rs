@@ -9,6 +9,7 @@ mod exercise;
 mod meal_log;
 pub mod settings;
 pub mod spec;
+pub mod world_settings;
 
 pub use arms::default_arms;
 

@@ -1,21 +1,21 @@
-//! Every setting of an arm, declared once: its key (`table.name`, as written in the scenario
-//! under `[arms.<table>]`), what values it takes, its unit, what it means, whether a sweep or
+//! Every setting, declared once: its key (`table.name`, as written in the scenario under
+//! `[arms.<table>]`, or in the scenario's own `[<table>]` for the scenario-wide ones of
+//! [`super::world_settings`]), what values it takes, its unit, what it means, whether a sweep or
 //! a calibration may vary it, and how it reads and writes an [`Arm`]. The arm parser, the
 //! `[[sweeps]]` expansion, `trial calibrate`'s free parameters and `trial settings` (the
-//! README's key table) all go through [`SETTINGS`], so a name, range or default cannot
+//! README's key table) all go through [`all`], so a name, range or default cannot
 //! disagree between them.
 //!
 //! Defaults are not written here: they are what a freshly built arm holds (`MpcSettings`,
-//! `MddSettings::new`, `DosingSettings::default`, ...), read back through `get`.
+//! `MddSettings::new`, `DosingSettings::default`, ...) or `LoopSettings::default()`, read
+//! back through `get`.
 
 use super::{Arm, ControllerConfig, PramlintideArm};
-use crate::closed_loop::cgm::SensorKind;
+use crate::closed_loop::LoopSettings;
 use crate::closed_loop::controller::mpc::IobCurve;
 use crate::closed_loop::controller::mpc::dosing::TwinStart;
 use crate::closed_loop::controller::mpc::dosing::{DetectionDose, TwinModel};
 use crate::closed_loop::controller::mpc::linearize::Linearization;
-use crate::closed_loop::{LoopSettings, OutcomeSignal};
-use crate::plant::circadian::PhaseRule;
 
 /// A value of a setting.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,6 +23,8 @@ pub enum Value {
     Number(f64),
     Word(String),
     Flag(bool),
+    /// A range `[low, high]` (the sensor's reporting range).
+    Pair(f64, f64),
 }
 
 impl std::fmt::Display for Value {
@@ -31,6 +33,7 @@ impl std::fmt::Display for Value {
             Value::Number(v) => write!(f, "{v}"),
             Value::Word(w) => write!(f, "{w}"),
             Value::Flag(b) => write!(f, "{b}"),
+            Value::Pair(lo, hi) => write!(f, "[{lo}, {hi}]"),
         }
     }
 }
@@ -43,6 +46,35 @@ impl Value {
             Value::Number(v) => format!("{v}"),
             Value::Word(w) => format!("{w:?}"),
             Value::Flag(b) => b.to_string(),
+            Value::Pair(lo, hi) => format!(
+                "[{}, {}]",
+                Value::Number(*lo).toml(),
+                Value::Number(*hi).toml()
+            ),
+        }
+    }
+
+    /// A TOML value as a setting's value (checked against a domain later).
+    pub fn from_toml(v: &toml::Value) -> Result<Value, String> {
+        let number = |v: &toml::Value| match v {
+            toml::Value::Integer(i) => Some(*i as f64),
+            toml::Value::Float(f) => Some(*f),
+            _ => None,
+        };
+        match v {
+            toml::Value::String(s) => Ok(Value::Word(s.clone())),
+            toml::Value::Boolean(b) => Ok(Value::Flag(*b)),
+            toml::Value::Array(a) => match a.as_slice() {
+                [lo, hi] if number(lo).is_some() && number(hi).is_some() => {
+                    Ok(Value::Pair(number(lo).unwrap(), number(hi).unwrap()))
+                }
+                _ => Err(format!(
+                    "`{v}`: expected a number, a word, true/false or [low, high]"
+                )),
+            },
+            other => number(other).map(Value::Number).ok_or_else(|| {
+                format!("`{other}`: expected a number, a word, true/false or [low, high]")
+            }),
         }
     }
 }
@@ -67,6 +99,14 @@ pub enum Domain {
     Flag,
     /// A file, relative to the scenario file (not sweepable).
     Path,
+    /// One of these numbers.
+    Choice(&'static [f64]),
+    /// A range `[low, high]` with lo <= low < high <= hi, or the word `word` (not sweepable).
+    Interval {
+        lo: f64,
+        hi: f64,
+        word: &'static str,
+    },
 }
 
 impl Domain {
@@ -125,6 +165,24 @@ impl Domain {
                     .join(", ")
             )),
             (Domain::Flag, Value::Flag(_)) => Ok(v.clone()),
+            (Domain::Choice(xs), Value::Number(x)) if xs.contains(x) => Ok(v.clone()),
+            (Domain::Choice(xs), other) => Err(format!(
+                "`{other}`: expected one of {}",
+                Domain::Choice(xs).describe()
+            )),
+            (Domain::Interval { lo, hi, .. }, Value::Pair(a, b)) => {
+                if a.is_finite() && b.is_finite() && lo <= a && a < b && b <= hi {
+                    Ok(v.clone())
+                } else {
+                    Err(format!(
+                        "[{a}, {b}] is not a range {lo} <= low < high <= {hi}"
+                    ))
+                }
+            }
+            (Domain::Interval { word, .. }, Value::Word(w)) if w == word => Ok(v.clone()),
+            (Domain::Interval { word, .. }, other) => {
+                Err(format!("`{other}`: expected [low, high] or \"{word}\""))
+            }
             (Domain::Path, Value::Word(_)) => Ok(v.clone()),
             (Domain::Real { .. } | Domain::Whole { .. }, other) => {
                 Err(format!("`{other}`: expected a number"))
@@ -155,12 +213,20 @@ impl Domain {
                 .join(", "),
             Domain::Flag => "true, false".into(),
             Domain::Path => "file".into(),
+            Domain::Choice(xs) => xs
+                .iter()
+                .map(|x| format!("`{x}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            Domain::Interval { lo, hi, word } => {
+                format!("`[low, high]` within [{lo}, {hi}], or `\"{word}\"`")
+            }
         }
     }
 
     /// Can `[[sweeps]]` and `trial calibrate` vary it?
     pub fn sweepable(&self) -> bool {
-        !matches!(self, Domain::Path)
+        !matches!(self, Domain::Path | Domain::Interval { .. })
     }
 
     /// Bounds of a numeric domain (for calibration ranges).
@@ -240,15 +306,22 @@ impl Setting {
     }
 }
 
+/// Every setting: the arms' ([`ARM_SETTINGS`]), then the scenario-wide ones
+/// ([`super::world_settings::WORLD_SETTINGS`]).
+pub fn all() -> impl Iterator<Item = &'static Setting> {
+    ARM_SETTINGS
+        .iter()
+        .chain(super::world_settings::WORLD_SETTINGS)
+}
+
 /// The setting with this key.
 pub fn find(key: &str) -> Option<&'static Setting> {
-    SETTINGS.iter().find(|s| s.key == key)
+    all().find(|s| s.key == key)
 }
 
 /// Every sweepable key, for error messages.
 pub fn sweepable_keys() -> Vec<&'static str> {
-    SETTINGS
-        .iter()
+    all()
         .filter(|s| s.domain.sweepable())
         .map(|s| s.key)
         .collect()
@@ -274,14 +347,14 @@ pub fn apply_scenario(world: &mut LoopSettings, key: &str, value: &Value) -> Res
     s.set_scenario(world, &v)
 }
 
-fn number(v: &Value) -> f64 {
+pub(super) fn number(v: &Value) -> f64 {
     match v {
         Value::Number(x) => *x,
         _ => unreachable!("checked against a numeric domain"),
     }
 }
 
-fn word(v: &Value) -> &str {
+pub(super) fn word(v: &Value) -> &str {
     match v {
         Value::Word(w) => w,
         _ => unreachable!("checked against a word domain"),
@@ -340,7 +413,7 @@ fn standard_mut(
     }
 }
 
-const fn real(lo: f64, hi: f64) -> Domain {
+pub(super) const fn real(lo: f64, hi: f64) -> Domain {
     Domain::Real {
         lo,
         hi,
@@ -348,7 +421,7 @@ const fn real(lo: f64, hi: f64) -> Domain {
     }
 }
 
-const fn positive(hi: f64) -> Domain {
+pub(super) const fn positive(hi: f64) -> Domain {
     Domain::Real {
         lo: 0.0,
         hi,
@@ -357,7 +430,7 @@ const fn positive(hi: f64) -> Domain {
 }
 
 /// Every arm setting. Order: the README's.
-pub static SETTINGS: &[Setting] = &[
+pub static ARM_SETTINGS: &[Setting] = &[
     Setting {
         key: "announce.fraction",
         scope: Scope::Arm,
@@ -855,138 +928,18 @@ pub static SETTINGS: &[Setting] = &[
             Ok(())
         },
     },
-    Setting {
-        key: "sensor.kind",
-        scope: Scope::Scenario {
-            get: |s| Value::Word(s.sensor.kind.name().into()),
-            set: |s, v| {
-                let kind = SensorKind::ALL
-                    .into_iter()
-                    .find(|k| k.name() == word(v))
-                    .expect("checked against the domain");
-                if kind == SensorKind::Ohsu && s.sensor.lag_min > 0.0 {
-                    return Err("the ohsu sensor has its own interstitial step: the \
-                                scenario's sensor.lag_min must be 0"
-                        .into());
-                }
-                // A noisy sensor reports within [40, 400] mg/dL unless the scenario says.
-                if kind != SensorKind::Ideal && s.sensor.clip_mg_dl.is_none() {
-                    s.sensor.clip_mg_dl = Some(DEFAULT_CLIP_MG_DL);
-                }
-                s.sensor.kind = kind;
-                Ok(())
-            },
-        },
-        domain: Domain::Word(&["ideal", "breton2008", "dexcom_g6", "ohsu"]),
-        unit: "",
-        doc: "the CGM: `ideal` (plasma glucose exactly, as the OHSU code), `breton2008`, \
-              `dexcom_g6` (Vettoretti 2019) or `ohsu` (the OHSU simulator's: 3.78-min \
-              interstitial step, 0.95 + 0.004/day gain, +6.35 mg/dL, AR(2) noise)",
-        get: not_in_an_arm,
-        set: refused_in_an_arm,
-    },
-    Setting {
-        key: "circadian.amplitude",
-        scope: Scope::Scenario {
-            get: |s| Value::Number(s.circadian.amplitude),
-            set: |s, v| {
-                s.circadian.amplitude = number(v);
-                Ok(())
-            },
-        },
-        domain: real(0.0, super::devices::MAX_CIRCADIAN_AMPLITUDE),
-        unit: "",
-        doc: "insulin sensitivity x (1 + amplitude sin(2 pi t / 24 h + phase)); 0 = none (the \
-              OHSU code's cycle has 0.2)",
-        get: not_in_an_arm,
-        set: refused_in_an_arm,
-    },
-    Setting {
-        key: "circadian.phase",
-        scope: Scope::Scenario {
-            get: |s| Value::Word(s.circadian.phase.name().into()),
-            set: |s, v| {
-                s.circadian.phase = PhaseRule::ALL
-                    .into_iter()
-                    .find(|r| r.name() == word(v))
-                    .expect("checked against the domain");
-                Ok(())
-            },
-        },
-        domain: Domain::Word(&["subject_number", "random", "aligned"]),
-        unit: "",
-        doc: "each patient's phase: `subject_number` (2 pi x 0.77 x the number ending its id, \
-              the OHSU code's), `random` (seeded per patient) or `aligned` (0)",
-        get: not_in_an_arm,
-        set: refused_in_an_arm,
-    },
-    Setting {
-        key: "outcomes.signal",
-        scope: Scope::Scenario {
-            get: |s| Value::Word(s.outcome_signal.name().into()),
-            set: |s, v| {
-                s.outcome_signal = OutcomeSignal::ALL
-                    .into_iter()
-                    .find(|o| o.name() == word(v))
-                    .expect("checked against the domain");
-                Ok(())
-            },
-        },
-        domain: Domain::Word(&["cgm", "plasma"]),
-        unit: "",
-        doc: "the glucose the outcome metrics are computed on: `cgm` (the paper's \"Mean CGM\") \
-              or `plasma`",
-        get: not_in_an_arm,
-        set: refused_in_an_arm,
-    },
 ];
-
-/// A scenario-wide setting's arm accessors: no arm has it, and an arm refuses it.
-fn not_in_an_arm(_: &Arm) -> Option<Value> {
-    None
-}
-fn refused_in_an_arm(_: &mut Arm, _: &Value) -> Result<(), String> {
-    Err(
-        "a scenario-wide setting: write it in the scenario's own table (e.g. [sensor]), not in \
-         an arm"
-            .into(),
-    )
-}
-
-/// A noisy sensor's reporting range unless the scenario gives one, mg/dL.
-pub const DEFAULT_CLIP_MG_DL: (f64, f64) = (40.0, 400.0);
 
 /// The paper's co-formulation ratio, the default of `pramlintide.mcg_per_u`.
 const CO_FORMULATION: f64 = crate::closed_loop::controller::mpc::CO_FORMULATION_MCG_PER_U;
 
-/// The scenario-wide settings a scenario has when it says nothing of them.
-pub fn default_loop_settings() -> LoopSettings {
-    use crate::closed_loop::cgm::SensorSettings;
-    use crate::closed_loop::pump::PumpLimits;
-    LoopSettings {
-        start_glucose_mg_dl: super::spec::DEFAULT_START_GLUCOSE_MG_DL,
-        plant: Default::default(),
-        sensor: SensorSettings {
-            kind: SensorKind::Ideal,
-            clip_mg_dl: None,
-            lag_min: 0.0,
-        },
-        insulin_pump: PumpLimits::EXACT,
-        pramlintide_pump: PumpLimits::EXACT,
-        rescue: Default::default(),
-        exercise: Default::default(),
-        circadian: Default::default(),
-        outcome_signal: Default::default(),
-    }
-}
-
 /// The README's table of keys: key, values, unit, default, meaning.
 pub fn markdown_table() -> String {
     let defaults = super::default_arms();
-    let world = default_loop_settings();
+    let world = LoopSettings::default();
     let mut out =
         String::from("| key | values | unit | default | meaning |\n|---|---|---|---|---|\n");
-    for s in SETTINGS {
+    for s in all() {
         let default = match (s.domain, s.value_in(&world, &defaults)) {
             (Domain::Path, _) => "- (off)".to_string(),
             (Domain::Whole { .. }, Some(Value::Number(x))) => format!("`{x}`"),
@@ -1013,49 +966,16 @@ mod tests {
 
     #[test]
     fn keys_are_unique_and_dotted() {
-        for (i, s) in SETTINGS.iter().enumerate() {
+        let every: Vec<&Setting> = all().collect();
+        for (i, s) in every.iter().enumerate() {
             assert!(s.key.contains('.'), "{}", s.key);
-            assert!(SETTINGS[..i].iter().all(|t| t.key != s.key), "{}", s.key);
+            assert!(every[..i].iter().all(|t| t.key != s.key), "{}", s.key);
         }
-    }
-
-    #[test]
-    fn every_scenario_wide_setting_reads_back_what_it_writes_and_no_arm_takes_it() {
-        let mut arm = super::super::default_arms().remove(1);
-        for s in SETTINGS.iter().filter(|s| s.is_scenario_wide()) {
-            let mut world = default_loop_settings();
-            let v = match s.domain {
-                Domain::Real { lo, hi, .. } => Value::Number(lo + 0.37 * (hi - lo)),
-                Domain::Word(w) => Value::Word(w[w.len() - 1].into()),
-                _ => unreachable!("{}", s.key),
-            };
-            s.set_scenario(&mut world, &v).unwrap();
-            assert_eq!(s.value_in(&world, &[]), Some(v.clone()), "{}", s.key);
-            assert!((s.get)(&arm).is_none() && s.acts_on(&arm), "{}", s.key);
-            let e = apply(&mut arm, s.key, &v).unwrap_err();
-            assert!(e.contains("scenario-wide"), "{e}");
-        }
-        // A noisy sensor chosen this way reports in [40, 400] mg/dL, as in a scenario.
-        let mut world = default_loop_settings();
-        let kind = find("sensor.kind").unwrap();
-        kind.set_scenario(&mut world, &Value::Word("ohsu".into()))
-            .unwrap();
-        assert_eq!(world.sensor.clip_mg_dl, Some(DEFAULT_CLIP_MG_DL));
-        // An arm setting is not written into the scenario.
-        let weight = find("mpc.insulin_weight").unwrap();
-        assert!(
-            weight
-                .set_scenario(&mut world, &Value::Number(1.0))
-                .is_err()
-        );
     }
 
     #[test]
     fn every_setting_reads_back_what_it_writes_on_an_arm_that_has_it() {
-        for s in SETTINGS
-            .iter()
-            .filter(|s| s.domain.sweepable() && !s.is_scenario_wide())
-        {
+        for s in ARM_SETTINGS.iter().filter(|s| s.domain.sweepable()) {
             let mut arms = super::super::default_arms();
             // Basal pramlintide has no default rate: make an arm that has the key.
             let mut basal = arms[1].clone();
@@ -1077,7 +997,7 @@ mod tests {
                 Domain::Whole { lo, hi } => Value::Number(((lo + hi) / 2) as f64),
                 Domain::Word(w) => Value::Word(w[w.len() - 1].into()),
                 Domain::Flag => Value::Flag(true),
-                Domain::Path => unreachable!(),
+                Domain::Path | Domain::Choice(_) | Domain::Interval { .. } => unreachable!(),
             };
             apply(&mut arm, s.key, &v).unwrap_or_else(|e| panic!("{}: {e}", s.key));
             if s.key == "pramlintide.delivery" {

@@ -35,6 +35,17 @@ pub struct SensorSettings {
     pub lag_min: f64,
 }
 
+/// A scenario that says nothing: the ideal sensor, unclipped, without lag.
+impl Default for SensorSettings {
+    fn default() -> Self {
+        SensorSettings {
+            kind: SensorKind::Ideal,
+            clip_mg_dl: None,
+            lag_min: 0.0,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SensorKind {
