@@ -1,5 +1,6 @@
 //! One patient in one arm, every 5 minutes: plant -> CGM -> (rescue) -> controller -> pumps
-//! -> plant. [`run_patient`] is the whole loop; the devices and controllers live in the
+//! -> plant. [`simulation::Simulation`] is one period of the loop as a value to advance and
+//! [`run_patient`] the whole loop over it; the devices and controllers live in the other
 //! submodules, the body in [`crate::plant`], and they know nothing of each other.
 
 pub mod cgm;
@@ -7,19 +8,20 @@ pub mod controller;
 pub mod meal_detector;
 pub mod pump;
 pub mod rescue;
+pub mod simulation;
 
 use crate::cohort::{Physiology, VirtualPatient};
 use crate::meals::MealSchedule;
 use crate::plant::circadian::Circadian;
-use crate::plant::exercise::{self, Multipliers, Session};
+use crate::plant::exercise::Session;
 use crate::plant::steady_state::{SteadyStateError, steady_state};
 use crate::plant::uva_padova::UvaPadovaPlant;
-use crate::plant::{CarbRoute, OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
+use crate::plant::{OhsuParams, OhsuPlant, Plant, PlantError, PlantSettings};
 use crate::rng::{Rng, Stream};
-use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
-use controller::{Announcement, Controller, DeviceHistory, Observation, PramlintidePlan};
-use pump::{Pump, PumpLimits};
-use rescue::{RescueSettings, Rescuer};
+use controller::{Announcement, Controller, PramlintidePlan};
+use pump::PumpLimits;
+use rescue::RescueSettings;
+use simulation::Simulation;
 
 /// Where every patient starts unless the scenario says (OHSU: 160 mg/dL), mg/dL.
 pub const DEFAULT_START_GLUCOSE_MG_DL: f64 = 160.0;
@@ -167,6 +169,8 @@ pub enum LoopError {
     Plant(#[from] PlantError),
     #[error("{0}")]
     Setting(String),
+    #[error("{0}")]
+    Controller(String),
 }
 
 /// Meals the user will announce, in announcement order (drawn from the patient's own stream,
@@ -217,7 +221,8 @@ pub fn build_plant(
     })
 }
 
-/// Simulates one patient under one controller for the schedule's days.
+/// Simulates one patient under one controller for the schedule's days: a loop over
+/// [`Simulation::step`].
 ///
 /// Carbohydrate eaten at any minute of a period is given at the period's start (the control
 /// grid is 5 min); doses are delivered evenly across the period.
@@ -230,110 +235,9 @@ pub fn run_patient(
     controller: &mut dyn Controller,
     patient_seed: u64,
 ) -> Result<LoopResult, LoopError> {
-    let mut plant = build_plant(patient, settings)?;
-    let mut sensor = cgm::build(&settings.sensor, patient_seed);
-    let mut insulin_pump = Pump::new(settings.insulin_pump);
-    let mut pram_pump = Pump::new(settings.pramlintide_pump);
-    let mut rescuer = Rescuer::new(settings.rescue);
-    let announced = announcements(schedule, announce, patient_seed);
-    let sessions = settings.exercise.for_patient(&patient.id);
-    let mut effect = Multipliers::NONE;
-    let circadian_phase = settings
-        .circadian
-        .is_on()
-        .then(|| settings.circadian.phase_rad(&patient.id, patient_seed))
-        .transpose()
-        .map_err(LoopError::Setting)?;
-
-    let period = CONTROL_PERIOD_MIN;
-    let steps = (schedule.duration_min() / period) as usize;
-    let mut trace = Trace::default();
-    let mut history = DeviceHistory::default();
-    for v in [
-        &mut history.cgm_mg_dl,
-        &mut history.insulin_u,
-        &mut history.pramlintide_mcg,
-        &mut trace.plasma_glucose_mg_dl,
-        &mut trace.carbs_g,
-        &mut trace.rescue_g,
-        &mut trace.exercise_pct_vo2max,
-    ] {
-        v.reserve_exact(steps);
+    let mut sim = Simulation::new(patient, schedule, settings, announce, pram, patient_seed)?;
+    while !sim.is_done() {
+        sim.step(controller)?;
     }
-    let (mut next_meal, mut next_announcement, mut rescues) = (0, 0, 0);
-    let mut due: Vec<Announcement> = Vec::new();
-
-    for k in 0..steps {
-        let now = k as u32 * period;
-        let end = now + period;
-        let plasma = plant.glucose_mg_dl();
-        let cgm = sensor.read(now, plant.sensed_glucose_mg_dl());
-        if !sessions.is_empty() {
-            let m = exercise::multipliers_at(&sessions, now);
-            if m != effect {
-                plant.exercise(m);
-                effect = m;
-            }
-        }
-        if let Some(phase) = circadian_phase {
-            plant.insulin_sensitivity(settings.circadian.factor(phase, now));
-        }
-
-        let mut carbs = 0.0;
-        while next_meal < schedule.events.len() && schedule.events[next_meal].minutes < end {
-            carbs += schedule.events[next_meal].carbs_g;
-            next_meal += 1;
-        }
-        if carbs > 0.0 {
-            plant.eat(carbs, CarbRoute::Meal);
-        }
-        let rescue = rescuer.step(now, period, cgm).unwrap_or(0.0);
-        if rescue > 0.0 {
-            plant.eat(rescue, CarbRoute::Rescue);
-            rescues += 1;
-        }
-
-        due.clear();
-        while next_announcement < announced.len() && announced[next_announcement].0 < end {
-            due.push(announced[next_announcement].1);
-            next_announcement += 1;
-        }
-        let command = controller.step(&Observation {
-            time_min: now,
-            minute_of_day: now % MIN_PER_DAY,
-            cgm_mg_dl: cgm,
-            history: &history,
-            therapy: &patient.therapy,
-            weight_kg: patient.physiology.weight_kg(),
-            announced: &due,
-        });
-        let insulin = insulin_pump.deliver(command.insulin_u);
-        let pram = pram_pump.deliver(pram.mcg(insulin, command.pramlintide_mcg, period));
-        plant.advance(now, period, insulin, pram)?;
-
-        history.cgm_mg_dl.push(cgm);
-        history.insulin_u.push(insulin);
-        history.pramlintide_mcg.push(pram);
-        trace.plasma_glucose_mg_dl.push(plasma);
-        trace.carbs_g.push(carbs);
-        trace.rescue_g.push(rescue);
-        trace
-            .exercise_pct_vo2max
-            .push(exercise::intensity_at(&sessions, now));
-    }
-    trace.mdd_bolus_u = vec![0.0; steps];
-    for d in controller.detections().unwrap_or(&[]) {
-        trace.mdd_bolus_u[(d.time_min / period) as usize] = d.bolus_u;
-    }
-    // The device's own record is the trace's CGM and dose columns.
-    trace.cgm_mg_dl = history.cgm_mg_dl;
-    trace.insulin_u = history.insulin_u;
-    trace.pramlintide_mcg = history.pramlintide_mcg;
-    Ok(LoopResult {
-        days: schedule.days,
-        trace,
-        rescues,
-        fallbacks: controller.fallbacks(),
-        detections: controller.detections().map(<[_]>::to_vec),
-    })
+    Ok(sim.finish(Some(controller)))
 }

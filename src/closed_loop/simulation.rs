@@ -10,8 +10,8 @@
 //! (docs/model.md, "Units and conventions", states the order).
 
 use super::cgm::{self, Sensor};
-use super::controller::{Announcement, Command, Controller, DeviceHistory, Observation};
 use super::controller::PramlintidePlan;
+use super::controller::{Announcement, Command, Controller, DeviceHistory, Observation};
 use super::pump::Pump;
 use super::rescue::Rescuer;
 use super::{AnnounceSettings, LoopError, LoopResult, LoopSettings, Trace};
@@ -232,11 +232,9 @@ impl Simulation {
         let opened = self.opened();
         let (now, period) = (self.time_min(), CONTROL_PERIOD_MIN);
         let insulin = self.insulin_pump.deliver(command.insulin_u);
-        let pram = self.pram_pump.deliver(self.pram.mcg(
-            insulin,
-            command.pramlintide_mcg,
-            period,
-        ));
+        let pram = self
+            .pram_pump
+            .deliver(self.pram.mcg(insulin, command.pramlintide_mcg, period));
         self.plant.advance(now, period, insulin, pram)?;
         self.history.cgm_mg_dl.push(opened.cgm_mg_dl);
         self.history.insulin_u.push(insulin);
@@ -255,10 +253,14 @@ impl Simulation {
         })
     }
 
-    /// One whole period under `controller`.
+    /// One whole period under `controller`; a controller that reports a failure stops the
+    /// loop with it.
     pub fn step(&mut self, controller: &mut dyn Controller) -> Result<Delivered, LoopError> {
         self.begin();
         let command = controller.step(&self.observation());
+        if let Some(why) = controller.failure() {
+            return Err(LoopError::Controller(why));
+        }
         self.deliver(command)
     }
 

@@ -8,12 +8,13 @@ use super::settings::{self, Value};
 use super::spec::{ArmSpec, ControllerKind, SweepSpec};
 use super::{Arm, ControllerConfig, PramlintideArm, at, hashed, resolve, world_settings};
 use crate::closed_loop::AnnounceSettings;
+use crate::closed_loop::controller::external::{DEFAULT_TIMEOUT_S, ExternalSettings};
 use crate::closed_loop::controller::mpc::MddSettings;
 use crate::closed_loop::controller::{MpcSettings, StandardTherapySettings};
 use crate::closed_loop::meal_detector::network::Network;
 use crate::error::InputError;
 use crate::scenario::InputFile;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use toml::Spanned;
 
@@ -38,6 +39,12 @@ fn base(name: &str, controller: ControllerKind) -> Arm {
                 ControllerConfig::StandardTherapy(StandardTherapySettings::default())
             }
             ControllerKind::Mpc => ControllerConfig::Mpc(MpcSettings::default()),
+            // The program is set from [arms.external] by `build`.
+            ControllerKind::External => ControllerConfig::External(ExternalSettings {
+                command: Vec::new(),
+                dir: PathBuf::new(),
+                timeout_s: DEFAULT_TIMEOUT_S,
+            }),
         },
         announce: AnnounceSettings::default(),
         pramlintide: PramlintideArm::None,
@@ -73,24 +80,49 @@ pub(super) fn build(
         ));
     }
     let mut arm = base(name, spec.controller);
-    let is_mpc = spec.controller == ControllerKind::Mpc;
-    for (table, field, wanted, needs) in [
-        (&spec.mpc, "arms.mpc", is_mpc, "controller = \"mpc\""),
-        (&spec.mdd, "arms.mdd", is_mpc, "controller = \"mpc\""),
+    let kind = spec.controller;
+    for (span, field, wanted, needs) in [
         (
-            &spec.standard_therapy,
+            spec.mpc.as_ref().map(|t| t.span()),
+            "arms.mpc",
+            ControllerKind::Mpc,
+            "mpc",
+        ),
+        (
+            spec.mdd.as_ref().map(|t| t.span()),
+            "arms.mdd",
+            ControllerKind::Mpc,
+            "mpc",
+        ),
+        (
+            spec.standard_therapy.as_ref().map(|t| t.span()),
             "arms.standard_therapy",
-            !is_mpc,
-            "controller = \"standard_therapy\"",
+            ControllerKind::StandardTherapy,
+            "standard_therapy",
+        ),
+        (
+            spec.external.as_ref().map(|t| t.span()),
+            "arms.external",
+            ControllerKind::External,
+            "external",
         ),
     ] {
-        if let Some(t) = table
-            && !wanted
+        if let Some(span) = span
+            && kind != wanted
         {
-            return Err(src.error(t, field, format!("only used with {needs}")));
+            return Err(crate::toml_input::error_at(
+                src.path,
+                src.text,
+                span,
+                field,
+                format!("only used with controller = \"{needs}\""),
+            ));
         }
     }
     let base_dir = src.path.parent().unwrap_or(Path::new("."));
+    if kind == ControllerKind::External {
+        arm.controller = ControllerConfig::External(external(src, spec, base_dir, inputs)?);
+    }
     if let Some(t) = &spec.mdd {
         let Some(model) = t.get_ref().get("model") else {
             return Err(src.error(
@@ -153,6 +185,67 @@ pub(super) fn build(
     }
     check_whole(src, spec, &arm)?;
     Ok(arm)
+}
+
+/// The program of an external arm: its command (the files it names among the run's
+/// fingerprinted inputs, so that results of an edited controller are never resumed) and
+/// timeout.
+fn external(
+    src: &Source<'_>,
+    spec: &ArmSpec,
+    base_dir: &Path,
+    inputs: &mut Vec<InputFile>,
+) -> Result<ExternalSettings, InputError> {
+    let Some(t) = &spec.external else {
+        return Err(src.error(
+            &spec.name,
+            "arms.external",
+            "controller = \"external\" needs [arms.external] command = [\"program\", \
+             \"argument\", ...]"
+                .into(),
+        ));
+    };
+    let t = t.get_ref();
+    let command = t.command.get_ref().clone();
+    if command.is_empty() || command[0].is_empty() {
+        return Err(src.error(&t.command, "arms.external.command", "no program".into()));
+    }
+    let timeout_s = match &t.timeout_s {
+        Some(v) if !(v.get_ref().is_finite() && *v.get_ref() > 0.0 && *v.get_ref() <= 3600.0) => {
+            return Err(src.error(
+                v,
+                "arms.external.timeout_s",
+                format!("{} is outside (0, 3600]", v.get_ref()),
+            ));
+        }
+        Some(v) => *v.get_ref(),
+        None => DEFAULT_TIMEOUT_S,
+    };
+    // The child runs in the scenario's directory; a program given as a path there is named
+    // by its full path (a relative program is otherwise looked up from our directory).
+    let dir = std::fs::canonicalize(if base_dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        base_dir
+    })
+    .map_err(|e| src.error(&t.command, "arms.external.command", format!("{e}")))?;
+    let mut command = command;
+    for (i, word) in command.iter_mut().enumerate() {
+        let file = dir.join(word.as_str());
+        if file.is_file() {
+            if i == 0 {
+                *word = file.display().to_string();
+            }
+            if !inputs.iter().any(|f| f.path == file) {
+                inputs.push(hashed("external_controller", &file)?);
+            }
+        }
+    }
+    Ok(ExternalSettings {
+        command,
+        dir,
+        timeout_s,
+    })
 }
 
 /// One `key = value` of `[arms.<table>]`.

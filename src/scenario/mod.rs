@@ -13,6 +13,7 @@ pub mod world_settings;
 
 pub use arms::default_arms;
 
+use crate::closed_loop::controller::external::{External, ExternalSettings};
 use crate::closed_loop::controller::{
     Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
 };
@@ -91,6 +92,8 @@ fn logged_days(events: &[MealEvent]) -> u32 {
 pub enum ControllerConfig {
     StandardTherapy(StandardTherapySettings),
     Mpc(MpcSettings),
+    /// A controller in another process (`controller = "external"`).
+    External(ExternalSettings),
 }
 
 impl ControllerConfig {
@@ -98,6 +101,7 @@ impl ControllerConfig {
     pub fn build(&self, patient: &VirtualPatient, plan: PramlintidePlan) -> Box<dyn Controller> {
         match self {
             ControllerConfig::StandardTherapy(s) => Box::new(StandardTherapy::new(*s)),
+            ControllerConfig::External(s) => Box::new(External::start(s, patient, plan)),
             ControllerConfig::Mpc(s) => {
                 let settings = MpcSettings {
                     pramlintide: plan,
@@ -158,14 +162,19 @@ impl Arm {
     /// settings (`[[arms]]`, `[[sweeps]]`, `--settings`, a calibration parameter, `trial mdd
     /// eval`'s flags), so that one value is refused the same way whichever way it came.
     pub fn check_complete(&self) -> Result<(), String> {
-        let aware = matches!(&self.controller, ControllerConfig::Mpc(m) if m.pram_aware);
+        // An external controller decides its own pramlintide, as the aware MPC does.
+        let aware = match &self.controller {
+            ControllerConfig::Mpc(m) => m.pram_aware,
+            ControllerConfig::External(_) => true,
+            ControllerConfig::StandardTherapy(_) => false,
+        };
         match self.pramlintide {
             PramlintideArm::Basal { mcg_per_h_per_u_h } if mcg_per_h_per_u_h.is_nan() => {
                 Err("pramlintide.delivery = \"basal\" needs pramlintide.mcg_per_h_per_u_h".into())
             }
             PramlintideArm::Independent if !aware => Err(
                 "pramlintide.delivery = \"independent\" needs controller = \"mpc\" with \
-                 mpc.model = \"aware\""
+                 mpc.model = \"aware\" (or controller = \"external\")"
                     .into(),
             ),
             _ => Ok(()),

@@ -181,6 +181,8 @@ pub enum ControllerKind {
     StandardTherapy,
     /// The model predictive controller of Jacobs et al. 2025 (`[arms.mpc]`).
     Mpc,
+    /// A program of the user's, in any language (`[arms.external]`).
+    External,
 }
 
 /// `[[arms]]`
@@ -199,6 +201,19 @@ pub struct ArmSpec {
     pub pramlintide: Option<SettingsTable>,
     /// Meal detection and dosing for `controller = "mpc"` (default: off).
     pub mdd: Option<SettingsTable>,
+    /// The program of `controller = "external"`.
+    pub external: Option<Spanned<ExternalSpec>>,
+}
+
+/// `[arms.external]`: the program and how long to wait for each of its replies
+/// (docs/external_controllers.md).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalSpec {
+    /// Program and arguments, run in the scenario file's directory.
+    pub command: Spanned<Vec<String>>,
+    /// Seconds (default `external::DEFAULT_TIMEOUT_S`).
+    pub timeout_s: Option<Spanned<f64>>,
 }
 
 /// A number checked to lie in (0, HI] while parsing.

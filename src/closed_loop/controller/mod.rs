@@ -2,6 +2,7 @@
 //! exactly what a real device knows. The type has no field for plant states, plant parameters
 //! or true meals, so the compiler keeps controllers honest.
 
+pub mod external;
 pub mod mpc;
 pub mod standard_therapy;
 
@@ -61,6 +62,11 @@ pub trait Controller: Send {
     }
     /// The meal detector's log, if this controller has one.
     fn detections(&self) -> Option<&[crate::closed_loop::meal_detector::Detection]> {
+        None
+    }
+    /// Why the controller cannot go on (an external controller that died, hung or answered
+    /// garbage): the loop stops and the patient fails with this reason.
+    fn failure(&self) -> Option<String> {
         None
     }
 }
