@@ -128,7 +128,7 @@ fn a_failing_external_controller_fails_its_patients_with_the_reason() {
 }
 
 #[test]
-fn an_external_arm_without_its_program_is_refused() {
+fn an_external_arm_without_its_program_and_a_python_arm_on_the_command_line_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     for (arms, wanted) in [
@@ -149,6 +149,11 @@ fn an_external_arm_without_its_program_is_refused() {
             "[[arms]]\nname = \"x\"\ncontroller = \"standard_therapy\"\n[arms.external]\n\
              command = [\"python3\"]\n",
             "only used with controller = \"external\"",
+        ),
+        // A Python arm's object comes from the Python package, never from the command line.
+        (
+            "[[arms]]\nname = \"mine\"\ncontroller = \"python\"\n",
+            "arm `mine`: controller = \"python\" arms take their controller from the Python package",
         ),
     ] {
         let s = scenario(tmp.path(), arms);

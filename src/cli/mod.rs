@@ -114,7 +114,7 @@ pub(crate) fn check_threads(threads: Option<usize>) -> Result<(), InputError> {
 }
 
 /// The worker pool of `--threads N` (default: all cores).
-pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
     check_threads(threads)?;
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {

@@ -108,6 +108,20 @@ pub fn execute(
     t0: Instant,
 ) -> Result<RunReport, Failure> {
     let out = &req.out;
+    if let Some(arm) = scenario.arms.iter().find(
+        |a| matches!(&a.controller, scenario::ControllerConfig::Hosted(h) if h.factory.is_none()),
+    ) {
+        return Err(InputError::new(
+            &scenario.path,
+            "arms.controller",
+            format!(
+                "arm `{}`: {}",
+                arm.name,
+                crate::closed_loop::controller::hosted::NOT_SUPPLIED
+            ),
+        )
+        .into());
+    }
     let _lock = lock(out)?;
     let fingerprint = parts::fingerprint(&scenario);
     let parts_dir = out.join(shard::PARTS_DIR);

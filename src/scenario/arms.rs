@@ -45,6 +45,7 @@ fn base(name: &str, controller: ControllerKind) -> Arm {
                 dir: PathBuf::new(),
                 timeout_s: DEFAULT_TIMEOUT_S,
             }),
+            ControllerKind::Python => ControllerConfig::Hosted(Default::default()),
         },
         announce: AnnounceSettings::default(),
         pramlintide: PramlintideArm::None,

@@ -14,6 +14,7 @@ pub mod world_settings;
 pub use arms::default_arms;
 
 use crate::closed_loop::controller::external::{External, ExternalSettings};
+use crate::closed_loop::controller::hosted::Hosted;
 use crate::closed_loop::controller::{
     Controller, Mpc, MpcSettings, PramlintidePlan, StandardTherapy, StandardTherapySettings,
 };
@@ -94,6 +95,8 @@ pub enum ControllerConfig {
     Mpc(MpcSettings),
     /// A controller in another process (`controller = "external"`).
     External(ExternalSettings),
+    /// A controller the host program supplies (`controller = "python"`).
+    Hosted(Hosted),
 }
 
 impl ControllerConfig {
@@ -102,6 +105,7 @@ impl ControllerConfig {
         match self {
             ControllerConfig::StandardTherapy(s) => Box::new(StandardTherapy::new(*s)),
             ControllerConfig::External(s) => Box::new(External::start(s, patient, plan)),
+            ControllerConfig::Hosted(h) => h.build(patient, plan),
             ControllerConfig::Mpc(s) => {
                 let settings = MpcSettings {
                     pramlintide: plan,
@@ -165,7 +169,7 @@ impl Arm {
         // An external controller decides its own pramlintide, as the aware MPC does.
         let aware = match &self.controller {
             ControllerConfig::Mpc(m) => m.pram_aware,
-            ControllerConfig::External(_) => true,
+            ControllerConfig::External(_) | ControllerConfig::Hosted(_) => true,
             ControllerConfig::StandardTherapy(_) => false,
         };
         match self.pramlintide {
@@ -174,7 +178,7 @@ impl Arm {
             }
             PramlintideArm::Independent if !aware => Err(
                 "pramlintide.delivery = \"independent\" needs controller = \"mpc\" with \
-                 mpc.model = \"aware\" (or controller = \"external\")"
+                 mpc.model = \"aware\" (or an external or python controller)"
                     .into(),
             ),
             _ => Ok(()),

@@ -183,6 +183,8 @@ pub enum ControllerKind {
     Mpc,
     /// A program of the user's, in any language (`[arms.external]`).
     External,
+    /// An object of the user's, supplied by the Python package at run time.
+    Python,
 }
 
 /// `[[arms]]`

@@ -1,11 +1,11 @@
 //! A controller in another process, in any language (`controller = "external"`): one child
 //! per (arm, patient), started in the scenario file's directory, and one JSON line per
-//! control period each way on its standard input and output. docs/external_controllers.md
-//! gives the protocol (version [`PROTOCOL_VERSION`]). A child that cannot start, exits,
+//! control period each way on its standard input and output, the messages of
+//! [`protocol`] (docs/external_controllers.md). A child that cannot start, exits,
 //! answers late or answers garbage fails its patient (a failed row with the reason), never
 //! the run.
 
-use super::{Command, Controller, Observation, PramlintidePlan};
+use super::{Command, Controller, Observation, PramlintidePlan, protocol};
 use crate::cohort::VirtualPatient;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::PathBuf;
@@ -13,9 +13,6 @@ use std::process::{Child, ChildStdin, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-/// The protocol's version, sent in the first message.
-pub const PROTOCOL_VERSION: u32 = 1;
 
 /// The end of the child's standard error kept for a failure's message, bytes.
 const STDERR_TAIL: usize = 2000;
@@ -45,53 +42,6 @@ pub struct External {
     stderr_reader: Option<std::thread::JoinHandle<()>>,
     timeout: Duration,
     failure: Option<String>,
-}
-
-/// The first message: who the patient is and how pramlintide reaches them.
-#[derive(serde::Serialize)]
-struct Reset<'a> {
-    protocol: u32,
-    r#type: &'static str,
-    patient: PatientInfo<'a>,
-    pramlintide: PlanInfo,
-}
-
-#[derive(serde::Serialize)]
-struct PatientInfo<'a> {
-    id: &'a str,
-    weight_kg: f64,
-    basal_u_per_h: f64,
-    icr_g_per_u: f64,
-    cf_mg_dl_per_u: f64,
-    tdi_u_per_day: f64,
-}
-
-#[derive(serde::Serialize)]
-struct PlanInfo {
-    /// `none`, `fixed_ratio`, `basal` or `independent` (only then is the reply's
-    /// pramlintide delivered).
-    delivery: &'static str,
-    mcg_per_u: Option<f64>,
-    mcg_per_h: Option<f64>,
-}
-
-/// One period's message.
-#[derive(serde::Serialize)]
-struct Step {
-    r#type: &'static str,
-    time_min: u32,
-    minute_of_day: u32,
-    cgm_mg_dl: f64,
-    announced: Vec<Meal>,
-    /// What the pumps delivered in the previous period (0 in the first).
-    last_insulin_u: f64,
-    last_pramlintide_mcg: f64,
-}
-
-#[derive(serde::Serialize)]
-struct Meal {
-    meal_time_min: u32,
-    carbs_g: f64,
 }
 
 /// The child's answer.
@@ -173,31 +123,7 @@ impl External {
         self.stdin = child.stdin.take();
         self.child = Some(child);
         self.replies = Some(receive);
-        let t = &patient.therapy;
-        let (delivery, mcg_per_u, mcg_per_h) = match plan {
-            PramlintidePlan::None => ("none", None, None),
-            PramlintidePlan::FixedRatio { mcg_per_u } => ("fixed_ratio", Some(mcg_per_u), None),
-            PramlintidePlan::Basal { mcg_per_h } => ("basal", None, Some(mcg_per_h)),
-            PramlintidePlan::Independent => ("independent", None, None),
-        };
-        let reset = Reset {
-            protocol: PROTOCOL_VERSION,
-            r#type: "reset",
-            patient: PatientInfo {
-                id: &patient.id,
-                weight_kg: patient.physiology.weight_kg(),
-                basal_u_per_h: t.basal_u_per_h,
-                icr_g_per_u: t.icr_g_per_u,
-                cf_mg_dl_per_u: t.cf_mg_dl_per_u,
-                tdi_u_per_day: t.tdir_u_per_day,
-            },
-            pramlintide: PlanInfo {
-                delivery,
-                mcg_per_u,
-                mcg_per_h,
-            },
-        };
-        self.send(&serde_json::to_string(&reset).expect("serialisable"))
+        self.send(&protocol::reset_message(patient, plan))
     }
 
     fn send(&mut self, message: &str) -> Result<(), String> {
@@ -231,24 +157,7 @@ impl External {
     }
 
     fn exchange(&mut self, obs: &Observation<'_>) -> Result<Command, String> {
-        let h = obs.history;
-        let step = Step {
-            r#type: "step",
-            time_min: obs.time_min,
-            minute_of_day: obs.minute_of_day,
-            cgm_mg_dl: obs.cgm_mg_dl,
-            announced: obs
-                .announced
-                .iter()
-                .map(|a| Meal {
-                    meal_time_min: a.meal_time_min,
-                    carbs_g: a.carbs_g,
-                })
-                .collect(),
-            last_insulin_u: h.insulin_u.last().copied().unwrap_or(0.0),
-            last_pramlintide_mcg: h.pramlintide_mcg.last().copied().unwrap_or(0.0),
-        };
-        self.send(&serde_json::to_string(&step).expect("serialisable"))?;
+        self.send(&protocol::step_message(obs))?;
         let replies = self
             .replies
             .as_ref()
@@ -281,21 +190,7 @@ impl External {
                 line.chars().take(200).collect::<String>()
             )
         })?;
-        for (name, v) in [
-            ("insulin_u", reply.insulin_u),
-            ("pramlintide_mcg", reply.pramlintide_mcg),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!(
-                    "its reply at minute {} has {name} = {v}: doses are finite and >= 0",
-                    obs.time_min
-                ));
-            }
-        }
-        Ok(Command {
-            insulin_u: reply.insulin_u,
-            pramlintide_mcg: reply.pramlintide_mcg,
-        })
+        protocol::checked_command(reply.insulin_u, reply.pramlintide_mcg, obs.time_min)
     }
 }
 

@@ -3,7 +3,9 @@
 //! or true meals, so the compiler keeps controllers honest.
 
 pub mod external;
+pub mod hosted;
 pub mod mpc;
+pub mod protocol;
 pub mod standard_therapy;
 
 pub use mpc::{Mpc, MpcSettings, PramlintidePlan};

@@ -1,0 +1,384 @@
+//! `trial._trial`, the native module of the Python package (python/trial/__init__.py wraps
+//! it; python/README.md documents it). Everything goes through the library's own paths: a
+//! run is `run::execute`, as `trial run` does it, so its tables are the command's bytes;
+//! `Env` is the library's `Simulation` stepped from Python; a Python object is an arm's
+//! controller through the `hosted` slot, speaking the messages of
+//! `closed_loop::controller::protocol` (the same as an external program's).
+
+use pyo3::create_exception;
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+use trial::closed_loop::controller::hosted::{ControllerFactory, Failed};
+use trial::closed_loop::controller::{Command, Controller, Observation, PramlintidePlan, protocol};
+use trial::closed_loop::simulation::Simulation;
+use trial::cohort::VirtualPatient;
+use trial::error::{Failure, InputError};
+use trial::run::{Overrides, RunRequest};
+use trial::scenario::ControllerConfig;
+
+create_exception!(
+    _trial,
+    TrialError,
+    PyValueError,
+    "Refused input: the message names the file, line and field, as the command line's does."
+);
+
+fn input_error(e: InputError) -> PyErr {
+    TrialError::new_err(e.to_string())
+}
+
+fn failure(e: Failure) -> PyErr {
+    match e {
+        Failure::Input(e) => input_error(e),
+        Failure::Io(e) => PyOSError::new_err(format!("{e:#}")),
+    }
+}
+
+/// Runs a scenario file into `out` as `trial run` does; returns the number of failed
+/// (arm, patient) rows. `controllers` maps each `controller = "python"` arm to its object.
+#[pyfunction]
+#[pyo3(signature = (scenario, out, threads=None, settings=None, cohort=None, traces=false, resume=false, controllers=None))]
+#[allow(clippy::too_many_arguments)]
+fn run(
+    py: Python<'_>,
+    scenario: PathBuf,
+    out: PathBuf,
+    threads: Option<usize>,
+    settings: Option<PathBuf>,
+    cohort: Option<PathBuf>,
+    traces: bool,
+    resume: bool,
+    controllers: Option<Bound<'_, PyDict>>,
+) -> PyResult<usize> {
+    let t0 = Instant::now();
+    let mut s = trial::run::load_scenario(
+        &scenario,
+        Overrides {
+            settings: settings.as_deref(),
+            cohort: cohort.as_deref(),
+            ..Overrides::default()
+        },
+    )
+    .map_err(input_error)?;
+    let mut given: Vec<(String, Py<PyAny>)> = Vec::new();
+    if let Some(c) = &controllers {
+        for (k, v) in c.iter() {
+            given.push((k.extract()?, v.unbind()));
+        }
+    }
+    for (name, _) in &given {
+        let hosted = s
+            .arms
+            .iter()
+            .any(|a| &a.name == name && matches!(a.controller, ControllerConfig::Hosted(_)));
+        if !hosted {
+            return Err(TrialError::new_err(format!(
+                "{}: controllers: `{name}` is not an arm with controller = \"python\"",
+                scenario.display()
+            )));
+        }
+    }
+    for arm in &mut s.arms {
+        if let ControllerConfig::Hosted(h) = &mut arm.controller
+            && let Some((_, obj)) = given.iter().find(|(n, _)| *n == arm.name)
+        {
+            h.factory = Some(Arc::new(PythonFactory {
+                object: obj.clone_ref(py),
+            }));
+        }
+    }
+    let pool = trial::cli::thread_pool(threads).map_err(failure)?;
+    let request = RunRequest {
+        out,
+        traces,
+        shard: None,
+        resume,
+        // A Python controller's code is not among the fingerprinted inputs: start afresh
+        // unless asked to resume.
+        restart: !resume,
+        keep_parts: false,
+        progress: false,
+    };
+    // Workers take the interpreter in turn for Python controllers; the rest runs in parallel.
+    let report = py
+        .detach(|| trial::run::execute(s, &request, &pool, t0))
+        .map_err(failure)?;
+    Ok(report.failed)
+}
+
+/// Makes one Python controller per patient: a deep copy of the user's object, reset with
+/// the patient (patients run in parallel, each with its own state).
+struct PythonFactory {
+    object: Py<PyAny>,
+}
+
+impl ControllerFactory for PythonFactory {
+    fn build(&self, patient: &VirtualPatient, plan: PramlintidePlan) -> Box<dyn Controller> {
+        let made = Python::attach(|py| -> PyResult<Py<PyAny>> {
+            let copy = py
+                .import("copy")?
+                .call_method1("deepcopy", (self.object.bind(py),))?;
+            let reset = json_to_py(py, &protocol::reset_message(patient, plan))?;
+            copy.call_method1("reset", (reset,))?;
+            Ok(copy.unbind())
+        });
+        match made {
+            Ok(object) => Box::new(PythonController {
+                object,
+                failure: None,
+            }),
+            Err(e) => Box::new(Failed(format!("python controller: reset: {e}"))),
+        }
+    }
+}
+
+fn json_to_py<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyAny>> {
+    py.import("json")?.call_method1("loads", (text,))
+}
+
+/// A user's Python object as a controller: `step(observation: dict)` returns the insulin in
+/// U, or `(insulin_u, pramlintide_mcg)`, or a dict with those keys.
+struct PythonController {
+    object: Py<PyAny>,
+    failure: Option<String>,
+}
+
+/// A controller's answer as doses.
+fn doses(answer: &Bound<'_, PyAny>) -> Result<(f64, f64), String> {
+    let number = |v: Bound<'_, PyAny>| -> Result<f64, String> {
+        v.extract::<f64>()
+            .map_err(|_| format!("`{v}` is not a number"))
+    };
+    if let Ok(d) = answer.cast::<PyDict>() {
+        let get = |k: &str| d.get_item(k).ok().flatten();
+        let insulin = get("insulin_u").ok_or("the dict has no `insulin_u`")?;
+        let pram = get("pramlintide_mcg");
+        return Ok((
+            number(insulin)?,
+            pram.map(number).transpose()?.unwrap_or(0.0),
+        ));
+    }
+    if let Ok(t) = answer.cast::<PyTuple>() {
+        if t.len() != 2 {
+            return Err("a tuple answer is (insulin_u, pramlintide_mcg)".into());
+        }
+        return Ok((
+            number(t.get_item(0).expect("len 2"))?,
+            number(t.get_item(1).expect("len 2"))?,
+        ));
+    }
+    Ok((number(answer.clone())?, 0.0))
+}
+
+impl Controller for PythonController {
+    fn step(&mut self, obs: &Observation<'_>) -> Command {
+        if self.failure.is_some() {
+            return Command::default();
+        }
+        let answer = Python::attach(|py| -> Result<Command, String> {
+            let message =
+                json_to_py(py, &protocol::step_message(obs)).map_err(|e| e.to_string())?;
+            let answer = self
+                .object
+                .bind(py)
+                .call_method1("step", (message,))
+                .map_err(|e| format!("step raised {e}"))?;
+            let (insulin, pram) = doses(&answer)
+                .map_err(|why| format!("its answer at minute {}: {why}", obs.time_min))?;
+            protocol::checked_command(insulin, pram, obs.time_min)
+        });
+        match answer {
+            Ok(c) => c,
+            Err(why) => {
+                self.failure = Some(format!("python controller: {why}"));
+                Command::default()
+            }
+        }
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.failure.clone()
+    }
+}
+
+/// The settings registry, as `trial settings` shows it: one dict per key.
+#[pyfunction]
+fn settings(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
+    let out = PyList::empty(py);
+    let arms = trial::scenario::default_arms();
+    let world = trial::closed_loop::LoopSettings::default();
+    for s in trial::scenario::settings::all() {
+        let d = PyDict::new(py);
+        d.set_item("key", s.key)?;
+        d.set_item(
+            "scope",
+            if s.is_scenario_wide() {
+                "scenario"
+            } else {
+                "arm"
+            },
+        )?;
+        d.set_item("values", s.domain.describe())?;
+        d.set_item("unit", s.unit)?;
+        d.set_item("default", s.value_in(&world, &arms).map(|v| v.toml()))?;
+        d.set_item("meaning", s.doc)?;
+        out.append(d)?;
+    }
+    Ok(out)
+}
+
+/// The outcome metrics of a CGM series sampled every `sample_min` minutes (None: a gap).
+#[pyfunction]
+#[pyo3(signature = (cgm, sample_min=5.0))]
+fn metrics(py: Python<'_>, cgm: Vec<Option<f64>>, sample_min: f64) -> PyResult<Bound<'_, PyDict>> {
+    if !(sample_min.is_finite() && sample_min > 0.0) {
+        return Err(TrialError::new_err(format!(
+            "sample_min: {sample_min} is not a positive number of minutes"
+        )));
+    }
+    let outcome = trial::metrics::from_cgm(&cgm, sample_min);
+    let d = PyDict::new(py);
+    for (name, v) in trial::metrics::COLUMNS.iter().zip(outcome.values) {
+        d.set_item(*name, v)?;
+    }
+    Ok(d)
+}
+
+/// One patient of a scenario, stepped from Python every 5 minutes with the scenario's own
+/// sensor, pumps, meals, rescue, exercise and circadian cycle (python/README.md).
+#[pyclass(unsendable)]
+struct Env {
+    sim: Option<Simulation>,
+    patient: VirtualPatient,
+    schedule: trial::meals::MealSchedule,
+    world: trial::closed_loop::LoopSettings,
+    announce: trial::closed_loop::AnnounceSettings,
+    seed: u64,
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    #[pyo3(signature = (scenario, patient, arm=None, cohort=None, seed=None))]
+    fn new(
+        scenario: PathBuf,
+        patient: String,
+        arm: Option<String>,
+        cohort: Option<PathBuf>,
+        seed: Option<u64>,
+    ) -> PyResult<Self> {
+        let s = trial::run::load_scenario(
+            &scenario,
+            Overrides {
+                cohort: cohort.as_deref(),
+                seed,
+                ..Overrides::default()
+            },
+        )
+        .map_err(input_error)?;
+        let p = s.patients.iter().find(|p| p.id == patient).ok_or_else(|| {
+            TrialError::new_err(format!("patient: `{patient}` is not in the cohort"))
+        })?;
+        let a = match &arm {
+            Some(name) => s.arms.iter().find(|a| &a.name == name).ok_or_else(|| {
+                TrialError::new_err(format!(
+                    "arm: `{name}` is not an arm of {}",
+                    scenario.display()
+                ))
+            })?,
+            None => &s.arms[0],
+        };
+        let seed = trial::rng::patient_seed(s.seed, &p.id);
+        Ok(Env {
+            sim: None,
+            schedule: s.meals.schedule(&p.id, seed),
+            patient: p.clone(),
+            world: s.settings.clone(),
+            announce: a.announce,
+            seed,
+        })
+    }
+
+    /// Starts the patient afresh; returns the first observation.
+    fn reset<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let sim = Simulation::new(
+            &self.patient,
+            &self.schedule,
+            &self.world,
+            self.announce,
+            PramlintidePlan::Independent,
+            self.seed,
+        )
+        .map_err(|e| TrialError::new_err(e.to_string()))?;
+        self.sim = Some(sim);
+        self.observe(py)
+    }
+
+    /// Gives this period's doses; returns (observation, info, done). The observation is of
+    /// the next period (None when done).
+    #[pyo3(signature = (insulin_u, pramlintide_mcg=0.0))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        insulin_u: f64,
+        pramlintide_mcg: f64,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>, bool)> {
+        let sim = self
+            .sim
+            .as_mut()
+            .ok_or_else(|| TrialError::new_err("call reset() before step()"))?;
+        if sim.is_done() {
+            return Err(TrialError::new_err("the simulation is over: call reset()"));
+        }
+        let time = sim.time_min();
+        let command = protocol::checked_command(insulin_u, pramlintide_mcg, time)
+            .map_err(TrialError::new_err)?;
+        let info = PyDict::new(py);
+        info.set_item("time_min", time)?;
+        info.set_item("plasma_glucose_mg_dl", sim.plasma_glucose_mg_dl())?;
+        info.set_item("carbs_g", sim.carbs_g())?;
+        info.set_item("rescue_g", sim.rescue_g())?;
+        let delivered = sim
+            .deliver(command)
+            .map_err(|e| TrialError::new_err(e.to_string()))?;
+        info.set_item("insulin_u", delivered.insulin_u)?;
+        info.set_item("pramlintide_mcg", delivered.pramlintide_mcg)?;
+        let done = sim.is_done();
+        let obs = if done {
+            py.None().into_bound(py)
+        } else {
+            self.observe(py)?
+        };
+        Ok((obs, info, done))
+    }
+
+    /// Control periods in the whole simulation.
+    #[getter]
+    fn periods(&self) -> usize {
+        (self.schedule.duration_min() / 5) as usize
+    }
+}
+
+impl Env {
+    fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let sim = self.sim.as_mut().expect("reset");
+        sim.begin();
+        let message = protocol::step_message(&sim.observation());
+        json_to_py(py, &message)
+    }
+}
+
+#[pymodule]
+fn _trial(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("TrialError", m.py().get_type::<TrialError>())?;
+    m.add("PROTOCOL_VERSION", protocol::PROTOCOL_VERSION)?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(settings, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics, m)?)?;
+    m.add_class::<Env>()?;
+    Ok(())
+}

@@ -1,0 +1,246 @@
+"""The Python package against the command line: same tables byte for byte, the step API
+against a CLI trace, Python controllers as arms, and bad input as exceptions or failed rows.
+
+Needs the `trial` binary of the same build (TRIAL_BIN, else $CARGO_TARGET_DIR/release/trial,
+else target/release/trial); .ci/run sets TRIAL_BIN."""
+
+import copy
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+import trial
+
+ROOT = Path(__file__).resolve().parents[2]
+SMOKE = ROOT / "scenarios" / "smoke.toml"
+SMOKE_MPC = ROOT / "scenarios" / "smoke_mpc.toml"
+TABLES = ["summary.csv", "patients.csv", "summary.parquet", "patients.parquet"]
+
+
+def trial_bin() -> str:
+    if "TRIAL_BIN" in os.environ:
+        return os.environ["TRIAL_BIN"]
+    target = os.environ.get("CARGO_TARGET_DIR", str(ROOT / "target"))
+    return str(Path(target) / "release" / "trial")
+
+
+def cli_run(scenario, out, *extra):
+    subprocess.run([trial_bin(), "run", str(scenario), "--out", str(out), "-q", *extra], check=True)
+
+
+def test_the_package_imports_its_native_module():
+    assert trial.PROTOCOL_VERSION == 1
+    assert callable(trial._trial.run)
+
+
+def test_a_run_writes_the_command_lines_bytes(tmp_path):
+    cli_run(SMOKE_MPC, tmp_path / "cli", "--traces")
+    result = trial.run(SMOKE_MPC, out=tmp_path / "py", traces=True)
+    for name in TABLES + ["traces.parquet"]:
+        assert (tmp_path / "cli" / name).read_bytes() == (tmp_path / "py" / name).read_bytes(), name
+    assert result.failed == 0
+    patients = result.patients.to_pandas()
+    assert result.summary.num_rows == patients["arm"].nunique() > 3
+    assert patients["status"].eq("ok").all()
+    # A dict of the same keys is the same scenario.
+    import tomllib
+
+    spec = tomllib.loads(SMOKE.read_text())
+    spec["cohort"] = str(ROOT / "cohorts" / "smoke.csv")
+    cli_run(SMOKE, tmp_path / "cli_smoke")
+    trial.run(spec, out=tmp_path / "dict")
+    for name in TABLES:
+        assert (tmp_path / "cli_smoke" / name).read_bytes() == (tmp_path / "dict" / name).read_bytes(), name
+
+
+def test_env_stepped_with_a_cli_traces_doses_reproduces_its_glucose(tmp_path):
+    cli_run(SMOKE_MPC, tmp_path / "cli", "--traces")
+    t = pq.read_table(tmp_path / "cli" / "traces.parquet").to_pandas()
+    worst, periods = 0.0, 0
+    for (arm, patient), rows in t.groupby(["arm", "patient_id"], sort=False):
+        if patient not in ("vp001", "vp002"):
+            continue
+        env = trial.Env(SMOKE_MPC, patient, arm=arm)
+        obs = env.reset()
+        for row in rows.itertuples():
+            assert obs is not None
+            worst = max(worst, abs(obs["cgm_mg_dl"] - row.cgm_mg_dl))
+            obs, info, done = env.step(row.insulin_u, row.pramlintide_mcg)
+            worst = max(worst, abs(info["plasma_glucose_mg_dl"] - row.plasma_glucose_mg_dl))
+            assert info["insulin_u"] == row.insulin_u
+            periods += 1
+        assert done and obs is None
+    assert periods > 1000
+    assert worst <= 1e-9, worst
+
+
+class StandardTherapy:
+    """The built-in standard therapy, operation for operation (examples/standard_therapy.py)."""
+
+    def __init__(self, correction=False):
+        self.correction = correction
+
+    def reset(self, message):
+        self.patient = message["patient"]
+
+    def step(self, obs):
+        basal = self.patient["basal_u_per_h"] * 5 / 60.0
+        bolus = sum(m["carbs_g"] for m in obs["announced"]) / self.patient["icr_g_per_u"]
+        if self.correction and obs["announced"]:
+            bolus += max((obs["cgm_mg_dl"] - 120.0) / self.patient["cf_mg_dl_per_u"], 0.0)
+        return basal + bolus
+
+
+def arms_scenario(*arms):
+    return {
+        "name": "python_arms",
+        "seed": 7,
+        "cohort": str(ROOT / "cohorts" / "smoke.csv"),
+        "meals": {"source": "generate", "min_days": 3, "max_days": 3},
+        "sensor": {"kind": "dexcom_g6"},
+        "arms": list(arms),
+    }
+
+
+ANNOUNCE = {"fraction": 0.7, "delay_min": 20}
+
+
+def rows(result, arm):
+    p = result.patients.to_pandas()
+    return p[p["arm"] == arm].drop(columns=["arm"]).reset_index(drop=True)
+
+
+def test_python_and_external_standard_therapy_reproduce_the_built_in_arm(tmp_path):
+    spec = arms_scenario(
+        {"name": "built_in", "controller": "standard_therapy",
+         "standard_therapy": {"correction": True}, "announce": ANNOUNCE},
+        {"name": "python", "controller": "python", "announce": ANNOUNCE},
+        {"name": "external", "controller": "external", "announce": ANNOUNCE,
+         "external": {"command": ["python3", str(ROOT / "examples" / "standard_therapy.py"),
+                                  "--correction"]}},
+    )
+    result = trial.run(spec, controllers={"python": StandardTherapy(correction=True)}, threads=2)
+    assert result.failed == 0
+    built_in = rows(result, "built_in")
+    assert built_in.equals(rows(result, "python"))
+    assert built_in.equals(rows(result, "external"))
+
+
+class Answers:
+    """A controller that answers `answer` at every step (or raises it)."""
+
+    def __init__(self, answer):
+        self.answer = answer
+
+    def reset(self, message):
+        pass
+
+    def step(self, obs):
+        if isinstance(self.answer, Exception):
+            raise self.answer
+        return self.answer
+
+
+@pytest.mark.parametrize(
+    "answer, reason",
+    [
+        (math.nan, "insulin_u = NaN"),
+        (-1.0, "insulin_u = -1"),
+        ((0.1, -2.0), "pramlintide_mcg = -2"),
+        ("lots", "`lots` is not a number"),
+        ({"pramlintide_mcg": 1.0}, "no `insulin_u`"),
+        (ValueError("my controller is broken"), "ValueError: my controller is broken"),
+    ],
+)
+def test_a_bad_python_controller_fails_its_patients_with_the_reason(answer, reason):
+    spec = arms_scenario(
+        {"name": "fine", "controller": "standard_therapy"},
+        {"name": "bad", "controller": "python"},
+    )
+    result = trial.run(spec, controllers={"bad": Answers(answer)})
+    p = result.patients.to_pandas()
+    assert (p[p["arm"] == "fine"]["status"] == "ok").all()
+    bad = p[p["arm"] == "bad"]
+    assert len(bad) == 6 and (bad["status"] == "failed").all()
+    assert bad["error"].str.contains("python controller", regex=False).all()
+    assert bad["error"].str.contains(reason, regex=False).all(), bad["error"].iloc[0]
+    assert result.failed == 6
+
+
+def test_bad_input_raises_the_command_lines_message(tmp_path):
+    spec = arms_scenario({"name": "a", "controller": "standard_therapy"})
+    bad = copy.deepcopy(spec)
+    bad["rescue"] = {"thresold_mg_dl": 60}
+    with pytest.raises(trial.TrialError, match=r"scenario\.toml:\d+:\d+: field `rescue.thresold_mg_dl`"):
+        trial.run(bad)
+    bad = copy.deepcopy(spec)
+    bad["meals"]["min_days"] = "three"
+    with pytest.raises(trial.TrialError, match=r"scenario\.toml:\d+"):
+        trial.run(bad)
+    with pytest.raises(trial.TrialError, match="not an arm with controller"):
+        trial.run(spec, controllers={"nope": StandardTherapy()})
+    hosted = arms_scenario({"name": "mine", "controller": "python"})
+    with pytest.raises(trial.TrialError, match="controllers="):
+        trial.run(hosted)
+    with pytest.raises(trial.TrialError, match="does not exist"):
+        trial.run(tmp_path / "missing.toml")
+    with pytest.raises(trial.TrialError, match="not in the cohort"):
+        trial.Env(SMOKE, "nobody")
+    env = trial.Env(SMOKE, "vp001")
+    with pytest.raises(trial.TrialError, match="reset"):
+        env.step(0.1)
+    env.reset()
+    with pytest.raises(trial.TrialError, match="finite and >= 0"):
+        env.step(float("nan"))
+
+
+def test_settings_metrics_and_load_run(tmp_path):
+    keys = {s["key"]: s for s in trial.settings()}
+    assert keys["mpc.insulin_weight"]["scope"] == "arm"
+    assert keys["rescue.threshold_mg_dl"]["default"] == "70.0"
+    m = trial.metrics([100.0] * 12 + [200.0] * 12)
+    assert m["pct_70_180"] == pytest.approx(50.0)
+    assert m["mean_mg_dl"] == pytest.approx(150.0)
+    cli_run(SMOKE, tmp_path / "cli")
+    loaded = trial.load_run(tmp_path / "cli")
+    assert loaded.summary.num_rows == 3 and loaded.traces is None
+    with pytest.raises(trial.TrialError, match="not a run directory"):
+        trial.load_run(tmp_path)
+
+
+def test_the_gymnasium_wrapper_steps_a_patient():
+    # gymnasium is optional for users; .ci/run installs it and sets TRIAL_REQUIRE_GYMNASIUM,
+    # so there this test fails rather than skips.
+    if not os.environ.get("TRIAL_REQUIRE_GYMNASIUM"):
+        pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    from trial.gym import TrialGym
+
+    env = TrialGym(SMOKE, patient="vp001")
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset()
+    assert env.observation_space.contains(obs)
+    total, steps, terminated = 0.0, 0, False
+    while not terminated:
+        obs, r, terminated, truncated, info = env.step(env.action_space.low + 0.05)
+        total += r
+        steps += 1
+    assert steps == trial.Env(SMOKE, "vp001").periods
+    assert -steps <= total <= steps
+
+
+def test_the_pid_example_runs_on_the_99_patients_and_both_ratios():
+    example = ROOT / "examples" / "pid_controller.py"
+    out = subprocess.run(
+        ["python3", str(example), "--max-days", "3"], check=True, capture_output=True, text=True
+    ).stdout
+    lines = out.strip().splitlines()
+    assert lines[0].split()[:3] == ["arm", "n_patients", "n_failed"]
+    rows = [l.split() for l in lines[1:]]
+    assert [r[0] for r in rows] == ["pid_insulin_only", "pid_pram_6", "pid_pram_9"]
+    assert all(r[1] == "99" and r[2] == "0" for r in rows), out

@@ -1,0 +1,179 @@
+"""trial from Python: in-silico trials of automated insulin and pramlintide delivery.
+
+    import trial
+    result = trial.run("scenarios/fixed_ratio.toml")
+    result.summary.to_pandas()
+
+A run goes through the same code as `trial run` and writes the same files; the tables are
+read back as Arrow tables (pyarrow, memory-mapped, no CSV). `trial.Env` steps one patient
+every 5 minutes with your doses; `controllers={"arm": obj}` puts your own Python object in
+the loop of an arm with `controller = "python"`. python/README.md has the details.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+import pyarrow.parquet as pq
+
+from ._trial import PROTOCOL_VERSION, Env, TrialError, metrics, settings
+from ._trial import run as _run
+
+__all__ = [
+    "PROTOCOL_VERSION",
+    "Env",
+    "Result",
+    "TrialError",
+    "load_run",
+    "metrics",
+    "run",
+    "settings",
+]
+
+
+class Result:
+    """A run's output directory and its tables (pyarrow.Table; `.to_pandas()` on each)."""
+
+    def __init__(self, out: Union[str, os.PathLike], failed: int = 0, _keep=None):
+        self.out = Path(out)
+        self.failed = failed
+        self._keep = _keep  # a temporary directory lives as long as its result
+
+    def _table(self, name: str):
+        path = self.out / f"{name}.parquet"
+        if not path.exists():
+            return None
+        return pq.read_table(path, memory_map=True)
+
+    @property
+    def summary(self):
+        """One row per arm (summary.parquet)."""
+        return self._table("summary")
+
+    @property
+    def patients(self):
+        """One row per (arm, patient) (patients.parquet)."""
+        return self._table("patients")
+
+    @property
+    def traces(self):
+        """Every 5-minute period of every patient (traces.parquet), or None without traces."""
+        return self._table("traces")
+
+    def __repr__(self) -> str:
+        return f"trial.Result({str(self.out)!r}, failed={self.failed})"
+
+
+def load_run(out: Union[str, os.PathLike]) -> Result:
+    """The tables of a run directory written by `trial run` or `trial.run`."""
+    out = Path(out)
+    if not (out / "summary.parquet").exists():
+        raise TrialError(f"{out}: not a run directory (no summary.parquet)")
+    return Result(out)
+
+
+# Keys whose values are files, relative to the scenario; in a dict they are relative to the
+# current directory and are made absolute before the scenario is written out.
+_PATH_KEYS = {("cohort",), ("meals", "path"), ("arms", "mdd", "model")}
+
+
+def run(
+    scenario: Union[str, os.PathLike, Mapping[str, Any]],
+    threads: Optional[int] = None,
+    out: Optional[Union[str, os.PathLike]] = None,
+    *,
+    settings: Optional[Union[str, os.PathLike]] = None,
+    cohort: Optional[Union[str, os.PathLike]] = None,
+    traces: bool = False,
+    resume: bool = False,
+    controllers: Optional[Mapping[str, Any]] = None,
+) -> Result:
+    """Runs a scenario (a TOML file, or a dict of the same keys) as `trial run` does.
+
+    out: the output directory (default: a temporary one, removed with the result).
+    controllers: for each arm with `controller = "python"`, an object with `reset(message)`
+    and `step(observation) -> insulin_u | (insulin_u, pramlintide_mcg) | dict`; each patient
+    gets its own deep copy. Refused input raises TrialError with the command line's message.
+    """
+    keep = None
+    if out is None:
+        keep = tempfile.TemporaryDirectory(prefix="trial-run-")
+        out = Path(keep.name) / "run"
+    written = None
+    if isinstance(scenario, Mapping):
+        written = tempfile.TemporaryDirectory(prefix="trial-scenario-")
+        path = Path(written.name) / "scenario.toml"
+        path.write_text(_to_toml(_absolute_paths(scenario)))
+        scenario = path
+    try:
+        failed = _run(
+            os.fspath(scenario),
+            os.fspath(out),
+            threads=threads,
+            settings=None if settings is None else os.fspath(settings),
+            cohort=None if cohort is None else os.fspath(cohort),
+            traces=traces,
+            resume=resume,
+            controllers=dict(controllers or {}),
+        )
+    finally:
+        if written is not None:
+            written.cleanup()
+    return Result(out, failed, keep)
+
+
+def _absolute_paths(d: Mapping[str, Any], at: tuple = ()) -> dict:
+    out = {}
+    for k, v in d.items():
+        key = at + (k,)
+        if isinstance(v, Mapping):
+            out[k] = _absolute_paths(v, key)
+        elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
+            out[k] = [_absolute_paths(x, key) for x in v]
+        elif key in _PATH_KEYS and isinstance(v, (str, os.PathLike)):
+            out[k] = os.path.abspath(os.fspath(v))
+        else:
+            out[k] = v
+    return out
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise TrialError(f"{v} cannot be written in a scenario")
+        return repr(v)
+    if isinstance(v, (str, os.PathLike)):
+        s = os.fspath(v)
+        return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TrialError(f"a scenario value of type {type(v).__name__} ({v!r}) is not TOML")
+
+
+def _to_toml(d: Mapping[str, Any], prefix: str = "") -> str:
+    """A scenario dict as TOML: scalars first, then tables, then arrays of tables."""
+    lines, tables, arrays = [], [], []
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            tables.append((k, v))
+        elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
+            arrays.append((k, v))
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    text = "\n".join(lines) + ("\n" if lines else "")
+    for k, v in tables:
+        name = f"{prefix}{k}"
+        text += f"\n[{name}]\n" + _to_toml(v, name + ".")
+    for k, items in arrays:
+        name = f"{prefix}{k}"
+        for item in items:
+            text += f"\n[[{name}]]\n" + _to_toml(item, name + ".")
+    return text
