@@ -13,6 +13,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use trial::closed_loop::controller::hosted::{ControllerFactory, Failed};
+use trial::closed_loop::controller::mpc::IobCurve;
 use trial::closed_loop::controller::{Command, Controller, Observation, PramlintidePlan, protocol};
 use trial::closed_loop::simulation::Simulation;
 use trial::cohort::VirtualPatient;
@@ -205,6 +206,27 @@ impl Controller for PythonController {
     }
 }
 
+/// `trial compare`: writes compare.csv and compare.md (into `out`, default the first run's
+/// directory) and returns the Markdown.
+#[pyfunction]
+#[pyo3(signature = (run, run2=None, arms=None, metrics=None, out=None))]
+fn compare(
+    run: PathBuf,
+    run2: Option<PathBuf>,
+    arms: Option<Vec<String>>,
+    metrics: Option<Vec<String>>,
+    out: Option<PathBuf>,
+) -> PyResult<String> {
+    trial::compare::into_dir(
+        &run,
+        run2.as_deref(),
+        arms.as_deref(),
+        metrics.as_deref(),
+        out.as_deref(),
+    )
+    .map_err(failure)
+}
+
 /// The settings registry, as `trial settings` shows it: one dict per key.
 #[pyfunction]
 fn settings(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
@@ -347,6 +369,13 @@ impl Env {
             .map_err(|e| TrialError::new_err(e.to_string()))?;
         info.set_item("insulin_u", delivered.insulin_u)?;
         info.set_item("pramlintide_mcg", delivered.pramlintide_mcg)?;
+        // The MPC's insulin-on-board limit's definition (weights falling to 0 at 4 h), above
+        // the patient's basal.
+        let basal_step_u = self.patient.therapy.basal_u_per_h * 5.0 / 60.0;
+        info.set_item(
+            "insulin_on_board_u",
+            IobCurve::Linear4h.on_board_u(&sim.history().insulin_u, basal_step_u),
+        )?;
         let done = sim.is_done();
         let obs = if done {
             py.None().into_bound(py)
@@ -379,6 +408,7 @@ fn _trial(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(settings, m)?)?;
     m.add_function(wrap_pyfunction!(metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(compare, m)?)?;
     m.add_class::<Env>()?;
     Ok(())
 }

@@ -244,3 +244,21 @@ def test_the_pid_example_runs_on_the_99_patients_and_both_ratios():
     rows = [l.split() for l in lines[1:]]
     assert [r[0] for r in rows] == ["pid_insulin_only", "pid_pram_6", "pid_pram_9"]
     assert all(r[1] == "99" and r[2] == "0" for r in rows), out
+
+
+def test_compare_to_polars_and_insulin_on_board(tmp_path):
+    result = trial.run(SMOKE, out=tmp_path / "run")
+    table, md = trial.compare(result, arms=["announced", "unannounced"])
+    assert "unannounced" in md and table.num_rows > 0
+    assert (tmp_path / "run" / "compare.md").read_text() == md
+    if os.environ.get("TRIAL_REQUIRE_POLARS") or __import__("importlib").util.find_spec("polars"):
+        frame = result.summary.to_polars()
+        assert frame.height == 3
+    with pytest.raises(trial.TrialError, match="no arm `nope`"):
+        trial.compare(result, arms=["announced", "nope"])
+    # Insulin on board above basal: a 1-U bolus on top of basal, then its decay.
+    env = trial.Env(SMOKE, "vp001")
+    env.reset()
+    basal = 1.0559084575006483 * 5 / 60  # vp001 of cohorts/smoke.csv, U per period
+    iob = [env.step(basal + (1.0 if k == 10 else 0.0))[1]["insulin_on_board_u"] for k in range(40)]
+    assert abs(iob[5]) < 0.1 and iob[10] > 0.8 and iob[11] > iob[39] > 0.2

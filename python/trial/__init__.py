@@ -21,18 +21,39 @@ from typing import Any, Mapping, Optional, Union
 import pyarrow.parquet as pq
 
 from ._trial import PROTOCOL_VERSION, Env, TrialError, metrics, settings
+from ._trial import compare as _compare
 from ._trial import run as _run
 
 __all__ = [
     "PROTOCOL_VERSION",
     "Env",
     "Result",
+    "Table",
     "TrialError",
+    "compare",
     "load_run",
     "metrics",
     "run",
     "settings",
 ]
+
+
+class Table:
+    """A pyarrow.Table (every attribute of one) with `.to_polars()` beside `.to_pandas()`."""
+
+    def __init__(self, arrow):
+        self.arrow = arrow
+
+    def __getattr__(self, name):
+        return getattr(self.arrow, name)
+
+    def to_polars(self):
+        import polars  # optional: pip install polars
+
+        return polars.from_arrow(self.arrow)
+
+    def __repr__(self) -> str:
+        return repr(self.arrow)
 
 
 class Result:
@@ -47,7 +68,7 @@ class Result:
         path = self.out / f"{name}.parquet"
         if not path.exists():
             return None
-        return pq.read_table(path, memory_map=True)
+        return Table(pq.read_table(path, memory_map=True))
 
     @property
     def summary(self):
@@ -74,6 +95,20 @@ def load_run(out: Union[str, os.PathLike]) -> Result:
     if not (out / "summary.parquet").exists():
         raise TrialError(f"{out}: not a run directory (no summary.parquet)")
     return Result(out)
+
+
+def compare(run, run2=None, *, arms=None, metrics=None, out=None):
+    """`trial compare`: paired statistics between arms of one run (the first arm is the
+    reference) or the same arms of two runs; returns (table, markdown) and writes compare.csv
+    and compare.md into `out` (default: the first run's directory)."""
+    import pyarrow.csv
+
+    def path(r):
+        return None if r is None else os.fspath(r.out if isinstance(r, Result) else r)
+
+    md = _compare(path(run), path(run2), arms=arms, metrics=metrics, out=path(out))
+    where = Path(path(out) or path(run))
+    return Table(pyarrow.csv.read_csv(where / "compare.csv")), md
 
 
 # Keys whose values are files, relative to the scenario; in a dict they are relative to the

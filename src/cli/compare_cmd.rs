@@ -1,10 +1,7 @@
 //! `trial compare RUN [RUN2] [--arms A,B] [--metrics ...] [--out DIR]`.
 
 use super::Failure;
-use crate::atomic;
-use crate::compare::{self, DEFAULT_METRICS, Run};
-use crate::table::csv_out;
-use anyhow::Context;
+use crate::compare;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -26,22 +23,13 @@ pub struct CompareArgs {
 }
 
 pub fn run(args: CompareArgs) -> Result<ExitCode, Failure> {
-    let metrics: Vec<String> = args
-        .metrics
-        .clone()
-        .unwrap_or_else(|| DEFAULT_METRICS.iter().map(|s| s.to_string()).collect());
-    compare::check_metrics(&metrics)?;
-    let mut runs = vec![Run::read(&args.run, &metrics)?];
-    if let Some(r2) = &args.run2 {
-        runs.push(Run::read(r2, &metrics)?);
-    }
-    let plan = compare::plan(&runs, args.arms.as_deref(), &args.run, args.run2.as_deref())?;
-    let (table, md) = compare::compare(&runs, &plan, &metrics);
-    let out = args.out.unwrap_or_else(|| args.run.clone());
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    atomic::write(&out.join("compare.csv"), &csv_out::to_bytes(&table))
-        .context("writing compare.csv")?;
-    atomic::write(&out.join("compare.md"), md.as_bytes()).context("writing compare.md")?;
+    let md = compare::into_dir(
+        &args.run,
+        args.run2.as_deref(),
+        args.arms.as_deref(),
+        args.metrics.as_deref(),
+        args.out.as_deref(),
+    )?;
     println!("{md}");
     Ok(ExitCode::SUCCESS)
 }

@@ -338,3 +338,36 @@ pub fn check_metrics(metrics: &[String]) -> Result<(), InputError> {
         None => Ok(()),
     }
 }
+
+/// `trial compare` as a library call: reads the runs, compares the planned arms on
+/// `metrics` (default [`DEFAULT_METRICS`]), writes compare.csv and compare.md into `out`
+/// (default: the first run's directory) and returns the Markdown.
+pub fn into_dir(
+    first: &Path,
+    second: Option<&Path>,
+    arms: Option<&[String]>,
+    metrics: Option<&[String]>,
+    out: Option<&Path>,
+) -> Result<String, crate::error::Failure> {
+    use anyhow::Context;
+    let metrics: Vec<String> = metrics.map_or_else(
+        || DEFAULT_METRICS.iter().map(|s| s.to_string()).collect(),
+        <[String]>::to_vec,
+    );
+    check_metrics(&metrics)?;
+    let mut runs = vec![Run::read(first, &metrics)?];
+    if let Some(r2) = second {
+        runs.push(Run::read(r2, &metrics)?);
+    }
+    let plan = plan(&runs, arms, first, second)?;
+    let (table, md) = compare(&runs, &plan, &metrics);
+    let out = out.unwrap_or(first);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    crate::atomic::write(
+        &out.join("compare.csv"),
+        &crate::table::csv_out::to_bytes(&table),
+    )
+    .context("writing compare.csv")?;
+    crate::atomic::write(&out.join("compare.md"), md.as_bytes()).context("writing compare.md")?;
+    Ok(md)
+}
