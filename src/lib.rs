@@ -28,6 +28,7 @@ pub mod paper;
 pub mod parts;
 pub mod plant;
 pub mod plot;
+pub mod report;
 pub mod rng;
 pub mod run;
 pub mod scenario;

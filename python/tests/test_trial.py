@@ -262,3 +262,14 @@ def test_compare_to_polars_and_insulin_on_board(tmp_path):
     basal = 1.0559084575006483 * 5 / 60  # vp001 of cohorts/smoke.csv, U per period
     iob = [env.step(basal + (1.0 if k == 10 else 0.0))[1]["insulin_on_board_u"] for k in range(40)]
     assert abs(iob[5]) < 0.1 and iob[10] > 0.8 and iob[11] > iob[39] > 0.2
+
+
+def test_env_steps_a_uva_padova_patient_too():
+    scenario = ROOT / "scenarios" / "uva_padova_arms.toml"
+    first = (ROOT / "cohorts" / "uva_padova_30.csv").read_text().splitlines()[1].split(",")[0]
+    env = trial.Env(scenario, first)
+    obs = env.reset()
+    for _ in range(24):
+        obs, info, done = env.step(0.05)
+        assert math.isfinite(info["plasma_glucose_mg_dl"]) and info["plasma_glucose_mg_dl"] > 0
+    assert 40 <= obs["cgm_mg_dl"] <= 400  # the scenario's Dexcom G6 model clips to 40-400

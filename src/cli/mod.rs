@@ -12,6 +12,7 @@ mod merge_cmd;
 mod metrics_cmd;
 mod paper_cmd;
 mod plot_cmd;
+mod report_cmd;
 mod run_cmd;
 mod settings_cmd;
 
@@ -63,6 +64,8 @@ pub enum Command {
     Paper(paper_cmd::PaperArgs),
     /// Figures (SVG) from a run made with --traces: one meal under each arm, or glucose profiles.
     Plot(plot_cmd::PlotArgs),
+    /// One self-contained HTML page of a run: time in ranges, outcomes, paired differences, AGP.
+    Report(report_cmd::ReportArgs),
     /// Meal detection: training data, training, evaluation.
     #[command(subcommand)]
     Mdd(mdd_cmd::MddCommand),
@@ -84,6 +87,7 @@ pub fn main() -> ExitCode {
         Command::Compare(a) => compare_cmd::run(a),
         Command::Paper(a) => paper_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
+        Command::Report(a) => report_cmd::run(a),
     };
     match result {
         Ok(code) => code,
