@@ -20,6 +20,7 @@ use trial::cohort::VirtualPatient;
 use trial::error::{Failure, InputError};
 use trial::run::{Overrides, RunRequest};
 use trial::scenario::ControllerConfig;
+use trial::units::CONTROL_PERIOD_MIN;
 
 create_exception!(
     _trial,
@@ -371,7 +372,8 @@ impl Env {
         info.set_item("pramlintide_mcg", delivered.pramlintide_mcg)?;
         // The MPC's insulin-on-board limit's definition (weights falling to 0 at 4 h), above
         // the patient's basal.
-        let basal_step_u = self.patient.therapy.basal_u_per_h * 5.0 / 60.0;
+        let basal_step_u =
+            self.patient.therapy.basal_u_per_h * f64::from(CONTROL_PERIOD_MIN) / 60.0;
         info.set_item(
             "insulin_on_board_u",
             IobCurve::Linear4h.on_board_u(&sim.history().insulin_u, basal_step_u),
@@ -388,7 +390,7 @@ impl Env {
     /// Control periods in the whole simulation.
     #[getter]
     fn periods(&self) -> usize {
-        (self.schedule.duration_min() / 5) as usize
+        (self.schedule.duration_min() / CONTROL_PERIOD_MIN) as usize
     }
 }
 

@@ -207,15 +207,7 @@ fn outcome_section(arms: &[String], mean: &Means<'_>) -> Result<String, InputErr
         let Ok(values) = mean(column) else { continue };
         let _ = write!(out, "<tr><th>{}</th>", esc(label));
         for v in values {
-            let _ = write!(
-                out,
-                "<td>{}</td>",
-                if v.is_finite() {
-                    format!("{v:.2}")
-                } else {
-                    "-".into()
-                }
-            );
+            let _ = write!(out, "<td>{}</td>", cell(v, 2));
         }
         out.push_str("</tr>");
     }
@@ -289,7 +281,7 @@ fn forest_section(run: &Path) -> Result<String, InputError> {
                 x(d)
             );
         }
-        let num = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
+        let num = |v: Option<f64>| cell(v.unwrap_or(f64::NAN), 2);
         // Every digit, for a reader (or test) that checks the figure against compare.csv.
         let exact = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
         let _ = write!(
@@ -430,15 +422,7 @@ fn agp_figure(index: usize, arm: &str, p: &agp::Profile) -> String {
         let b = p.bands[hour * 12];
         let _ = write!(table, "<tr><td>{hour:02}:00</td>");
         for v in b {
-            let _ = write!(
-                table,
-                "<td>{}</td>",
-                if v.is_finite() {
-                    format!("{v:.1}")
-                } else {
-                    "-".into()
-                }
-            );
+            let _ = write!(table, "<td>{}</td>", cell(v, 1));
         }
         table.push_str("</tr>");
     }
@@ -449,6 +433,15 @@ fn agp_figure(index: usize, arm: &str, p: &agp::Profile) -> String {
          </figcaption></figure>{table}",
         esc(arm)
     )
+}
+
+/// A number for a table cell, `-` when there is none.
+fn cell(v: f64, decimals: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$}")
+    } else {
+        "-".into()
+    }
 }
 
 /// Text for HTML.

@@ -138,7 +138,10 @@ impl External {
     /// `ended`: the child is gone, so its standard error is read to its end first.
     fn with_stderr(&mut self, why: String, ended: bool) -> String {
         if ended && let Some(reader) = self.stderr_reader.take() {
+            // A child that closed its pipes but lingers would block the wait: it has failed
+            // either way, so it is stopped first.
             if let Some(child) = self.child.as_mut() {
+                let _ = child.kill();
                 let _ = child.wait();
             }
             let _ = reader.join();
