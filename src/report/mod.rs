@@ -134,20 +134,15 @@ fn tir_section(arms: &[String], mean: &Means<'_>, signal: &str) -> Result<String
     let r = ranges(mean)?;
     let (w, row_h, left) = (760.0, 34.0, 190.0);
     let h = row_h * arms.len() as f64 + 40.0;
-    let mut svg = format!(
-        "<svg id=\"fig-tir\" role=\"img\" aria-labelledby=\"fig-tir-title\" viewBox=\"0 0 {w} \
-         {h}\" width=\"{w}\" height=\"{h}\"><title id=\"fig-tir-title\">Time in ranges per arm \
-         ({signal}), % of time; numbers in the table below</title>"
+    let mut svg = svg_open(
+        "fig-tir",
+        w,
+        h,
+        &format!("Time in ranges per arm ({signal}), % of time; numbers in the table below"),
     );
     for (i, (arm, segs)) in arms.iter().zip(&r).enumerate() {
         let y = 10.0 + row_h * i as f64;
-        let _ = write!(
-            svg,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>",
-            left - 8.0,
-            y + 18.0,
-            esc(arm)
-        );
+        row_label(&mut svg, left - 8.0, y + 18.0, arm);
         let mut x = left;
         for (v, (label, colour)) in segs.iter().zip(RANGES) {
             let width = (w - left - 20.0) * v.max(0.0) / 100.0;
@@ -250,12 +245,16 @@ fn forest_section(run: &Path) -> Result<String, InputError> {
     let (w, row_h, left, right) = (760.0, 30.0, 260.0, 740.0);
     let h = row_h * labels.len() as f64 + 50.0;
     let x = |v: f64| left + (v + span) / (2.0 * span) * (right - left);
-    let mut svg = format!(
-        "<svg id=\"fig-forest\" role=\"img\" aria-labelledby=\"fig-forest-title\" viewBox=\"0 0 \
-         {w} {h}\" width=\"{w}\" height=\"{h}\"><title id=\"fig-forest-title\">Paired \
-         difference in time in range against the first arm, percentage points, with 95% \
-         confidence intervals; numbers in the table below</title>\
-         <line x1=\"{z:.2}\" x2=\"{z:.2}\" y1=\"5\" y2=\"{}\" stroke=\"#888\"/>",
+    let mut svg = svg_open(
+        "fig-forest",
+        w,
+        h,
+        "Paired difference in time in range against the first arm, percentage points, with \
+         95% confidence intervals; numbers in the table below",
+    );
+    let _ = write!(
+        svg,
+        "<line x1=\"{z:.2}\" x2=\"{z:.2}\" y1=\"5\" y2=\"{}\" stroke=\"#888\"/>",
         h - 30.0,
         z = x(0.0)
     );
@@ -265,13 +264,7 @@ fn forest_section(run: &Path) -> Result<String, InputError> {
     );
     for i in 0..labels.len() {
         let y = 20.0 + row_h * i as f64;
-        let _ = write!(
-            svg,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>",
-            left - 10.0,
-            y + 5.0,
-            esc(&labels[i])
-        );
+        row_label(&mut svg, left - 10.0, y + 5.0, &labels[i]);
         if let (Some(d), Some(l), Some(u)) = (diff[i], lo[i], hi[i]) {
             let _ = write!(
                 svg,
@@ -376,16 +369,21 @@ fn agp_figure(index: usize, arm: &str, p: &agp::Profile) -> String {
         })
         .collect();
     let id = format!("fig-agp-{index}");
-    let mut svg = format!(
-        "<svg id=\"{id}\" role=\"img\" aria-labelledby=\"{id}-title\" viewBox=\"0 0 {w} {h}\" \
-         width=\"{w}\" height=\"{h}\"><title id=\"{id}-title\">Ambulatory glucose profile of \
-         {arm}: median, 25-75% and 5-95% of CGM by time of day over {n} readings; hourly \
-         numbers in the table below</title>\
-         <rect x=\"{left}\" y=\"{y180:.1}\" width=\"{bw}\" height=\"{bh:.1}\" fill=\"#e8f5e9\"/>\
+    let mut svg = svg_open(
+        &id,
+        w,
+        h,
+        &format!(
+            "Ambulatory glucose profile of {arm}: median, 25-75% and 5-95% of CGM by time of \
+             day over {n} readings; hourly numbers in the table below",
+            n = p.readings
+        ),
+    );
+    let _ = write!(
+        svg,
+        "<rect x=\"{left}\" y=\"{y180:.1}\" width=\"{bw}\" height=\"{bh:.1}\" fill=\"#e8f5e9\"/>\
          <path d=\"{outer}\" fill=\"#c6dbef\"/><path d=\"{inner}\" fill=\"#6baed6\"/>\
          <path d=\"{median}\" fill=\"none\" stroke=\"#08306b\" stroke-width=\"2\"/>",
-        arm = esc(arm),
-        n = p.readings,
         y180 = y(180.0),
         bw = w - left - 10.0,
         bh = y(70.0) - y(180.0),
@@ -433,6 +431,24 @@ fn agp_figure(index: usize, arm: &str, p: &agp::Profile) -> String {
          </figcaption></figure>{table}",
         esc(arm)
     )
+}
+
+/// An SVG figure's opening: its id, size, and the title that is its text alternative.
+fn svg_open(id: &str, w: f64, h: f64, title: &str) -> String {
+    format!(
+        "<svg id=\"{id}\" role=\"img\" aria-labelledby=\"{id}-title\" viewBox=\"0 0 {w} {h}\" \
+         width=\"{w}\" height=\"{h}\"><title id=\"{id}-title\">{}</title>",
+        esc(title)
+    )
+}
+
+/// A right-aligned label at the left of a figure's row.
+fn row_label(svg: &mut String, x: f64, y: f64, text: &str) {
+    let _ = write!(
+        svg,
+        "<text x=\"{x}\" y=\"{y}\" text-anchor=\"end\">{}</text>",
+        esc(text)
+    );
 }
 
 /// A number for a table cell, `-` when there is none.
