@@ -3,7 +3,7 @@
 # (in ./target, or in $CARGO_TARGET_DIR when it is set, as .ci/run does).
 TRIAL := cargo run --release --quiet --
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper figures uva-padova calibrate-a calibrate-b calibrate-d calibrate-smoke slurm-smoke fuzz-quick fuzz
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper report figures uva-padova calibrate-a calibrate-b calibrate-d calibrate-smoke slurm-smoke fuzz-quick fuzz
 
 build:
 	cargo build --release
@@ -57,6 +57,14 @@ paper: build
 	$(TRIAL) run scenarios/table4.toml --quiet --restart
 	$(TRIAL) paper runs/table4 --table table4 $(CALIBRATIONS) > /dev/null
 	@echo "wrote runs/table3/table3.md and runs/table4/table4.md"
+
+# The HTML report of Table 3's run with every committed calibration's bands (after `make paper`),
+# and its first screen as docs/report.png when chromium is installed.
+report: build
+	$(TRIAL) report runs/table3 $(CALIBRATIONS)
+	@if command -v chromium >/dev/null; then chromium --headless --no-sandbox --disable-gpu \
+	  --hide-scrollbars --window-size=900,1100 --screenshot=docs/report.png \
+	  "file://$(CURDIR)/runs/table3/report.html" 2>/dev/null && echo "wrote docs/report.png"; fi
 
 # The committed calibrations (calibration/README.md): protocol A fixes the defaults.
 calibrate-a: build

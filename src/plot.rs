@@ -9,13 +9,13 @@
 //! Both read `traces.parquet` of a run made with `--traces`.
 
 use crate::error::InputError;
-use crate::stats::quantile_sorted as quantile;
 use crate::table::parquet::ParquetFile;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
 
-const COLOURS: [&str; 8] = [
+/// The arms' colours, in arm order (the report uses them too).
+pub const COLOURS: [&str; 8] = [
     "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
 ];
 
@@ -24,6 +24,7 @@ const COLOURS: [&str; 8] = [
 pub struct ArmTrace {
     pub minutes: Vec<f64>,
     pub cgm: Vec<f64>,
+    pub plasma: Vec<f64>,
     pub insulin: Vec<f64>,
     pub pram: Vec<f64>,
     pub bolus: Vec<f64>,
@@ -31,13 +32,42 @@ pub struct ArmTrace {
     pub exercise: Vec<f64>,
     /// Carbohydrate eaten in the period, g (meals and rescues).
     pub carbs_g: Vec<f64>,
+    /// Of which rescue carbohydrate, g.
+    pub rescue_g: Vec<f64>,
+}
+
+impl ArmTrace {
+    /// The glucose the run's outcomes are on.
+    pub fn glucose(&self, signal: crate::closed_loop::OutcomeSignal) -> &[f64] {
+        match signal {
+            crate::closed_loop::OutcomeSignal::Cgm => &self.cgm,
+            crate::closed_loop::OutcomeSignal::Plasma => &self.plasma,
+        }
+    }
 }
 
 /// Arms in file order, each with its patients' traces.
 pub type Traces = Vec<(String, BTreeMap<String, ArmTrace>)>;
 
+/// Whether the run in `run` wrote traces.parquet: its run.json lists it among its outputs
+/// (a traces.parquet of an earlier run into the same directory stays, but is not this run's;
+/// docs/outputs.md). A directory without run.json is taken as it is.
+pub fn has_traces(run: &Path) -> bool {
+    match crate::run::record::RunRecord::read(run) {
+        Some(r) => r.outputs.iter().any(|o| o == "traces.parquet"),
+        None => run.join("traces.parquet").exists(),
+    }
+}
+
 /// Reads traces.parquet.
 pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
+    if !has_traces(run) && run.join("traces.parquet").exists() {
+        return Err(InputError::new(
+            &run.join("traces.parquet"),
+            "(file)",
+            "is left from an earlier run: this run's run.json lists no traces (run with --traces)",
+        ));
+    }
     let file = ParquetFile::read(&run.join("traces.parquet"), " (run with --traces)")?;
     let num = |n: &str| -> Result<Vec<f64>, InputError> {
         Ok(file
@@ -50,9 +80,11 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
     // Traces written before exercise was modelled have no such column: no sessions.
     let exercise = num("exercise_pct_vo2max").unwrap_or_else(|_| vec![0.0; arm.len()]);
     let carbs = num("carbs_g")?;
-    let (minutes, cgm, ins, pram, bolus) = (
+    let rescue = num("rescue_g").unwrap_or_else(|_| vec![0.0; arm.len()]);
+    let (minutes, cgm, plasma, ins, pram, bolus) = (
         num("minutes")?,
         num("cgm_mg_dl")?,
+        num("plasma_glucose_mg_dl")?,
         num("insulin_u")?,
         num("pramlintide_mcg")?,
         num("mdd_bolus_u")?,
@@ -71,11 +103,13 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
             .or_default();
         entry.minutes.push(minutes[i]);
         entry.cgm.push(cgm[i]);
+        entry.plasma.push(plasma[i]);
         entry.insulin.push(ins[i]);
         entry.pram.push(pram[i]);
         entry.bolus.push(bolus[i]);
         entry.exercise.push(exercise[i]);
         entry.carbs_g.push(carbs[i]);
+        entry.rescue_g.push(rescue[i]);
     }
     Ok(out)
 }
@@ -246,8 +280,14 @@ pub fn meal_figure(
     meal_min: f64,
 ) -> Result<String, InputError> {
     let (from, to) = (meal_min - 60.0, meal_min + 360.0);
-    let mut svg = String::from(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="720" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/>"#,
+    let mut svg = crate::report::figure::svg_open(
+        "fig-meal",
+        900.0,
+        720.0,
+        &format!(
+            "Patient {patient}'s response to the meal at minute {meal_min} under each arm: CGM, \
+             insulin and pramlintide delivered, detector boluses"
+        ),
     );
     let _ = write!(
         svg,
@@ -440,35 +480,38 @@ fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) 
     any
 }
 
+/// The AGP of one arm's CGM readings (every patient and day).
+pub fn arm_profile(patients: &BTreeMap<String, ArmTrace>) -> crate::report::agp::Profile {
+    crate::report::agp::profile(
+        patients
+            .values()
+            .flat_map(|t| t.minutes.iter().copied().zip(t.cgm.iter().copied())),
+    )
+}
+
 /// Figure 3-like: CGM by time of day across every patient-day, per arm.
 pub fn profile_figure(traces: &Traces) -> String {
-    let mut svg = String::from(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="460" font-family="sans-serif"><rect width="100%" height="100%" fill="white"/>"#,
+    let mut svg = crate::report::figure::svg_open(
+        "fig-profile",
+        900.0,
+        460.0,
+        "CGM by time of day across all patients and days per arm: median, 25-75% and 5-95%",
     );
     let _ = write!(
         svg,
         r#"<text x="450" y="22" font-size="15" text-anchor="middle">CGM by time of day across all patients and days: median, 25-75% and 5-95%</text>"#
     );
     // Every arm's quantiles first, so that the axis holds the highest 95th percentile.
-    let mut profiles = Vec::new();
-    for (arm, patients) in traces.iter() {
-        let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 288];
-        for s in patients.values() {
-            for (m, g) in s.minutes.iter().zip(&s.cgm) {
-                if g.is_finite() {
-                    bins[((m % 1440.0) / 5.0) as usize % 288].push(*g);
-                }
-            }
-        }
-        for b in &mut bins {
-            b.sort_by(f64::total_cmp);
-        }
-        let q = |qq: f64| bins.iter().map(|b| quantile(b, qq)).collect::<Vec<f64>>();
-        profiles.push((arm.as_str(), [q(0.05), q(0.25), q(0.5), q(0.75), q(0.95)]));
-    }
+    let profiles: Vec<(&str, crate::report::agp::Profile)> = traces
+        .iter()
+        .map(|(arm, patients)| (arm.as_str(), arm_profile(patients)))
+        .collect();
+    let band = |p: &crate::report::agp::Profile, i: usize| -> Vec<f64> {
+        p.bands.iter().map(|b| b[i]).collect()
+    };
     let top = profiles
         .iter()
-        .flat_map(|(_, q)| q[4].iter().copied())
+        .flat_map(|(_, p)| band(p, 4))
         .filter(|v| v.is_finite())
         .fold(300.0, f64::max);
     let y_top = (top / 50.0).ceil() * 50.0 + 10.0;
@@ -486,9 +529,9 @@ pub fn profile_figure(traces: &Traces) -> String {
     let xs: Vec<f64> = (0..288).map(|k| k as f64 * 5.0).collect();
     for (i, (arm, q)) in profiles.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
-        p.band(&mut svg, &xs, &q[0], &q[4], c, 0.10);
-        p.band(&mut svg, &xs, &q[1], &q[3], c, 0.25);
-        p.line(&mut svg, &xs, &q[2], c, 2.0);
+        p.band(&mut svg, &xs, &band(q, 0), &band(q, 4), c, 0.10);
+        p.band(&mut svg, &xs, &band(q, 1), &band(q, 3), c, 0.25);
+        p.line(&mut svg, &xs, &band(q, 2), c, 2.0);
         names.push(*arm);
     }
     legend(&mut svg, 705.0, 60.0, &names);

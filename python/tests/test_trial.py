@@ -273,3 +273,23 @@ def test_env_steps_a_uva_padova_patient_too():
         obs, info, done = env.step(0.05)
         assert math.isfinite(info["plasma_glucose_mg_dl"]) and info["plasma_glucose_mg_dl"] > 0
     assert 40 <= obs["cgm_mg_dl"] <= 400  # the scenario's Dexcom G6 model clips to 40-400
+
+
+def test_the_agp_of_the_committed_trace_equals_numpy(tmp_path):
+    """`trial plot --figure agp --numbers` on tests/golden/agp_trace.csv (18 days, some
+    readings missing): every bin's percentiles equal numpy's (linear interpolation) to 1e-9."""
+    np = pytest.importorskip("numpy")
+    trace = ROOT / "tests" / "golden" / "agp_trace.csv"
+    numbers = tmp_path / "agp.csv"
+    subprocess.run([trial_bin(), "plot", str(trace), "--figure", "agp", "--out",
+                    str(tmp_path / "agp.svg"), "--numbers", str(numbers)], check=True)
+    data = np.genfromtxt(trace, delimiter=",", skip_header=1)
+    minutes, glucose = data[:, 0], data[:, 1]
+    kept = ~np.isnan(glucose)
+    bins = ((minutes[kept] % 1440) // 5).astype(int)
+    table = np.genfromtxt(numbers, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert len(table) == 288
+    for name, q in [("p05_mg_dl", 5), ("p25_mg_dl", 25), ("p50_mg_dl", 50),
+                    ("p75_mg_dl", 75), ("p95_mg_dl", 95)]:
+        want = np.array([np.percentile(glucose[kept][bins == b], q) for b in range(288)])
+        assert np.max(np.abs(table[name] - want)) <= 1e-9, name

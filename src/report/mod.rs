@@ -1,35 +1,35 @@
-//! `trial report RUN`: one self-contained HTML page of a run (inline CSS and SVG, no script
-//! or font from the network), for readers of trials rather than of CSV. It shows:
-//! - the scenario as run (`run.json`);
-//! - per arm, the consensus time-in-ranges bar (< 54, 54-69, 70-180, 181-250, > 250 mg/dL;
-//!   Battelino et al. 2019);
-//! - the outcome table;
-//! - `trial compare`'s paired differences of each arm against the first, as a forest plot of
-//!   time in range with 95% CIs and Bonferroni-adjusted p;
-//! - with traces, each arm's ambulatory glucose profile ([`agp`]).
+//! `trial report RUN [RUN2]`: one self-contained HTML page of a run, or of two runs of one
+//! cohort (inline CSS and SVG, no script or font from the network), for readers of trials
+//! rather than of CSV. It shows:
+//! - the scenario as run (`run.json`, and the scenario file when it is unchanged);
+//! - per arm, the consensus time-in-ranges bar ([`tir`]) and the outcome table;
+//! - `trial compare`'s paired differences as a forest plot ([`forest`]);
+//! - with traces: each arm's ambulatory glucose profile ([`agp`]), one meal under every arm
+//!   ([`meal`]), per-patient small multiples of daily TIR ([`daily`]), and each patient's
+//!   trace ([`strip`]), linked from the patient's row;
+//! - per `--calibration`, every published cell against that protocol's band ([`bands`]).
 //!
-//! Every figure has a text alternative and a table of the numbers it draws. A small inline
-//! script records script errors and each figure's drawn size in `#trial-selfcheck`, which the
-//! browser test reads (tests/report.rs).
+//! Every figure ([`figure::Figure`]) has a text alternative and a table of the numbers it
+//! draws. A small inline script records script errors, each figure's drawn size and links
+//! that lead nowhere in `#trial-selfcheck`, which the browser test reads (tests/report.rs).
 
 pub mod agp;
+pub mod bands;
+pub mod daily;
+pub mod figure;
+pub mod forest;
+pub mod meal;
+pub mod pdf;
+pub mod strip;
+pub mod tir;
 
-use crate::compare;
 use crate::error::InputError;
+use crate::plot::Traces;
 use crate::run::record::RunRecord;
 use crate::table::parquet::ParquetFile;
-use crate::table::{Column, ColumnData};
+use figure::{Figure, cell, esc};
 use std::fmt::Write;
-use std::path::Path;
-
-/// The consensus ranges of the stacked bar: label, colour.
-const RANGES: [(&str, &str); 5] = [
-    ("< 54", "#8b0000"),
-    ("54-69", "#e4312b"),
-    ("70-180", "#3a9a45"),
-    ("181-250", "#f2b01e"),
-    ("> 250", "#e07b00"),
-];
+use std::path::{Path, PathBuf};
 
 /// The outcome table's rows (summary columns `<name>_mean`), with their labels.
 const OUTCOMES: [(&str, &str); 12] = [
@@ -47,40 +47,231 @@ const OUTCOMES: [(&str, &str); 12] = [
     ("pramlintide_mcg_per_day", "pramlintide, mcg/day"),
 ];
 
-/// The report of the run directory `run`.
-pub fn page(run: &Path) -> Result<String, InputError> {
-    let record = RunRecord::read(run).ok_or_else(|| {
-        InputError::new(
-            &run.join(crate::run::record::FILE),
-            "(file)",
-            "not a run directory: no readable run.json (run `trial run` first)",
-        )
-    })?;
-    let summary = ParquetFile::read(&run.join("summary.parquet"), "")?;
-    let arms = summary.text("arm")?;
-    let mean = |c: &str| -> Result<Vec<f64>, InputError> {
-        Ok(summary
-            .numbers(&format!("{c}_mean"))?
+/// A figure's numbers fold away from this many rows.
+const FOLD_ROWS: usize = 13;
+
+/// What to report.
+#[derive(Clone, Debug, Default)]
+pub struct Request {
+    /// One run, or two runs of the same cohort (the second compared with the first).
+    pub runs: Vec<PathBuf>,
+    /// Calibration output directories (their predictions.csv).
+    pub calibrations: Vec<PathBuf>,
+    /// The meal figure's patient and meal minute (default: [`meal::default_meal`]).
+    pub patient: Option<String>,
+    pub meal_min: Option<f64>,
+}
+
+/// One run directory, read.
+struct Run {
+    dir: PathBuf,
+    record: RunRecord,
+    summary: ParquetFile,
+    /// Arms in the summary's order.
+    arms: Vec<String>,
+    traces: Option<Traces>,
+}
+
+impl Run {
+    fn read(dir: &Path, with_traces: bool) -> Result<Run, InputError> {
+        let record = RunRecord::read(dir).ok_or_else(|| {
+            InputError::new(
+                &dir.join(crate::run::record::FILE),
+                "(file)",
+                "not a run directory: no readable run.json (run `trial run` first)",
+            )
+        })?;
+        let summary = ParquetFile::read(&dir.join("summary.parquet"), "")?;
+        let arms = summary.text("arm")?;
+        let traces = if with_traces && crate::plot::has_traces(dir) {
+            Some(crate::plot::read_traces(dir)?)
+        } else {
+            None
+        };
+        Ok(Run {
+            dir: dir.to_path_buf(),
+            record,
+            summary,
+            arms,
+            traces,
+        })
+    }
+
+    /// The mean of summary column `<name>_mean` per arm (NaN where empty).
+    fn means(&self, name: &str) -> Result<Vec<f64>, InputError> {
+        Ok(self
+            .summary
+            .numbers(&format!("{name}_mean"))?
             .into_iter()
             .map(|v| v.unwrap_or(f64::NAN))
             .collect())
+    }
+}
+
+/// The runs of a page, with their arms labelled: the arm's name for one run, `arm (run N)`
+/// for two.
+struct Runs(Vec<Run>);
+
+impl Runs {
+    fn label(&self, run: usize, arm: &str) -> String {
+        if self.0.len() == 1 {
+            arm.to_string()
+        } else {
+            format!("{arm} (run {})", run + 1)
+        }
+    }
+
+    /// Every (run, arm) in order, labelled.
+    fn arms(&self) -> Vec<(usize, String, String)> {
+        self.0
+            .iter()
+            .enumerate()
+            .flat_map(|(r, run)| run.arms.iter().map(move |a| (r, a.clone())))
+            .map(|(r, a)| (r, a.clone(), self.label(r, &a)))
+            .collect()
+    }
+
+    /// Summary means of every labelled arm.
+    fn means(&self, name: &str) -> Result<Vec<f64>, InputError> {
+        let mut out = Vec::new();
+        for run in &self.0 {
+            out.extend(run.means(name)?);
+        }
+        Ok(out)
+    }
+
+    /// Every run's traces with labelled arms, or None when no run has any.
+    fn traces(&self) -> Option<Traces> {
+        let mut out: Traces = Vec::new();
+        for (r, run) in self.0.iter().enumerate() {
+            for (arm, by_patient) in run.traces.iter().flatten() {
+                out.push((self.label(r, arm), by_patient.clone()));
+            }
+        }
+        (!out.is_empty()).then_some(out)
+    }
+
+    /// The signal the outcomes are on, as a label ("CGM", or both runs' when they differ).
+    fn signal_label(&self) -> String {
+        let mut labels: Vec<&str> = self
+            .0
+            .iter()
+            .map(|r| r.record.outcome_signal.label())
+            .collect();
+        labels.dedup();
+        labels.join(" / ")
+    }
+}
+
+/// The report page of `request`.
+pub fn page(request: &Request) -> Result<String, InputError> {
+    let runs = Runs(
+        request
+            .runs
+            .iter()
+            .map(|d| Run::read(d, true))
+            .collect::<Result<_, _>>()?,
+    );
+    // The pairing checks (same cohort, same patients) come first: a page of two unrelated
+    // runs is refused whole.
+    let dirs: Vec<&Path> = runs.0.iter().map(|r| r.dir.as_path()).collect();
+    let forest = if dirs.len() == 2 || runs.0[0].arms.len() > 1 {
+        Some(forest::figure(&dirs)?)
+    } else {
+        None
     };
+    let traces = runs.traces();
+    if traces.is_none() {
+        let asked = [
+            ("--patient", request.patient.is_some()),
+            ("--meal-min", request.meal_min.is_some()),
+        ];
+        if let Some((flag, _)) = asked.iter().find(|(_, given)| *given) {
+            return Err(InputError::arg(
+                *flag,
+                format!(
+                    "{} has no traces.parquet, and the meal figure is drawn from traces: run \
+                     the scenario with --traces",
+                    runs.0[0].dir.display()
+                ),
+            ));
+        }
+    }
+    let bands: Vec<Figure> = request
+        .calibrations
+        .iter()
+        .enumerate()
+        .map(|(i, c)| bands::figure(c, i))
+        .collect::<Result<_, _>>()?;
+    let patients = patient_ids(&runs.0[0])?;
+
+    let title = runs
+        .0
+        .iter()
+        .map(|r| r.record.scenario.as_str())
+        .collect::<Vec<_>>()
+        .join(" vs ");
     let mut html = String::new();
-    let signal = record.outcome_signal.label();
     let _ = write!(
         html,
         "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>trial report: \
-         {name}</title><style>{CSS}</style></head><body><h1>{name}</h1>",
-        name = esc(&record.scenario)
+         {t}</title><style>{CSS}</style></head><body><h1>{t}</h1>",
+        t = esc(&title)
     );
-    html.push_str(&scenario_section(&record));
-    html.push_str(&tir_section(&arms, &mean, signal)?);
-    html.push_str(&outcome_section(&arms, &mean)?);
-    if arms.len() > 1 {
-        html.push_str(&forest_section(run)?);
+    for (i, run) in runs.0.iter().enumerate() {
+        html.push_str(&scenario_section(run, (runs.0.len() > 1).then_some(i + 1)));
     }
-    if run.join("traces.parquet").exists() {
-        html.push_str(&agp_section(run)?);
+    section(
+        &mut html,
+        &format!("Time in ranges ({})", runs.signal_label()),
+        &tir_figure(&runs)?.html(FOLD_ROWS),
+    );
+    html.push_str(&outcome_section(&runs)?);
+    if let Some(f) = forest {
+        section(
+            &mut html,
+            "Paired differences in time in range",
+            &f.html(FOLD_ROWS),
+        );
+    }
+    if let Some(traces) = &traces {
+        let mut body = String::new();
+        for (i, f) in agp_figures(traces).iter().enumerate() {
+            let _ = write!(body, "<h3>{}</h3>", esc(&traces[i].0));
+            body.push_str(&f.html(FOLD_ROWS));
+        }
+        section(&mut html, "Ambulatory glucose profiles", &body);
+        let chosen = match (&request.patient, request.meal_min) {
+            (Some(p), Some(m)) => Some((p.clone(), m)),
+            (None, Some(m)) => patients.first().map(|p| (p.clone(), m)),
+            (Some(p), None) => Some(
+                meal::default_meal(traces, std::slice::from_ref(p)).ok_or_else(|| {
+                    InputError::arg(
+                        "--patient",
+                        format!(
+                            "the run has no trace of patient `{p}` with a meal an hour or more \
+                             into the run"
+                        ),
+                    )
+                })?,
+            ),
+            (None, None) => meal::default_meal(traces, &patients),
+        };
+        if let Some((p, m)) = chosen {
+            section(
+                &mut html,
+                "One meal under every arm",
+                &meal::figure(traces, &p, m)?.html(FOLD_ROWS),
+            );
+        }
+    }
+    html.push_str(&patients_section(&runs, &patients, traces.as_ref())?);
+    for (f, dir) in bands.iter().zip(&request.calibrations) {
+        section(
+            &mut html,
+            &format!("Calibration {}: predicted bands", dir.display()),
+            &f.html(FOLD_ROWS),
+        );
     }
     html.push_str("<pre id=\"trial-selfcheck\" hidden></pre>");
     html.push_str(SELF_CHECK);
@@ -88,9 +279,58 @@ pub fn page(run: &Path) -> Result<String, InputError> {
     Ok(html)
 }
 
-fn scenario_section(r: &RunRecord) -> String {
+/// The time-in-ranges bars of the run in `dir` (`trial plot --figure tir-bars`).
+pub fn tir_bars(dir: &Path) -> Result<Figure, InputError> {
+    tir_figure(&Runs(vec![Run::read(dir, false)?]))
+}
+
+fn tir_figure(runs: &Runs) -> Result<Figure, InputError> {
+    let (b54, b70, tir, a180, a250) = (
+        runs.means("pct_below_54")?,
+        runs.means("pct_below_70")?,
+        runs.means("pct_70_180")?,
+        runs.means("pct_above_180")?,
+        runs.means("pct_above_250")?,
+    );
+    let labelled: Vec<(String, [f64; 5])> = runs
+        .arms()
+        .into_iter()
+        .enumerate()
+        .map(|(i, (_, _, label))| (label, tir::ranges(b54[i], b70[i], tir[i], a180[i], a250[i])))
+        .collect();
+    Ok(tir::figure(&labelled, &runs.signal_label()))
+}
+
+/// Each arm's AGP, in the order of `traces`.
+pub fn agp_figures(traces: &Traces) -> Vec<Figure> {
+    traces
+        .iter()
+        .enumerate()
+        .map(|(i, (arm, by_patient))| agp::figure(i, arm, &crate::plot::arm_profile(by_patient)))
+        .collect()
+}
+
+fn section(html: &mut String, heading: &str, body: &str) {
+    let _ = write!(html, "<section><h2>{}</h2>{body}</section>", esc(heading));
+}
+
+/// The patient ids of a run, in its patients table's order.
+fn patient_ids(run: &Run) -> Result<Vec<String>, InputError> {
+    let file = ParquetFile::read(&run.dir.join("patients.parquet"), "")?;
+    let mut ids: Vec<String> = Vec::new();
+    for p in file.text("patient_id")? {
+        if !ids.contains(&p) {
+            ids.push(p);
+        }
+    }
+    Ok(ids)
+}
+
+fn scenario_section(run: &Run, number: Option<usize>) -> String {
+    let r = &run.record;
     let mut rows = vec![
         ("scenario", r.scenario.clone()),
+        ("run directory", run.dir.display().to_string()),
         ("trial version", r.trial_version.clone()),
         ("seed", r.seed.map_or("-".into(), |s| s.to_string())),
         ("arms", r.arms.join(", ")),
@@ -106,100 +346,52 @@ fn scenario_section(r: &RunRecord) -> String {
     for i in &r.inputs {
         rows.push(("input", format!("{} ({})", i.path.display(), i.role)));
     }
-    let mut out = String::from("<section><h2>The scenario as run</h2><table class=\"about\">");
+    let heading = match number {
+        Some(n) => format!("Run {n}: the scenario as run"),
+        None => "The scenario as run".to_string(),
+    };
+    let mut out = format!("<section><h2>{heading}</h2><table class=\"about\">");
     for (k, v) in rows {
         let _ = write!(out, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(&v));
     }
-    out.push_str("</table></section>");
+    out.push_str("</table>");
+    // The arms with their settings: the scenario file itself, when it still is the one run.
+    for i in r.inputs.iter().filter(|i| i.role == "scenario") {
+        match std::fs::read(&i.path) {
+            Ok(bytes) if crate::scenario::sha256_hex(&bytes) == i.sha256 => {
+                let _ = write!(
+                    out,
+                    "<details><summary>{} as run (its SHA-256 matches run.json)</summary>\
+                     <pre class=\"file\">{}</pre></details>",
+                    esc(&i.path.display().to_string()),
+                    esc(&String::from_utf8_lossy(&bytes))
+                );
+            }
+            Ok(_) => {
+                let _ = write!(
+                    out,
+                    "<p>{} has changed since the run: its arms' settings are not shown.</p>",
+                    esc(&i.path.display().to_string())
+                );
+            }
+            Err(_) => {}
+        }
+    }
+    out.push_str("</section>");
     out
 }
 
-type Means<'a> = dyn Fn(&str) -> Result<Vec<f64>, InputError> + 'a;
-
-/// The five ranges of each arm, % of time.
-fn ranges(mean: &Means<'_>) -> Result<Vec<[f64; 5]>, InputError> {
-    let (b54, b70, tir, a180, a250) = (
-        mean("pct_below_54")?,
-        mean("pct_below_70")?,
-        mean("pct_70_180")?,
-        mean("pct_above_180")?,
-        mean("pct_above_250")?,
-    );
-    Ok((0..tir.len())
-        .map(|i| [b54[i], b70[i] - b54[i], tir[i], a180[i] - a250[i], a250[i]])
-        .collect())
-}
-
-fn tir_section(arms: &[String], mean: &Means<'_>, signal: &str) -> Result<String, InputError> {
-    let r = ranges(mean)?;
-    let (w, row_h, left) = (760.0, 34.0, 190.0);
-    let h = row_h * arms.len() as f64 + 40.0;
-    let mut svg = svg_open(
-        "fig-tir",
-        w,
-        h,
-        &format!("Time in ranges per arm ({signal}), % of time; numbers in the table below"),
-    );
-    for (i, (arm, segs)) in arms.iter().zip(&r).enumerate() {
-        let y = 10.0 + row_h * i as f64;
-        row_label(&mut svg, left - 8.0, y + 18.0, arm);
-        let mut x = left;
-        for (v, (label, colour)) in segs.iter().zip(RANGES) {
-            let width = (w - left - 20.0) * v.max(0.0) / 100.0;
-            let _ = write!(
-                svg,
-                "<rect x=\"{x:.2}\" y=\"{y}\" width=\"{width:.2}\" height=\"24\" fill=\"{colour}\"><title>{} {label} mg/dL: {v:.1}%</title></rect>",
-                esc(arm)
-            );
-            x += width;
-        }
-    }
-    let legend_y = h - 12.0;
-    for (i, (label, colour)) in RANGES.iter().enumerate() {
-        let x = left + 110.0 * i as f64;
-        let _ = write!(
-            svg,
-            "<rect x=\"{x}\" y=\"{}\" width=\"12\" height=\"12\" fill=\"{colour}\"/><text x=\"{}\" y=\"{legend_y}\">{label}</text>",
-            legend_y - 10.0,
-            x + 16.0
-        );
-    }
-    svg.push_str("</svg>");
-    let mut table = String::from(
-        "<table><tr><th>arm</th><th>% &lt; 54</th><th>% 54-69</th><th>% 70-180</th><th>% \
-         181-250</th><th>% &gt; 250</th></tr>",
-    );
-    for (arm, segs) in arms.iter().zip(&r) {
-        // The TIR cell carries its exact value for the browser test.
-        let _ = write!(
-            table,
-            "<tr><td>{a}</td><td>{:.2}</td><td>{:.2}</td><td data-arm=\"{a}\" data-tir=\"{}\">{:.2}</td><td>{:.2}</td><td>{:.2}</td></tr>",
-            segs[0],
-            segs[1],
-            segs[2],
-            segs[2],
-            segs[3],
-            segs[4],
-            a = esc(arm)
-        );
-    }
-    table.push_str("</table>");
-    Ok(format!(
-        "<section><h2>Time in ranges ({signal})</h2><figure>{svg}<figcaption>Mean % of time \
-         per range over each arm's patients (the international consensus ranges).</figcaption>\
-         </figure>{table}</section>"
-    ))
-}
-
-fn outcome_section(arms: &[String], mean: &Means<'_>) -> Result<String, InputError> {
+fn outcome_section(runs: &Runs) -> Result<String, InputError> {
     let mut out =
         String::from("<section><h2>Outcomes (mean over patients)</h2><table><tr><th></th>");
-    for a in arms {
-        let _ = write!(out, "<th>{}</th>", esc(a));
+    for (_, _, label) in runs.arms() {
+        let _ = write!(out, "<th>{}</th>", esc(&label));
     }
     out.push_str("</tr>");
     for (column, label) in OUTCOMES {
-        let Ok(values) = mean(column) else { continue };
+        let Ok(values) = runs.means(column) else {
+            continue;
+        };
         let _ = write!(out, "<tr><th>{}</th>", esc(label));
         for v in values {
             let _ = write!(out, "<td>{}</td>", cell(v, 2));
@@ -210,275 +402,90 @@ fn outcome_section(arms: &[String], mean: &Means<'_>) -> Result<String, InputErr
     Ok(out)
 }
 
-/// A text or float column of a compare table, by name.
-fn column<'a>(t: &'a crate::table::Table, name: &str) -> &'a ColumnData {
-    &t.columns
-        .iter()
-        .find(|c: &&Column| c.name == name)
-        .expect("compare writes this column")
-        .data
-}
-
-fn forest_section(run: &Path) -> Result<String, InputError> {
-    let metrics = vec!["pct_70_180".to_string()];
-    let runs = vec![compare::Run::read(run, &metrics)?];
-    let plan = compare::plan(&runs, None, run, None)?;
-    let (t, _) = compare::compare(&runs, &plan, &metrics);
-    let (
-        ColumnData::Text(labels),
-        ColumnData::Float(diff),
-        ColumnData::Float(lo),
-        ColumnData::Float(hi),
-        ColumnData::Float(p),
-    ) = (
-        column(&t, "comparison"),
-        column(&t, "mean_diff"),
-        column(&t, "ci95_low"),
-        column(&t, "ci95_high"),
-        column(&t, "t_p_bonferroni"),
-    )
-    else {
-        unreachable!("compare's column types")
-    };
-    let finite: Vec<f64> = lo.iter().chain(hi.iter()).flatten().copied().collect();
-    let span = finite.iter().fold(5.0_f64, |m, v| m.max(v.abs())) * 1.1;
-    let (w, row_h, left, right) = (760.0, 30.0, 260.0, 740.0);
-    let h = row_h * labels.len() as f64 + 50.0;
-    let x = |v: f64| left + (v + span) / (2.0 * span) * (right - left);
-    let mut svg = svg_open(
-        "fig-forest",
-        w,
-        h,
-        "Paired difference in time in range against the first arm, percentage points, with \
-         95% confidence intervals; numbers in the table below",
-    );
-    let _ = write!(
-        svg,
-        "<line x1=\"{z:.2}\" x2=\"{z:.2}\" y1=\"5\" y2=\"{}\" stroke=\"#888\"/>",
-        h - 30.0,
-        z = x(0.0)
-    );
-    let mut table = String::from(
-        "<table><tr><th>comparison</th><th>difference, points</th><th>95% CI</th><th>t p \
-         (Bonferroni)</th></tr>",
-    );
-    for i in 0..labels.len() {
-        let y = 20.0 + row_h * i as f64;
-        row_label(&mut svg, left - 10.0, y + 5.0, &labels[i]);
-        if let (Some(d), Some(l), Some(u)) = (diff[i], lo[i], hi[i]) {
-            let _ = write!(
-                svg,
-                "<line x1=\"{:.2}\" x2=\"{:.2}\" y1=\"{y}\" y2=\"{y}\" stroke=\"#222\" stroke-width=\"2\"/><circle cx=\"{:.2}\" cy=\"{y}\" r=\"5\" fill=\"#1f77b4\"/>",
-                x(l),
-                x(u),
-                x(d)
-            );
-        }
-        let num = |v: Option<f64>| cell(v.unwrap_or(f64::NAN), 2);
-        // Every digit, for a reader (or test) that checks the figure against compare.csv.
-        let exact = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
-        let _ = write!(
-            table,
-            "<tr><td>{}</td><td data-diff=\"{}\">{}</td><td data-lo=\"{}\" \
-             data-hi=\"{}\">[{}, {}]</td><td>{}</td></tr>",
-            esc(&labels[i]),
-            exact(diff[i]),
-            num(diff[i]),
-            exact(lo[i]),
-            exact(hi[i]),
-            num(lo[i]),
-            num(hi[i]),
-            p[i].map_or("-".into(), |p| if p >= 1e-3 {
-                format!("{p:.3}")
-            } else {
-                format!("{p:.1e}")
-            })
+/// Per patient, TIR under every arm (its id linking to its trace when the runs have traces),
+/// then, with traces, the daily small multiples and each patient's trace.
+fn patients_section(
+    runs: &Runs,
+    patients: &[String],
+    traces: Option<&Traces>,
+) -> Result<String, InputError> {
+    let mut tir: Vec<std::collections::BTreeMap<(String, String), f64>> = Vec::new();
+    for run in &runs.0 {
+        let file = ParquetFile::read(&run.dir.join("patients.parquet"), "")?;
+        let (arm, pid, status, v) = (
+            file.text("arm")?,
+            file.text("patient_id")?,
+            file.text("status")?,
+            file.numbers("pct_70_180")?,
+        );
+        tir.push(
+            (0..arm.len())
+                .filter(|&i| status[i] == "ok")
+                .filter_map(|i| Some(((arm[i].clone(), pid[i].clone()), v[i]?)))
+                .collect(),
         );
     }
-    let _ = write!(
-        svg,
-        "<text x=\"{:.2}\" y=\"{}\" text-anchor=\"middle\">{:+.0}</text><text x=\"{:.2}\" \
-         y=\"{}\" text-anchor=\"middle\">0</text><text x=\"{:.2}\" y=\"{}\" \
-         text-anchor=\"middle\">{:+.0}</text></svg>",
-        x(-span),
-        h - 12.0,
-        -span,
-        x(0.0),
-        h - 12.0,
-        x(span),
-        h - 12.0,
-        span
+    let arms = runs.arms();
+    let mut out = format!(
+        "<section><h2>Patients</h2><p>% time 70-180 mg/dL ({}) per patient and arm{}.</p>\
+         <table class=\"patients\"><tr><th>patient</th>",
+        runs.signal_label(),
+        if traces.is_some() {
+            "; a patient's id leads to its daily TIR and its trace"
+        } else {
+            " (the run has no traces: run with --traces for each patient's trace)"
+        }
     );
-    table.push_str("</table>");
-    Ok(format!(
-        "<section><h2>Paired differences in time in range</h2><figure>{svg}<figcaption>Each \
-         arm minus the first, patient by patient (`trial compare`).</figcaption></figure>\
-         {table}</section>"
-    ))
-}
-
-fn agp_section(run: &Path) -> Result<String, InputError> {
-    let traces = crate::plot::read_traces(run)?;
-    let mut out = String::from("<section><h2>Ambulatory glucose profiles</h2>");
-    for (i, (arm, patients)) in traces.iter().enumerate() {
-        let p = agp::profile(
-            patients
-                .values()
-                .flat_map(|t| t.minutes.iter().copied().zip(t.cgm.iter().copied())),
-        );
-        out.push_str(&agp_figure(i, arm, &p));
+    for (_, _, label) in &arms {
+        let _ = write!(out, "<th>{}</th>", esc(label));
+    }
+    out.push_str("</tr>");
+    for (k, pid) in patients.iter().enumerate() {
+        let id = if traces.is_some() {
+            format!("<a href=\"#trace-{k}\">{}</a>", esc(pid))
+        } else {
+            esc(pid)
+        };
+        let _ = write!(out, "<tr><td>{id}</td>");
+        for (r, arm, _) in &arms {
+            let v = tir[*r].get(&(arm.clone(), pid.clone()));
+            let _ = write!(
+                out,
+                "<td>{}</td>",
+                v.map_or("failed".into(), |v| cell(*v, 1))
+            );
+        }
+        out.push_str("</tr>");
+    }
+    out.push_str("</table>");
+    if let Some(traces) = traces {
+        let signal = runs.0[0].record.outcome_signal;
+        out.push_str("<h3>Daily time in range</h3>");
+        out.push_str(&daily::figure(traces, patients, signal).html(FOLD_ROWS));
+        let width = strip::bin_width_min(traces);
+        out.push_str("<h3>Each patient's trace</h3>");
+        for (k, pid) in patients.iter().enumerate() {
+            out.push_str(&strip::figure(traces, pid, k, signal, width).html(0));
+        }
     }
     out.push_str("</section>");
     Ok(out)
 }
 
-fn agp_figure(index: usize, arm: &str, p: &agp::Profile) -> String {
-    let (w, h, left, top, bottom) = (760.0, 260.0, 50.0, 10.0, 230.0);
-    let (g_lo, g_hi) = (40.0, 400.0);
-    let x = |bin: usize| left + (w - left - 10.0) * bin as f64 / (agp::BINS - 1) as f64;
-    let y = |g: f64| bottom - (bottom - top) * (g.clamp(g_lo, g_hi) - g_lo) / (g_hi - g_lo);
-    let band = |a: usize, b: usize| -> String {
-        let mut d = String::new();
-        let pts: Vec<usize> = (0..agp::BINS)
-            .filter(|&k| p.bands[k][a].is_finite())
-            .collect();
-        for (j, &k) in pts.iter().enumerate() {
-            let _ = write!(
-                d,
-                "{}{:.1},{:.1}",
-                if j == 0 { "M" } else { "L" },
-                x(k),
-                y(p.bands[k][a])
-            );
-        }
-        for &k in pts.iter().rev() {
-            let _ = write!(d, "L{:.1},{:.1}", x(k), y(p.bands[k][b]));
-        }
-        d
-    };
-    let median: String = (0..agp::BINS)
-        .filter(|&k| p.bands[k][2].is_finite())
-        .enumerate()
-        .map(|(j, k)| {
-            format!(
-                "{}{:.1},{:.1}",
-                if j == 0 { "M" } else { "L" },
-                x(k),
-                y(p.bands[k][2])
-            )
-        })
-        .collect();
-    let id = format!("fig-agp-{index}");
-    let mut svg = svg_open(
-        &id,
-        w,
-        h,
-        &format!(
-            "Ambulatory glucose profile of {arm}: median, 25-75% and 5-95% of CGM by time of \
-             day over {n} readings; hourly numbers in the table below",
-            n = p.readings
-        ),
-    );
-    let _ = write!(
-        svg,
-        "<rect x=\"{left}\" y=\"{y180:.1}\" width=\"{bw}\" height=\"{bh:.1}\" fill=\"#e8f5e9\"/>\
-         <path d=\"{outer}\" fill=\"#c6dbef\"/><path d=\"{inner}\" fill=\"#6baed6\"/>\
-         <path d=\"{median}\" fill=\"none\" stroke=\"#08306b\" stroke-width=\"2\"/>",
-        y180 = y(180.0),
-        bw = w - left - 10.0,
-        bh = y(70.0) - y(180.0),
-        outer = band(0, 4),
-        inner = band(1, 3),
-    );
-    for g in [70.0, 180.0, 250.0, 400.0] {
-        let _ = write!(
-            svg,
-            "<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{g}</text>",
-            left - 4.0,
-            y(g) + 4.0
-        );
-    }
-    for hour in [0, 6, 12, 18, 24] {
-        let anchor = match hour {
-            0 => "start",
-            24 => "end",
-            _ => "middle",
-        };
-        let _ = write!(
-            svg,
-            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"{anchor}\">{hour:02}:00</text>",
-            x((hour * 12).min(agp::BINS - 1)),
-            h - 10.0
-        );
-    }
-    svg.push_str("</svg>");
-    let mut table = String::from(
-        "<details><summary>hourly percentiles, mg/dL</summary><table><tr><th>time</th><th>5%</th>\
-         <th>25%</th><th>50%</th><th>75%</th><th>95%</th></tr>",
-    );
-    for hour in 0..24 {
-        let b = p.bands[hour * 12];
-        let _ = write!(table, "<tr><td>{hour:02}:00</td>");
-        for v in b {
-            let _ = write!(table, "<td>{}</td>", cell(v, 1));
-        }
-        table.push_str("</tr>");
-    }
-    table.push_str("</table></details>");
-    format!(
-        "<h3>{}</h3><figure>{svg}<figcaption>Median (line), 25-75% (dark) and 5-95% (light) \
-         of every reading at each 5-minute time of day; the green band is 70-180 mg/dL.\
-         </figcaption></figure>{table}",
-        esc(arm)
-    )
-}
-
-/// An SVG figure's opening: its id, size, and the title that is its text alternative.
-fn svg_open(id: &str, w: f64, h: f64, title: &str) -> String {
-    format!(
-        "<svg id=\"{id}\" role=\"img\" aria-labelledby=\"{id}-title\" viewBox=\"0 0 {w} {h}\" \
-         width=\"{w}\" height=\"{h}\"><title id=\"{id}-title\">{}</title>",
-        esc(title)
-    )
-}
-
-/// A right-aligned label at the left of a figure's row.
-fn row_label(svg: &mut String, x: f64, y: f64, text: &str) {
-    let _ = write!(
-        svg,
-        "<text x=\"{x}\" y=\"{y}\" text-anchor=\"end\">{}</text>",
-        esc(text)
-    );
-}
-
-/// A number for a table cell, `-` when there is none.
-fn cell(v: f64, decimals: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.decimals$}")
-    } else {
-        "-".into()
-    }
-}
-
-/// Text for HTML.
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
-const CSS: &str = "body{font-family:system-ui,sans-serif;max-width:820px;margin:2em auto;\
+const CSS: &str = "body{font-family:system-ui,sans-serif;max-width:900px;margin:2em auto;\
     color:#222}table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid \
     #ccc;padding:2px 8px;text-align:right}th{background:#f4f4f4;white-space:nowrap}\
-    table.about td{text-align:left;word-break:break-all}svg text{font-size:12px}\
+    table.about td{text-align:left;word-break:break-all}pre.file{font-size:85%;\
+    background:#f8f8f8;padding:0.5em;overflow-x:auto}svg{max-width:100%;height:auto}\
     figure{margin:0}figcaption{font-size:90%;color:#555}section{overflow-x:auto}";
 
-/// Records script errors and each figure's drawn size (read by tests/report.rs).
+/// Records script errors, each figure's drawn size, the TIR cells, and in-page links whose
+/// target is missing (read by tests/report.rs).
 const SELF_CHECK: &str = "<script>\
     var trialErrors=[];window.addEventListener('error',function(e){trialErrors.push(String(e.message));});\
     window.addEventListener('load',function(){var f=[].map.call(document.querySelectorAll('figure svg'),\
     function(s){var r=s.getBoundingClientRect();return {id:s.id,width:r.width,height:r.height};});\
-    var t=[].map.call(document.querySelectorAll('[data-tir]'),function(e){return [e.dataset.arm,e.dataset.tir];});\
-    document.getElementById('trial-selfcheck').textContent=JSON.stringify({errors:trialErrors,figures:f,tir:t});});\
+    var t=[].map.call(document.querySelectorAll('table[data-figure=\"fig-tir\"] td[data-col=\"pct_70_180\"]'),function(e){return e.dataset.v;});\
+    var b=[].filter.call(document.querySelectorAll('a[href^=\"#\"]'),function(a){return !document.getElementById(a.getAttribute('href').slice(1));}).map(function(a){return a.getAttribute('href');});\
+    document.getElementById('trial-selfcheck').textContent=JSON.stringify({errors:trialErrors,figures:f,tir:t,broken_links:b});});\
     </script>";
