@@ -3,7 +3,7 @@
 # (in ./target, or in $CARGO_TARGET_DIR when it is set, as .ci/run does).
 TRIAL := cargo run --release --quiet --
 
-.PHONY: build test lint fmt bench smoke run cohorts golden ci paper report figures uva-padova calibrate-a calibrate-b calibrate-d calibrate-smoke slurm-smoke fuzz-quick fuzz
+.PHONY: build test lint fmt bench smoke run cohorts golden ci paper report safety figures uva-padova calibrate-a calibrate-b calibrate-d calibrate-smoke slurm-smoke fuzz-quick fuzz
 
 build:
 	cargo build --release
@@ -65,6 +65,12 @@ report: build
 	@if command -v chromium >/dev/null; then chromium --headless --no-sandbox --disable-gpu \
 	  --hide-scrollbars --window-size=900,1100 --screenshot=docs/report.png \
 	  "file://$(CURDIR)/runs/table3/report.html" 2>/dev/null && echo "wrote docs/report.png"; fi
+
+# Every hazard alone on every seed arm, and the safety table (docs/hazards.md).
+safety: build
+	$(TRIAL) run scenarios/safety.toml --traces --quiet --restart
+	$(TRIAL) safety runs/safety > /dev/null
+	@echo "wrote runs/safety/safety.md"
 
 # The committed calibrations (calibration/README.md): protocol A fixes the defaults.
 calibrate-a: build

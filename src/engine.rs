@@ -130,7 +130,7 @@ fn run_one(
         run_patient(
             patient,
             &schedule,
-            &scenario.settings,
+            &scenario.settings_of(arm),
             arm.announce,
             plan,
             controller.as_mut(),

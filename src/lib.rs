@@ -31,6 +31,7 @@ pub mod plot;
 pub mod report;
 pub mod rng;
 pub mod run;
+pub mod safety;
 pub mod scenario;
 pub mod shard;
 pub mod shared_inputs;

@@ -63,6 +63,10 @@ struct Header {
     outcome_bits: Option<Vec<Option<u64>>>,
     /// Steps in the trace that follows the header, or null when none was kept.
     trace_steps: Option<usize>,
+    /// The arm's hazards by name; when there are any, the trace's series end with the
+    /// per-step mask of those in effect (u64).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    hazards: Vec<String>,
 }
 
 /// The file name of a result's part: arm index, a readable form of the id, and a hash of the
@@ -103,6 +107,10 @@ pub fn encode(result: &PatientResult, fingerprint: &str, scenario: &str) -> Vec<
             .as_ref()
             .map(|o| o.values.iter().map(|v| v.map(f64::to_bits)).collect()),
         trace_steps: result.trace.as_ref().map(|t| t.cgm_mg_dl.len()),
+        hazards: result
+            .trace
+            .as_ref()
+            .map_or_else(Vec::new, |t| t.hazards.clone()),
     };
     let mut bytes = MAGIC.to_vec();
     serde_json::to_writer(&mut bytes, &header).expect("a header always serialises");
@@ -111,6 +119,11 @@ pub fn encode(result: &PatientResult, fingerprint: &str, scenario: &str) -> Vec<
         for series in trace_series(t) {
             for v in series {
                 bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        if !t.hazards.is_empty() {
+            for m in &t.hazard_mask {
+                bytes.extend_from_slice(&m.to_le_bytes());
             }
         }
     }
@@ -227,17 +240,20 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
             .at_line(2));
         }
         Some(n) => {
-            let want = n.checked_mul(TRACE_SERIES * 8);
+            let series_count = TRACE_SERIES + usize::from(!header.hazards.is_empty());
+            let want = n.checked_mul(series_count * 8);
             if want != Some(trace_bytes.len()) {
                 return Err(err(
                     "trace_steps",
                     format!(
                         "{n} steps need {} trace bytes, the file has {} (truncated?)",
-                        n.saturating_mul(TRACE_SERIES * 8),
+                        n.saturating_mul(series_count * 8),
                         trace_bytes.len()
                     ),
                 ));
             }
+            let (floats, masks) = trace_bytes.split_at(n * TRACE_SERIES * 8);
+            let trace_bytes = floats;
             let mut series = trace_bytes
                 .chunks_exact(n * 8)
                 .map(|c| {
@@ -257,6 +273,11 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
                 rescue_g: next(),
                 mdd_bolus_u: next(),
                 exercise_pct_vo2max: next(),
+                hazards: header.hazards.clone(),
+                hazard_mask: masks
+                    .chunks_exact(8)
+                    .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+                    .collect(),
             })
         }
     };
@@ -411,6 +432,8 @@ mod tests {
                 rescue_g: vec![0.0, 0.0],
                 mdd_bolus_u: vec![0.0, 3.1],
                 exercise_pct_vo2max: vec![0.0, 60.0],
+                hazards: Vec::new(),
+                hazard_mask: Vec::new(),
             }),
         }
     }
@@ -429,6 +452,14 @@ mod tests {
             assert_eq!(back.result.trace, r.trace);
             assert_eq!(back.result.patient_id, r.patient_id);
         }
+        // With hazards, their names and mask too; without, no trace of the feature.
+        let mut r = result(true);
+        assert!(!String::from_utf8_lossy(&encode(&r, "abc", "s")).contains("hazards"));
+        let t = r.trace.as_mut().unwrap();
+        t.hazards = vec!["occlusion".into(), "stuck".into()];
+        t.hazard_mask = vec![0, 3];
+        let back = decode(Path::new("x.part"), &encode(&r, "abc", "s")).unwrap();
+        assert_eq!(back.result.trace, r.trace);
     }
 
     #[test]

@@ -34,6 +34,8 @@ pub struct ArmTrace {
     pub carbs_g: Vec<f64>,
     /// Of which rescue carbohydrate, g.
     pub rescue_g: Vec<f64>,
+    /// The hazards in effect, joined by `+` ("" for none; docs/hazards.md).
+    pub hazard: Vec<String>,
 }
 
 impl ArmTrace {
@@ -81,6 +83,10 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
     let exercise = num("exercise_pct_vo2max").unwrap_or_else(|_| vec![0.0; arm.len()]);
     let carbs = num("carbs_g")?;
     let rescue = num("rescue_g").unwrap_or_else(|_| vec![0.0; arm.len()]);
+    // Only runs with hazards have the column.
+    let hazard = file
+        .text("hazard")
+        .unwrap_or_else(|_| vec![String::new(); arm.len()]);
     let (minutes, cgm, plasma, ins, pram, bolus) = (
         num("minutes")?,
         num("cgm_mg_dl")?,
@@ -110,6 +116,7 @@ pub fn read_traces(run: &Path) -> Result<Traces, InputError> {
         entry.exercise.push(exercise[i]);
         entry.carbs_g.push(carbs[i]);
         entry.rescue_g.push(rescue[i]);
+        entry.hazard.push(hazard[i].clone());
     }
     Ok(out)
 }
@@ -319,28 +326,30 @@ pub fn meal_figure(
                 format!("minute {meal_min} is outside patient `{patient}`'s trace"),
             ));
         }
-        let eaten: Vec<f64> = (0..s.minutes.len())
-            .filter(|&k| s.carbs_g[k] > 0.0)
-            .map(|k| s.minutes[k])
-            .collect();
-        if !eaten.contains(&meal_min) {
-            let listed: Vec<String> = eaten.iter().take(12).map(|m| m.to_string()).collect();
-            return Err(InputError::arg(
-                "--meal-min",
-                format!(
-                    "patient `{patient}` eats nothing at minute {meal_min} in arm `{arm}`; \
-                     meals start at minutes {}{}",
-                    listed.join(", "),
-                    if eaten.len() > listed.len() {
-                        ", ..."
-                    } else {
-                        ""
-                    }
-                ),
-            ));
-        }
         names.push(arm.as_str());
         series.push((s, idx));
+    }
+    // The meal is the first arm's; a hazard may have skipped or moved it in another.
+    let (first_arm, first) = (&traces[0].0, &traces[0].1[patient]);
+    let eaten: Vec<f64> = (0..first.minutes.len())
+        .filter(|&k| first.carbs_g[k] > 0.0)
+        .map(|k| first.minutes[k])
+        .collect();
+    if !eaten.contains(&meal_min) {
+        let listed: Vec<String> = eaten.iter().take(12).map(|m| m.to_string()).collect();
+        return Err(InputError::arg(
+            "--meal-min",
+            format!(
+                "patient `{patient}` eats nothing at minute {meal_min} in arm `{first_arm}`; \
+                 meals start at minutes {}{}",
+                listed.join(", "),
+                if eaten.len() > listed.len() {
+                    ", ..."
+                } else {
+                    ""
+                }
+            ),
+        ));
     }
     let max_cgm = series
         .iter()
@@ -433,12 +442,22 @@ pub fn meal_figure(
             );
         }
     }
+    let with_hazards = series.iter().enumerate().fold(false, |any, (i, (s, idx))| {
+        hazard_marks(&mut svg, &cgm_panel, i, s, idx) || any
+    });
     legend(&mut svg, 705.0, 60.0, &names);
     let _ = write!(
         svg,
         r#"<text x="705" y="{}" font-size="11">circles: detector boluses</text>"#,
         60.0 + 16.0 * names.len() as f64 + 8.0
     );
+    if with_hazards {
+        let _ = write!(
+            svg,
+            r#"<text x="705" y="{}" font-size="11">bars at the foot: hazards</text>"#,
+            60.0 + 16.0 * names.len() as f64 + 40.0
+        );
+    }
     if exercised {
         let _ = write!(
             svg,
@@ -448,6 +467,38 @@ pub fn meal_figure(
     }
     svg.push_str("</svg>");
     Ok(svg)
+}
+
+/// Marks the periods of `idx` in which a hazard was in effect in arm `i` (docs/hazards.md) as
+/// a bar in the arm's colour at the foot of `panel`, one row per arm, the hazards named in
+/// its title; whether there were any.
+fn hazard_marks(svg: &mut String, panel: &Panel, i: usize, s: &ArmTrace, idx: &[usize]) -> bool {
+    let period = f64::from(crate::units::CONTROL_PERIOD_MIN);
+    let y = panel.y0 + panel.h - 6.0 * (i as f64 + 1.0);
+    let mut any = false;
+    let mut k = 0;
+    while k < idx.len() {
+        let label = s.hazard.get(idx[k]).map_or("", String::as_str);
+        if label.is_empty() {
+            k += 1;
+            continue;
+        }
+        any = true;
+        let start = s.minutes[idx[k]];
+        while k < idx.len() && s.hazard.get(idx[k]).map(String::as_str) == Some(label) {
+            k += 1;
+        }
+        let end = (s.minutes[idx[k - 1]] + period).min(panel.xr.1);
+        let _ = write!(
+            svg,
+            r#"<rect x="{:.1}" y="{y:.1}" width="{:.1}" height="5" fill="{}"><title>hazard: {}</title></rect>"#,
+            panel.x(start),
+            panel.x(end) - panel.x(start),
+            COLOURS[i % COLOURS.len()],
+            crate::report::figure::esc(label)
+        );
+    }
+    any
 }
 
 /// Shades the periods of `idx` in which the patient exercised (the same in every arm);

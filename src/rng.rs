@@ -22,6 +22,8 @@ pub enum Stream {
     CohortGenerator = 4,
     /// The phase of a patient's circadian sensitivity cycle (rule `random`).
     Circadian = 5,
+    /// Hazards: random occurrences, noise bursts, day-to-day sensitivity.
+    Hazards = 6,
 }
 
 /// SplitMix64 step: the standard 64-bit finaliser, used to expand and mix seeds.

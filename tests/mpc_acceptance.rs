@@ -36,6 +36,7 @@ fn settings() -> LoopSettings {
         exercise: Default::default(),
         circadian: Default::default(),
         outcome_signal: Default::default(),
+        hazards: Default::default(),
     }
 }
 

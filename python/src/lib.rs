@@ -320,7 +320,7 @@ impl Env {
             sim: None,
             schedule: s.meals.schedule(&p.id, seed),
             patient: p.clone(),
-            world: s.settings.clone(),
+            world: s.settings_of(a).into_owned(),
             announce: a.announce,
             seed,
         })

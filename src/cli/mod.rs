@@ -14,6 +14,7 @@ mod paper_cmd;
 mod plot_cmd;
 mod report_cmd;
 mod run_cmd;
+mod safety_cmd;
 mod settings_cmd;
 
 pub use crate::error::Failure;
@@ -66,6 +67,8 @@ pub enum Command {
     Plot(plot_cmd::PlotArgs),
     /// One self-contained HTML page of a run: time in ranges, outcomes, paired differences, AGP.
     Report(report_cmd::ReportArgs),
+    /// What each hazard does to each arm against the same arm without hazards (paired).
+    Safety(safety_cmd::SafetyArgs),
     /// Meal detection: training data, training, evaluation.
     #[command(subcommand)]
     Mdd(mdd_cmd::MddCommand),
@@ -88,6 +91,7 @@ pub fn main() -> ExitCode {
         Command::Paper(a) => paper_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Report(a) => report_cmd::run(a),
+        Command::Safety(a) => safety_cmd::run(a),
     };
     match result {
         Ok(code) => code,

@@ -5,6 +5,7 @@
 
 pub mod cgm;
 pub mod controller;
+pub mod hazards;
 pub mod meal_detector;
 pub mod pump;
 pub mod rescue;
@@ -42,6 +43,9 @@ pub struct LoopSettings {
     pub circadian: Circadian,
     /// Which glucose the outcome metrics are computed on.
     pub outcome_signal: OutcomeSignal,
+    /// What goes wrong (none by default). A scenario's hazards are its arms' (each arm may
+    /// have its own: `Scenario::settings_of`), so this is empty in `Scenario::settings`.
+    pub hazards: hazards::HazardPlan,
 }
 
 impl Default for LoopSettings {
@@ -56,6 +60,7 @@ impl Default for LoopSettings {
             exercise: ExercisePlan::default(),
             circadian: Circadian::default(),
             outcome_signal: OutcomeSignal::default(),
+            hazards: hazards::HazardPlan::default(),
         }
     }
 }
@@ -148,6 +153,24 @@ pub struct Trace {
     pub mdd_bolus_u: Vec<f64>,
     /// Intensity of the exercise session in progress at this period, % VO2max (0 = none).
     pub exercise_pct_vo2max: Vec<f64>,
+    /// The arm's hazards by name (empty: none), and per period those in effect, as bits of
+    /// their positions in `hazards`.
+    pub hazards: Vec<String>,
+    pub hazard_mask: Vec<u64>,
+}
+
+impl Trace {
+    /// The hazards in effect in period `k`, joined by `+` ("" for none).
+    pub fn hazard_label(&self, k: usize) -> String {
+        let mask = self.hazard_mask.get(k).copied().unwrap_or(0);
+        self.hazards
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| mask & (1 << i) != 0)
+            .map(|(_, n)| n.as_str())
+            .collect::<Vec<_>>()
+            .join("+")
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]

@@ -12,6 +12,7 @@
 use super::cgm::{self, Sensor};
 use super::controller::PramlintidePlan;
 use super::controller::{Announcement, Command, Controller, DeviceHistory, Observation};
+use super::hazards::PatientHazards;
 use super::pump::Pump;
 use super::rescue::Rescuer;
 use super::{AnnounceSettings, LoopError, LoopResult, LoopSettings, Trace};
@@ -53,6 +54,7 @@ pub struct Simulation {
     sessions: Vec<Session>,
     effect: Multipliers,
     circadian_phase: Option<f64>,
+    hazards: PatientHazards,
     steps: usize,
     /// The period about to run (or running, once begun).
     k: usize,
@@ -84,7 +86,16 @@ impl Simulation {
             .transpose()
             .map_err(LoopError::Setting)?;
         let steps = (schedule.duration_min() / CONTROL_PERIOD_MIN) as usize;
-        let mut trace = Trace::default();
+        let hazards = PatientHazards::new(
+            &settings.hazards,
+            &patient.id,
+            patient_seed,
+            schedule.duration_min(),
+        );
+        let mut trace = Trace {
+            hazards: settings.hazards.names(),
+            ..Trace::default()
+        };
         let mut history = DeviceHistory::default();
         for v in [
             &mut history.cgm_mg_dl,
@@ -97,9 +108,15 @@ impl Simulation {
         ] {
             v.reserve_exact(steps);
         }
+        // The user announces the meals planned; the patient eats them as the hazards say.
+        let announced = hazards.announced(super::announcements(schedule, announce, patient_seed));
         Ok(Simulation {
             patient: patient.clone(),
-            schedule: schedule.clone(),
+            schedule: if hazards.is_empty() {
+                schedule.clone()
+            } else {
+                hazards.eaten(schedule)
+            },
             settings: settings.clone(),
             pram,
             plant,
@@ -107,10 +124,11 @@ impl Simulation {
             insulin_pump: Pump::new(settings.insulin_pump),
             pram_pump: Pump::new(settings.pramlintide_pump),
             rescuer: Rescuer::new(settings.rescue),
-            announced: super::announcements(schedule, announce, patient_seed),
+            announced,
             sessions: settings.exercise.for_patient(&patient.id),
             effect: Multipliers::NONE,
             circadian_phase,
+            hazards,
             steps,
             k: 0,
             trace,
@@ -151,7 +169,10 @@ impl Simulation {
         let (now, period) = (self.time_min(), CONTROL_PERIOD_MIN);
         let end = now + period;
         let plasma = self.plant.glucose_mg_dl();
-        let cgm = self.sensor.read(now, self.plant.sensed_glucose_mg_dl());
+        let mut cgm = self.sensor.read(now, self.plant.sensed_glucose_mg_dl());
+        if !self.hazards.is_empty() {
+            cgm = self.hazards.sense(now, cgm);
+        }
         if !self.sessions.is_empty() {
             let m = exercise::multipliers_at(&self.sessions, now);
             if m != self.effect {
@@ -159,9 +180,13 @@ impl Simulation {
                 self.effect = m;
             }
         }
-        if let Some(phase) = self.circadian_phase {
+        let day_factor = self.hazards.sensitivity(now);
+        if self.circadian_phase.is_some() || day_factor.is_some() {
+            let cycle = self
+                .circadian_phase
+                .map_or(1.0, |phase| self.settings.circadian.factor(phase, now));
             self.plant
-                .insulin_sensitivity(self.settings.circadian.factor(phase, now));
+                .insulin_sensitivity(cycle * day_factor.unwrap_or(1.0));
         }
         let events = &self.schedule.events;
         let mut carbs = 0.0;
@@ -235,7 +260,20 @@ impl Simulation {
         let pram = self
             .pram_pump
             .deliver(self.pram.mcg(insulin, command.pramlintide_mcg, period));
-        self.plant.advance(now, period, insulin, pram)?;
+        // An arm with hazards records their mask for every patient, concerned or not.
+        if !self.trace.hazards.is_empty() {
+            self.trace.hazard_mask.push(self.hazards.mask(now));
+        }
+        if self.hazards.is_empty() {
+            self.plant.advance(now, period, insulin, pram)?;
+        } else {
+            // The pump records what it gave; the body gets what the hazards let through.
+            let into_body = (
+                self.hazards.insulin(now, insulin),
+                self.hazards.pramlintide(now, pram),
+            );
+            self.plant.advance(now, period, into_body.0, into_body.1)?;
+        }
         self.history.cgm_mg_dl.push(opened.cgm_mg_dl);
         self.history.insulin_u.push(insulin);
         self.history.pramlintide_mcg.push(pram);

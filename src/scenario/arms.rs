@@ -48,6 +48,7 @@ fn base(name: &str, controller: ControllerKind) -> Arm {
             ControllerKind::Python => ControllerConfig::Hosted(Default::default()),
         },
         announce: AnnounceSettings::default(),
+        hazards: Default::default(),
         pramlintide: PramlintideArm::None,
         swept: Vec::new(),
     }

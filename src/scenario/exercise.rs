@@ -60,34 +60,13 @@ pub fn plan(
                 "a daily session must be shorter than a day".into(),
             ));
         }
-        let who = match &e.patients {
-            None => None,
-            Some(ids) => {
-                if ids.get_ref().is_empty() {
-                    return Err(at(
-                        path,
-                        text,
-                        ids,
-                        "exercise.patients",
-                        "an empty list: leave the key out for every patient".into(),
-                    ));
-                }
-                if let Some(bad) = ids
-                    .get_ref()
-                    .iter()
-                    .find(|id| !patients.iter().any(|p| &p.id == *id))
-                {
-                    return Err(at(
-                        path,
-                        text,
-                        ids,
-                        "exercise.patients",
-                        format!("patient `{bad}` is not in the cohort"),
-                    ));
-                }
-                Some(ids.get_ref().clone())
-            }
-        };
+        let who = super::patient_ids(
+            path,
+            text,
+            e.patients.as_ref(),
+            "exercise.patients",
+            patients,
+        )?;
         let first = Session {
             onset_min: start,
             duration_min: duration,

@@ -6,6 +6,7 @@
 pub mod arms;
 mod devices;
 mod exercise;
+pub mod hazards;
 mod meal_log;
 pub mod settings;
 pub mod spec;
@@ -159,6 +160,8 @@ pub struct Arm {
     /// Keys a `[[sweeps]]` entry set on this arm (its name carries their values), which no
     /// later route (`--settings`, a calibration parameter) may change.
     pub swept: Vec<&'static str>,
+    /// What goes wrong in this arm (`[[hazards]]` and `[safety]`; none by default).
+    pub hazards: crate::closed_loop::hazards::HazardPlan,
 }
 
 impl Arm {
@@ -225,6 +228,18 @@ pub struct Fault {
 }
 
 impl Scenario {
+    /// The loop settings of `arm`: the scenario's, with the arm's hazards.
+    pub fn settings_of(&self, arm: &Arm) -> std::borrow::Cow<'_, LoopSettings> {
+        if arm.hazards.is_empty() {
+            std::borrow::Cow::Borrowed(&self.settings)
+        } else {
+            std::borrow::Cow::Owned(LoopSettings {
+                hazards: arm.hazards.clone(),
+                ..self.settings.clone()
+            })
+        }
+    }
+
     /// The fault injected into this (arm, patient), if any.
     pub fn fault(&self, arm: &str, patient: &str) -> Option<FaultKind> {
         self.faults
@@ -340,6 +355,8 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
     for sweep in &spec.sweeps {
         arms::expand_sweep(&src, &mut arms, sweep)?;
     }
+    let hazard_plan = hazards::plan(path, &text, &spec.hazards, &patients, meals.max_days())?;
+    let arms = hazards::assign(path, &text, arms, &hazard_plan, spec.safety.as_ref())?;
     let faults = faults(path, &text, &spec.faults, &arms, &patients)?;
 
     // The name is the default output directory (runs/<name>), so it must not be a path.
@@ -392,6 +409,41 @@ pub fn load_with_cohort(path: &Path, cohort: Option<&Path>) -> Result<Scenario, 
         faults,
         warnings,
     })
+}
+
+/// An entry's `patients` list, checked: not empty, every id in the cohort (None: every
+/// patient).
+fn patient_ids(
+    path: &Path,
+    text: &str,
+    ids: Option<&toml::Spanned<Vec<String>>>,
+    field: &str,
+    patients: &[VirtualPatient],
+) -> Result<Option<Vec<String>>, InputError> {
+    let Some(ids) = ids else { return Ok(None) };
+    if ids.get_ref().is_empty() {
+        return Err(at(
+            path,
+            text,
+            ids,
+            field,
+            "an empty list: leave the key out for every patient".into(),
+        ));
+    }
+    if let Some(bad) = ids
+        .get_ref()
+        .iter()
+        .find(|id| !patients.iter().any(|p| &p.id == *id))
+    {
+        return Err(at(
+            path,
+            text,
+            ids,
+            field,
+            format!("patient `{bad}` is not in the cohort"),
+        ));
+    }
+    Ok(Some(ids.get_ref().clone()))
 }
 
 /// Checks the `[[faults]]` against the arms and the cohort.

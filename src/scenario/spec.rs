@@ -45,6 +45,10 @@ pub struct ScenarioSpec {
     /// Injected failures (`[[faults]]`), for testing how a pipeline handles them.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// What goes wrong (`[[hazards]]`), and how the hazards meet the arms (`[safety]`).
+    #[serde(default)]
+    pub hazards: Vec<Spanned<HazardSpec>>,
+    pub safety: Option<Spanned<SafetySpec>>,
 }
 
 impl ScenarioSpec {
@@ -99,6 +103,31 @@ pub struct ExerciseSpec {
     pub every_day: bool,
     /// Patient ids the session is for (default: every patient).
     pub patients: Option<Spanned<Vec<String>>>,
+}
+
+/// `[[hazards]]`: one thing that goes wrong (docs/hazards.md): its kind, when (one of
+/// `start_min`, `daily_at_min`, `rate_per_day`), how long, how much, and for whom.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HazardSpec {
+    pub name: Option<Spanned<String>>,
+    pub kind: Spanned<String>,
+    pub start_min: Option<Spanned<u32>>,
+    pub daily_at_min: Option<Spanned<u32>>,
+    pub rate_per_day: Option<Spanned<f64>>,
+    pub duration_min: Option<Spanned<u32>>,
+    pub magnitude: Option<Spanned<f64>>,
+    pub offset_mg_dl: Option<Spanned<f64>>,
+    pub alarm_after_u: Option<Spanned<f64>>,
+    pub patients: Option<Spanned<Vec<String>>>,
+}
+
+/// `[safety]`: how the hazards meet the arms: `each` (every arm without hazards, and once
+/// with each hazard alone) or `together` (every arm without, and with all of them).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySpec {
+    pub design: Spanned<String>,
 }
 
 /// `[[faults]]`: make one patient fail on purpose, in one arm or (without `arm`) in every

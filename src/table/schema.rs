@@ -245,5 +245,16 @@ pub fn traces(results: &[PatientResult]) -> Table {
     t.push("rescue_g", float(&|tr| &tr.rescue_g));
     t.push("mdd_bolus_u", float(&|tr| &tr.mdd_bolus_u));
     t.push("exercise_pct_vo2max", float(&|tr| &tr.exercise_pct_vo2max));
+    // The hazards in effect, by name, when the run has any (docs/hazards.md).
+    if with.iter().any(|(_, tr)| !tr.hazards.is_empty()) {
+        t.push(
+            "hazard",
+            ColumnData::Text(
+                with.iter()
+                    .flat_map(|(_, tr)| (0..tr.cgm_mg_dl.len()).map(|k| tr.hazard_label(k)))
+                    .collect(),
+            ),
+        );
+    }
     t
 }
