@@ -3,7 +3,7 @@
 //! has a kind, occurrences (windows of the run) and the patients it concerns. It acts at one
 //! of four places of the period ([`super::simulation`]):
 //! - the sensor's reading, before the controller sees it (compression low, drift, calibration
-//!   error, noise burst, stuck value);
+//!   error, noise burst, stuck value, dropout);
 //! - what the pumps deliver into the body, after the pump has recorded the dose as given
 //!   (occlusion, partial delivery, pramlintide-pump failure): the device's record, and so
 //!   the trace's dose columns, keep what the pump believes it gave;
@@ -34,6 +34,8 @@ pub enum HazardKind {
     SensorNoiseBurst { sd_mg_dl: f64 },
     /// The reading stays at the value of the window's first period.
     SensorStuck,
+    /// No reading at all (NaN to the controller; a missing sample in the outcomes).
+    SensorDropout,
     /// No insulin reaches the body; with an alarm, the occlusion ends (the user changes the
     /// set) once `alarm_after_u` units have been missed.
     PumpOcclusion { alarm_after_u: Option<f64> },
@@ -215,9 +217,10 @@ impl PatientHazards {
             .fold(0, |m, a| m | a.bit)
     }
 
-    /// The reading the controller gets for the sensor's `cgm` at `now`.
+    /// The reading the controller gets for the sensor's `cgm` at `now` (NaN: none).
     pub fn sense(&mut self, now: u32, cgm: f64) -> f64 {
         let mut out = cgm;
+        let mut dropped = false;
         for a in &mut self.active {
             let Some(w) = a.window(now) else {
                 if matches!(a.kind, HazardKind::SensorStuck) {
@@ -234,8 +237,15 @@ impl PatientHazards {
                 HazardKind::SensorCalibration { gain, offset_mg_dl } => gain * out + offset_mg_dl,
                 HazardKind::SensorNoiseBurst { sd_mg_dl } => out + sd_mg_dl * self.noise.normal(),
                 HazardKind::SensorStuck => *a.held_mg_dl.get_or_insert(out),
+                HazardKind::SensorDropout => {
+                    dropped = true;
+                    out
+                }
                 _ => out,
             };
+        }
+        if dropped {
+            return f64::NAN;
         }
         // A sensor reports no glucose below 1 mg/dL (its own range is applied before).
         out.max(1.0)
@@ -408,6 +418,10 @@ mod tests {
         });
         assert!((h.sense(110, 100.0) - 130.0).abs() < 1e-12);
         assert_eq!(h.sense(90, 100.0), 100.0);
+
+        let mut h = one(HazardKind::SensorDropout);
+        assert!(h.sense(100, 120.0).is_nan() && h.sense(155, 120.0).is_nan());
+        assert_eq!(h.sense(160, 120.0), 120.0);
 
         let mut h = one(HazardKind::SensorStuck);
         assert_eq!(h.sense(100, 120.0), 120.0);

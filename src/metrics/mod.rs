@@ -162,7 +162,11 @@ pub fn from_loop(
         crate::closed_loop::OutcomeSignal::Cgm => &result.trace.cgm_mg_dl,
         crate::closed_loop::OutcomeSignal::Plasma => &result.trace.plasma_glucose_mg_dl,
     };
-    let samples: Vec<Option<f64>> = glucose.iter().map(|&g| Some(g)).collect();
+    // A missing reading (a sensor dropout, docs/hazards.md) is a missing sample.
+    let samples: Vec<Option<f64>> = glucose
+        .iter()
+        .map(|&g| g.is_finite().then_some(g))
+        .collect();
     let glucose = glucose_columns(&samples, f64::from(CONTROL_PERIOD_MIN));
     let days = f64::from(result.days);
     let mut values = [None; COLUMNS.len()];

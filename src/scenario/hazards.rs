@@ -15,7 +15,7 @@ use toml::Spanned;
 
 /// The kinds: name, what its magnitude is ("" when it takes none), and whether it has a
 /// timing (the day-to-day kind spans the run).
-pub const KINDS: [(&str, &str, bool); 15] = [
+pub const KINDS: [(&str, &str, bool); 16] = [
     ("sensor_compression_low", "drop, mg/dL, in (0, 200]", true),
     (
         "sensor_drift",
@@ -29,6 +29,7 @@ pub const KINDS: [(&str, &str, bool); 15] = [
     ),
     ("sensor_noise_burst", "noise SD, mg/dL, in (0, 100]", true),
     ("sensor_stuck", "", true),
+    ("sensor_dropout", "", true),
     ("pump_occlusion", "", true),
     (
         "pump_partial_delivery",
@@ -346,6 +347,7 @@ fn hazard(
             HazardKind::SensorNoiseBurst { sd_mg_dl: v }
         }
         "sensor_stuck" => HazardKind::SensorStuck,
+        "sensor_dropout" => HazardKind::SensorDropout,
         "pump_occlusion" => {
             let alarm = match &e.alarm_after_u {
                 Some(a) if !(*a.get_ref() > 0.0 && *a.get_ref() <= 50.0) => {

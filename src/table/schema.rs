@@ -230,7 +230,7 @@ pub fn traces(results: &[PatientResult]) -> Table {
     let float = |get: &dyn Fn(&crate::closed_loop::Trace) -> &Vec<f64>| {
         ColumnData::Float(
             with.iter()
-                .flat_map(|(_, tr)| get(tr).iter().map(|&v| Some(v)))
+                .flat_map(|(_, tr)| get(tr).iter().map(|&v| v.is_finite().then_some(v)))
                 .collect(),
         )
     };

@@ -44,7 +44,8 @@ struct Step {
     r#type: &'static str,
     time_min: u32,
     minute_of_day: u32,
-    cgm_mg_dl: f64,
+    /// None (`null`) when there is no reading (a sensor dropout).
+    cgm_mg_dl: Option<f64>,
     announced: Vec<Meal>,
     /// What the pumps delivered in the previous period (0 in the first).
     last_insulin_u: f64,
@@ -94,7 +95,7 @@ pub fn step_message(obs: &Observation<'_>) -> String {
         r#type: "step",
         time_min: obs.time_min,
         minute_of_day: obs.minute_of_day,
-        cgm_mg_dl: obs.cgm_mg_dl,
+        cgm_mg_dl: obs.cgm_mg_dl.is_finite().then_some(obs.cgm_mg_dl),
         announced: obs
             .announced
             .iter()

@@ -37,7 +37,8 @@ impl Controller for StandardTherapy {
         let basal = obs.therapy.basal_u_per_h * f64::from(CONTROL_PERIOD_MIN) / 60.0;
         let carbs: f64 = obs.announced.iter().map(|a| a.carbs_g).sum();
         let mut bolus = carbs / obs.therapy.icr_g_per_u;
-        if self.settings.correction && !obs.announced.is_empty() {
+        // No reading (a sensor dropout): no correction.
+        if self.settings.correction && !obs.announced.is_empty() && obs.cgm_mg_dl.is_finite() {
             let excess = obs.cgm_mg_dl - self.settings.correction_target_mg_dl;
             bolus += (excess / obs.therapy.cf_mg_dl_per_u).max(0.0);
         }

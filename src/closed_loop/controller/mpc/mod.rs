@@ -24,7 +24,9 @@
 //!   Insulin on board is delivered minus basal, weighted by `iob_curve`: `linear_4h`
 //!   (default: linearly down to 0 at 4 h) or `ohsu_2022` (Mosquera-Lopez and Jacobs 2022, the
 //!   detector's curve: rising over 30 min, 1 for an hour, then exp(-0.012/min), 8 h);
-//! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted.
+//! - fallback: a QP that does not solve gives basal (0 below 70 mg/dL), counted;
+//! - no reading (a sensor dropout): basal, not counted as a fallback, the estimator running
+//!   on the model alone and the detector silent while its window holds the gap.
 //!
 //! With meal detection on (`mdd`), a detection adds the estimated meal to the model's gut and
 //! a bolus ([`dosing`]: twin-chosen, or the plain ratio rule) to this period's insulin;
@@ -345,6 +347,8 @@ impl Mpc {
                 PERIOD,
                 &last.ad,
             ),
+            // No reading to start from (a sensor dropout from the first period).
+            (None, _) if !obs.cgm_mg_dl.is_finite() => return,
             _ => {
                 self.estimator = Some(Estimator::new(
                     &self.model,
@@ -358,7 +362,10 @@ impl Mpc {
         for a in obs.announced {
             est.add_meal(a.carbs_g);
         }
-        est.update(obs.cgm_mg_dl);
+        // Without a reading the estimate runs on the model alone.
+        if obs.cgm_mg_dl.is_finite() {
+            est.update(obs.cgm_mg_dl);
+        }
     }
 
     /// Runs the meal detector; on a detection the meal enters the model and the twin
@@ -370,6 +377,10 @@ impl Mpc {
         let h = &obs.history.cgm_mg_dl;
         let mut cgm: Vec<f64> = h[h.len().saturating_sub(features::WINDOW)..].to_vec();
         cgm.push(obs.cgm_mg_dl);
+        // A window with a missing reading (a sensor dropout) detects nothing.
+        if cgm.iter().any(|g| !g.is_finite()) {
+            return 0.0;
+        }
         let x = features::features(
             &cgm,
             &obs.history.insulin_u,
@@ -607,6 +618,14 @@ impl Controller for Mpc {
         let basal_step_u = obs.therapy.basal_u_per_h * PERIOD / 60.0;
         let basal_model = basal_step_u * self.per_u;
         self.estimate(obs, basal_model);
+        // No reading (a sensor dropout, docs/hazards.md): basal, as commercial systems give
+        // when the sensor is silent, while the estimate runs on the model.
+        if !obs.cgm_mg_dl.is_finite() || self.estimator.is_none() {
+            return Command {
+                insulin_u: basal_step_u,
+                pramlintide_mcg: 0.0,
+            };
+        }
         let bolus = self.detect_and_dose(obs, basal_step_u);
         let x0 = self.estimator.as_ref().expect("estimated").x;
         let (a, c) = continuous(&self.model, &x0, self.settings.linearization);
