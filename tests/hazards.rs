@@ -93,7 +93,7 @@ fn hazards_act_where_they_should_and_nowhere_else() {
         assert_eq!(changed, expect_change, "{name}: changed {changed}");
         checked += 1;
     }
-    assert_eq!(checked, 3 * 16);
+    assert_eq!(checked, 3 * 17);
 
     // Sensor hazards change the CGM, not the body, until the controller responds: in the
     // hazard's first period the plasma is the baseline's, and the CGM differs then
@@ -134,7 +134,7 @@ fn hazards_act_where_they_should_and_nowhere_else() {
     let o = trial(&["safety", run.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(run.join("safety.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 3 * 16 * 6);
+    assert_eq!(csv.lines().count(), 1 + 3 * 17 * 6);
     assert!(run.join("safety.parquet").is_file() && run.join("safety.md").is_file());
     // A doubled bolus lowers the announced arm's lowest glucose.
     let row = csv

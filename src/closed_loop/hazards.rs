@@ -9,7 +9,7 @@
 //!   the trace's dose columns, keep what the pump believes it gave;
 //! - the meals eaten and the announcements made (skipped or delayed meals, an unlogged
 //!   snack; a missed or doubled bolus announcement, misestimated carbohydrate);
-//! - the body's insulin sensitivity, day by day.
+//! - the body's insulin sensitivity and meal absorption, day by day.
 //!
 //! With no hazard nothing here runs, and a run's bytes are those of a run without the feature.
 
@@ -59,9 +59,11 @@ pub enum HazardKind {
     /// distribution of mean 1 and coefficient of variation `cv`, bounded to
     /// [`SENSITIVITY_BOUNDS`].
     SensitivityDayToDay { cv: f64 },
+    /// The meal gut's rates multiplied each day by a factor drawn as for sensitivity.
+    AbsorptionDayToDay { cv: f64 },
 }
 
-/// The bounds of a day's insulin-sensitivity factor.
+/// The bounds of a day's insulin-sensitivity or meal-absorption factor.
 pub const SENSITIVITY_BOUNDS: (f64, f64) = (0.5, 2.0);
 
 /// When a hazard happens.
@@ -169,21 +171,29 @@ impl Active {
 pub struct PatientHazards {
     active: Vec<Active>,
     noise: Rng,
-    /// Each day's insulin-sensitivity factor (empty: no such hazard).
+    /// Each day's insulin-sensitivity and meal-absorption factors (empty: no such hazard).
     day_factors: Vec<f64>,
+    absorption_factors: Vec<f64>,
 }
 
 impl PatientHazards {
     pub fn new(plan: &HazardPlan, patient_id: &str, patient_seed: u64, horizon_min: u32) -> Self {
-        let mut day_factors = Vec::new();
+        let (mut day_factors, mut absorption_factors) = (Vec::new(), Vec::new());
         let active = plan
             .hazards
             .iter()
             .enumerate()
             .filter(|(_, h)| h.applies_to(patient_id))
             .map(|(i, h)| {
-                if let HazardKind::SensitivityDayToDay { cv } = h.kind {
-                    day_factors = daily_factors(cv, mix(patient_seed, i as u64), horizon_min);
+                let seed = mix(patient_seed, i as u64);
+                match h.kind {
+                    HazardKind::SensitivityDayToDay { cv } => {
+                        day_factors = daily_factors(cv, seed, horizon_min);
+                    }
+                    HazardKind::AbsorptionDayToDay { cv } => {
+                        absorption_factors = daily_factors(cv, seed, horizon_min);
+                    }
+                    _ => {}
                 }
                 Active {
                     kind: h.kind.clone(),
@@ -199,6 +209,7 @@ impl PatientHazards {
             active,
             noise: Rng::stream(mix(patient_seed, u64::MAX), Stream::Hazards),
             day_factors,
+            absorption_factors,
         }
     }
 
@@ -286,6 +297,13 @@ impl PatientHazards {
     /// The insulin-sensitivity factor of the day of `now` (None: no such hazard).
     pub fn sensitivity(&self, now: u32) -> Option<f64> {
         self.day_factors.get((now / MIN_PER_DAY) as usize).copied()
+    }
+
+    /// The meal-absorption factor of the day of `now` (None: no such hazard).
+    pub fn absorption(&self, now: u32) -> Option<f64> {
+        self.absorption_factors
+            .get((now / MIN_PER_DAY) as usize)
+            .copied()
     }
 
     /// The meals the patient eats: `schedule` with skipped meals left out, delayed meals
@@ -590,6 +608,21 @@ mod tests {
         assert!(f[0] != f[1] && f[1] != f[2]);
         assert_eq!(h.sensitivity(100), h.sensitivity(1000), "one factor a day");
         assert_eq!(one(HazardKind::SensorStuck).sensitivity(100), None);
+        // Absorption the same way, on its own draw.
+        let a = at(
+            HazardKind::AbsorptionDayToDay { cv: 0.5 },
+            Timing::WholeRun,
+            HORIZON,
+        );
+        assert!(a.sensitivity(100).is_none());
+        let g: Vec<f64> = (0..3)
+            .map(|d| a.absorption(d * MIN_PER_DAY).unwrap())
+            .collect();
+        assert!(
+            g.iter()
+                .all(|v| (SENSITIVITY_BOUNDS.0..=SENSITIVITY_BOUNDS.1).contains(v))
+        );
+        assert!(g[0] != g[1] && one(HazardKind::SensorStuck).absorption(100).is_none());
         // Over many days the factors have about the stated mean and spread.
         let many = daily_factors(0.2, 11, 4000 * MIN_PER_DAY);
         let (m, cv) = (

@@ -180,6 +180,9 @@ impl Simulation {
                 self.effect = m;
             }
         }
+        if let Some(f) = self.hazards.absorption(now) {
+            self.plant.meal_absorption(f);
+        }
         let day_factor = self.hazards.sensitivity(now);
         if self.circadian_phase.is_some() || day_factor.is_some() {
             let cycle = self

@@ -148,6 +148,10 @@ pub trait Plant: Send {
     /// Insulin sensitivity x `factor` from now on, until changed (the circadian cycle;
     /// 1 = the patient's own). Which parameters it scales is the model's (docs/model.md).
     fn insulin_sensitivity(&mut self, factor: f64);
+    /// The meal gut's transfer rates x `factor` from now on, until changed (day-to-day
+    /// variability of absorption; 1 = the patient's own). Which rates it scales is the
+    /// model's (docs/hazards.md).
+    fn meal_absorption(&mut self, factor: f64);
     /// Carbohydrate eaten now (an impulse into the chosen gut), grams.
     fn eat(&mut self, carbs_g: f64, route: CarbRoute);
     /// Advances `period_min` minutes, with `insulin_u` and `pramlintide_mcg` delivered at a

@@ -336,6 +336,11 @@ impl Plant for OhsuPlant {
         self.rhs.rescale();
     }
 
+    /// The meal gut's 1 / tmax_G (the rescue gut keeps its own).
+    fn meal_absorption(&mut self, factor: f64) {
+        self.rhs.inv_tmax_g = factor / self.rhs.p.tmax_g_min;
+    }
+
     fn eat(&mut self, carbs_g: f64, route: CarbRoute) {
         let dose = carbs_g * self.rhs.p.gut_mmol_per_kg_per_g();
         match route {
@@ -382,6 +387,35 @@ mod tests {
             OhsuPlant::new(params, settings, ss.state),
             ss.insulin_mu_per_kg_min,
         )
+    }
+
+    /// Glucose every 5 min for 4 h after a 50 g meal from the 115 mg/dL steady state on its
+    /// basal, the meal gut's rates x `factor`.
+    fn meal_with_absorption(factor: Option<f64>) -> Vec<f64> {
+        let (mut plant, u) = plant_at(115.0, PlantSettings::default());
+        if let Some(f) = factor {
+            plant.meal_absorption(f);
+        }
+        plant.eat(50.0, CarbRoute::Meal);
+        (0..48)
+            .map(|_| {
+                plant.advance_rates(5.0, u, 0.0);
+                plant.glucose_mg_dl()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn faster_meal_absorption_raises_glucose_sooner_and_1_changes_nothing() {
+        let (own, one, fast) = (
+            meal_with_absorption(None),
+            meal_with_absorption(Some(1.0)),
+            meal_with_absorption(Some(1.5)),
+        );
+        assert_eq!(own, one);
+        let peak = |g: &[f64]| (0..g.len()).max_by(|&a, &b| g[a].total_cmp(&g[b])).unwrap();
+        assert!(peak(&fast) < peak(&own), "{} {}", peak(&fast), peak(&own));
+        assert!(fast[5] > own[5]);
     }
 
     /// Glucose every 5 min for 24 h from the 115 mg/dL steady state on its basal, with the

@@ -249,6 +249,8 @@ pub struct UvaPadovaPlant {
     eating: bool,
     /// The patient's own Vmx and kp3, which the circadian factor scales.
     own_vmx_kp3: (f64, f64),
+    /// The patient's own kabs, kmax and kmin, which the meal-absorption factor scales.
+    own_gut: (f64, f64, f64),
 }
 
 impl UvaPadovaPlant {
@@ -258,8 +260,10 @@ impl UvaPadovaPlant {
         let (sfp_stomach, sfp_gut) = gut_slowing.sensitivities();
         let state = params.initial_state();
         let own_vmx_kp3 = (params.vmx, params.kp3);
+        let own_gut = (params.kabs, params.kmax, params.kmin);
         UvaPadovaPlant {
             own_vmx_kp3,
+            own_gut,
             rhs: Rhs {
                 p: params,
                 sfp_stomach,
@@ -337,6 +341,15 @@ impl Plant for UvaPadovaPlant {
         let (vmx, kp3) = self.own_vmx_kp3;
         self.rhs.p.vmx = vmx * factor;
         self.rhs.p.kp3 = kp3 * factor;
+    }
+
+    /// Gastric emptying (kmax, kmin) and intestinal absorption (kabs); the model has one
+    /// stomach, so rescue carbohydrate too.
+    fn meal_absorption(&mut self, factor: f64) {
+        let (kabs, kmax, kmin) = self.own_gut;
+        self.rhs.p.kabs = kabs * factor;
+        self.rhs.p.kmax = kmax * factor;
+        self.rhs.p.kmin = kmin * factor;
     }
 
     /// Meals and rescue carbohydrate go through the one stomach, swallowed at 5 g/min.

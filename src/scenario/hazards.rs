@@ -15,7 +15,7 @@ use toml::Spanned;
 
 /// The kinds: name, what its magnitude is ("" when it takes none), and whether it has a
 /// timing (the day-to-day kind spans the run).
-pub const KINDS: [(&str, &str, bool); 16] = [
+pub const KINDS: [(&str, &str, bool); 17] = [
     ("sensor_compression_low", "drop, mg/dL, in (0, 200]", true),
     (
         "sensor_drift",
@@ -53,6 +53,11 @@ pub const KINDS: [(&str, &str, bool); 16] = [
     ("unlogged_snack", "carbohydrate, g, in (0, 200]", true),
     (
         "insulin_sensitivity_daily",
+        "coefficient of variation in (0, 0.5]",
+        false,
+    ),
+    (
+        "meal_absorption_daily",
         "coefficient of variation in (0, 0.5]",
         false,
     ),
@@ -383,6 +388,9 @@ fn hazard(
         }
         "insulin_sensitivity_daily" if within(0.0, 0.5) && v > 0.0 => {
             HazardKind::SensitivityDayToDay { cv: v }
+        }
+        "meal_absorption_daily" if within(0.0, 0.5) && v > 0.0 => {
+            HazardKind::AbsorptionDayToDay { cv: v }
         }
         _ => return Err(bad_magnitude()),
     };
