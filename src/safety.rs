@@ -92,6 +92,8 @@ struct Row {
     measure: &'static str,
     with: Vec<f64>,
     without: Vec<f64>,
+    /// The paired differences over the patients with both values.
+    diff: paired::Paired,
 }
 
 /// The safety table of the run in `run`, and its Markdown.
@@ -127,12 +129,14 @@ pub fn table(run: &Path) -> Result<(Table, String), InputError> {
             }
         }
         for ((measure, _), (with, without)) in MEASURES.iter().zip(per_measure) {
+            let diff = differences(&with, &without);
             rows.push(Row {
                 arm: base.to_string(),
                 hazard: hazard.to_string(),
                 measure,
                 with,
                 without,
+                diff,
             });
         }
     }
@@ -158,11 +162,10 @@ fn finite_mean(xs: &[f64]) -> f64 {
 }
 
 /// The paired differences over patients with both values.
-fn differences(r: &Row) -> paired::Paired {
-    let d: Vec<f64> = r
-        .with
+fn differences(with: &[f64], without: &[f64]) -> paired::Paired {
+    let d: Vec<f64> = with
         .iter()
-        .zip(&r.without)
+        .zip(without)
         .filter(|(a, b)| a.is_finite() && b.is_finite())
         .map(|(a, b)| a - b)
         .collect();
@@ -184,13 +187,13 @@ fn to_table(rows: &[Row]) -> Table {
     t.push("measure", text(&|r| r.measure.to_string()));
     t.push(
         "patients",
-        ColumnData::Int(rows.iter().map(|r| differences(r).n as i64).collect()),
+        ColumnData::Int(rows.iter().map(|r| r.diff.n as i64).collect()),
     );
     t.push("with_hazard", num(&|r| finite_mean(&r.with)));
     t.push("without", num(&|r| finite_mean(&r.without)));
-    t.push("mean_diff", num(&|r| differences(r).mean_diff));
-    t.push("ci95_low", num(&|r| differences(r).ci95.0));
-    t.push("ci95_high", num(&|r| differences(r).ci95.1));
+    t.push("mean_diff", num(&|r| r.diff.mean_diff));
+    t.push("ci95_low", num(&|r| r.diff.ci95.0));
+    t.push("ci95_high", num(&|r| r.diff.ci95.1));
     t
 }
 
@@ -201,7 +204,7 @@ fn to_markdown(run: &Path, rows: &[Row]) -> String {
     for chunk in rows.chunks(MEASURES.len()) {
         let mut r = vec![chunk[0].arm.clone(), format!("`{}`", chunk[0].hazard)];
         for row in chunk {
-            let p = differences(row);
+            let p = &row.diff;
             r.push(if p.n == 0 {
                 "-".into()
             } else {

@@ -67,6 +67,8 @@ struct Run {
     dir: PathBuf,
     record: RunRecord,
     summary: ParquetFile,
+    /// Its patients.parquet.
+    patients: ParquetFile,
     /// Arms in the summary's order.
     arms: Vec<String>,
     traces: Option<Traces>,
@@ -82,6 +84,7 @@ impl Run {
             )
         })?;
         let summary = ParquetFile::read(&dir.join("summary.parquet"), "")?;
+        let patients = ParquetFile::read(&dir.join("patients.parquet"), "")?;
         let arms = summary.text("arm")?;
         let traces = if with_traces && crate::plot::has_traces(dir) {
             Some(crate::plot::read_traces(dir)?)
@@ -92,6 +95,7 @@ impl Run {
             dir: dir.to_path_buf(),
             record,
             summary,
+            patients,
             arms,
             traces,
         })
@@ -316,9 +320,8 @@ fn section(html: &mut String, heading: &str, body: &str) {
 
 /// The patient ids of a run, in its patients table's order.
 fn patient_ids(run: &Run) -> Result<Vec<String>, InputError> {
-    let file = ParquetFile::read(&run.dir.join("patients.parquet"), "")?;
     let mut ids: Vec<String> = Vec::new();
-    for p in file.text("patient_id")? {
+    for p in run.patients.text("patient_id")? {
         if !ids.contains(&p) {
             ids.push(p);
         }
@@ -411,7 +414,7 @@ fn patients_section(
 ) -> Result<String, InputError> {
     let mut tir: Vec<std::collections::BTreeMap<(String, String), f64>> = Vec::new();
     for run in &runs.0 {
-        let file = ParquetFile::read(&run.dir.join("patients.parquet"), "")?;
+        let file = &run.patients;
         let (arm, pid, status, v) = (
             file.text("arm")?,
             file.text("patient_id")?,
