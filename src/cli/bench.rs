@@ -7,10 +7,12 @@
 //!   arm x patient on `--threads` threads: wall time and cost per patient-day;
 //! - the MPC (default `scenarios/bench_mpc.toml`: ohsu99, 2 days, every MPC arm): the cost of
 //!   one controller step (estimate + linearise + predict + QP + safety) as median and p99 over
-//!   all steps of its first arm, the QP's share and iterations, and each arm's closed-loop
-//!   cost per patient-day on `--threads` threads.
+//!   all steps of its first arm, the median and share of each part of the step (estimate,
+//!   detect, linearise, discretise, predict, condense, QP, safety), the QP iterations, and
+//!   each arm's closed-loop cost per patient-day on `--threads` threads.
 
 use super::Failure;
+use crate::closed_loop::controller::mpc::StepParts;
 use crate::closed_loop::controller::{Command, Controller, Mpc, Observation};
 use crate::closed_loop::{build_plant, run_patient};
 use crate::engine::{self, RunOptions};
@@ -59,11 +61,11 @@ fn quantile(mut xs: Vec<f64>, q: f64) -> f64 {
     crate::stats::quantile_sorted(&xs, q)
 }
 
-/// An MPC whose every step is timed.
+/// An MPC whose every step, and each part of it, is timed.
 struct TimedMpc {
     inner: Mpc,
     step_seconds: Vec<f64>,
-    qp_seconds: Vec<f64>,
+    parts: Vec<StepParts>,
     qp_iterations: Vec<f64>,
 }
 
@@ -72,11 +74,22 @@ impl Controller for TimedMpc {
         let t = Instant::now();
         let c = self.inner.step(obs);
         self.step_seconds.push(t.elapsed().as_secs_f64());
-        self.qp_seconds.push(self.inner.last_step.qp_seconds);
+        self.parts.push(self.inner.last_step.parts);
         self.qp_iterations
             .push(f64::from(self.inner.last_step.qp_iterations));
         c
     }
+}
+
+/// CPU time this process has used so far (user + system, all threads), seconds.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return f64::NAN;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    secs(usage.ru_utime) + secs(usage.ru_stime)
 }
 
 /// The detector's forward pass and the twin's dose search, one thread.
@@ -142,22 +155,24 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     let ControllerConfig::Mpc(settings) = &arm.controller else {
         unreachable!()
     };
-    let (mut steps, mut qps, mut iters) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut steps, mut parts, mut iters) = (Vec::new(), Vec::new(), Vec::new());
     for p in &s.patients {
         let seed = patient_seed(s.seed, &p.id);
         let schedule = s.meals.schedule(&p.id, seed);
         let plan = arm.pramlintide.plan(p);
+        let mut inner = Mpc::new(
+            crate::closed_loop::controller::MpcSettings {
+                pramlintide: plan,
+                ..settings.clone()
+            },
+            p.physiology.weight_kg(),
+            p.therapy.basal_u_per_h,
+        );
+        inner.profile(true);
         let mut timed = TimedMpc {
-            inner: Mpc::new(
-                crate::closed_loop::controller::MpcSettings {
-                    pramlintide: plan,
-                    ..settings.clone()
-                },
-                p.physiology.weight_kg(),
-                p.therapy.basal_u_per_h,
-            ),
+            inner,
             step_seconds: Vec::new(),
-            qp_seconds: Vec::new(),
+            parts: Vec::new(),
             qp_iterations: Vec::new(),
         };
         if run_patient(
@@ -172,7 +187,7 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
         .is_ok()
         {
             steps.extend(timed.step_seconds);
-            qps.extend(timed.qp_seconds);
+            parts.extend(timed.parts);
             iters.extend(timed.qp_iterations);
         }
     }
@@ -180,16 +195,12 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
         return;
     }
     let n = steps.len();
-    // The QP's share of the step: total QP time over total step time.
-    let share = qps.iter().sum::<f64>() / steps.iter().sum::<f64>();
+    let total: f64 = steps.iter().sum();
     let (med, p99) = (median(steps.clone()) * 1e6, quantile(steps, 0.99) * 1e6);
-    let qp_med = median(qps) * 1e6;
     let (it_med, it_max) = (median(iters.clone()), quantile(iters, 1.0));
     for (k, v) in [
         ("mpc_step_median_us", med),
         ("mpc_step_p99_us", p99),
-        ("mpc_qp_median_us", qp_med),
-        ("mpc_qp_share", share),
         ("mpc_qp_iterations_median", it_med),
         ("mpc_qp_iterations_max", it_max),
     ] {
@@ -197,10 +208,21 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     }
     if !json {
         println!(
-            "MPC step ({}, {n} steps, 1 thread): median {med:.1} us, p99 {p99:.1} us; QP alone median {qp_med:.1} us ({:.0}% of the step time), {it_med} iterations (max {it_max})",
+            "MPC step ({}, {n} steps, 1 thread): median {med:.2} us, p99 {p99:.2} us; QP {it_med} iterations (max {it_max}); by part (median, share of all step time):",
             arm.name,
-            100.0 * share
         );
+    }
+    // Each part: its median over steps, and its share of the total step time (what the
+    // clock reads between parts, about 25 ns each, falls outside every part).
+    for (i, (name, _)) in StepParts::default().named().iter().enumerate() {
+        let xs: Vec<f64> = parts.iter().map(|p| p.named()[i].1).collect();
+        let share = xs.iter().sum::<f64>() / total;
+        let med = median(xs) * 1e6;
+        report.insert(format!("mpc_part_{name}_median_us"), med.into());
+        report.insert(format!("mpc_part_{name}_share"), share.into());
+        if !json {
+            println!("  {name:<11} {med:7.3} us  {:5.1}%", 100.0 * share);
+        }
     }
 }
 
@@ -355,18 +377,23 @@ pub fn run(args: BenchArgs) -> Result<ExitCode, Failure> {
     for (i, arm) in m.arms.iter().enumerate() {
         let mut one = m.clone();
         one.arms = vec![m.arms[i].clone()];
-        let t = Instant::now();
+        let (t, cpu) = (Instant::now(), cpu_seconds());
         let results = pool.install(|| engine::run(&one, &RunOptions::default()));
-        let wall = t.elapsed().as_secs_f64();
+        let (wall, cpu) = (t.elapsed().as_secs_f64(), cpu_seconds() - cpu);
         let days: u64 = results.iter().map(|r| u64::from(r.days)).sum();
         let per_day_ms = wall * 1e3 / days as f64;
+        let cpu_per_day_ms = cpu * 1e3 / days as f64;
         report.insert(
             format!("arm_{}_ms_per_patient_day", arm.name),
             per_day_ms.into(),
         );
+        report.insert(
+            format!("arm_{}_cpu_ms_per_patient_day", arm.name),
+            cpu_per_day_ms.into(),
+        );
         if !args.json {
             println!(
-                "  arm {:<24} {per_day_ms:.3} ms per patient-day ({days} patient-days, {} threads)",
+                "  arm {:<24} {per_day_ms:.3} ms wall, {cpu_per_day_ms:.3} ms CPU per patient-day ({days} patient-days, {} threads)",
                 arm.name, args.threads
             );
         }

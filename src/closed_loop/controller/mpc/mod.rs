@@ -230,10 +230,70 @@ impl Default for MpcSettings {
 pub struct StepStats {
     pub qp_iterations: u32,
     pub solved: bool,
-    /// Wall time of the QP solve alone (setup + solve), seconds.
-    pub qp_seconds: f64,
+    /// With [`Mpc::profile`] on: the wall time of each part of the step.
+    pub parts: StepParts,
     /// With `check_qp`: the comparison with clarabel.
     pub qp_check: Option<QpCheck>,
+}
+
+/// Where one step's time goes, seconds (all 0 unless [`Mpc::profile`] is on): `trial bench`
+/// reports each part's median and share.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepParts {
+    /// The estimator: the model one period forward, its covariance, the CGM update.
+    pub estimate: f64,
+    /// The meal detector's features and forward pass, and a detection's dose.
+    pub detect: f64,
+    /// The Jacobian (or frozen form) at the estimate.
+    pub linearize: f64,
+    /// Its exact discretisation over the period.
+    pub discretize: f64,
+    /// The free response and the unit step responses over the horizon.
+    pub predict: f64,
+    /// The condensed QP: the block step-response matrix, H and g.
+    pub condense: f64,
+    /// The QP solve.
+    pub qp: f64,
+    /// The safety layer and the rest of the step.
+    pub safety: f64,
+}
+
+impl StepParts {
+    /// The parts with their names, in the order of the step.
+    pub fn named(&self) -> [(&'static str, f64); 8] {
+        [
+            ("estimate", self.estimate),
+            ("detect", self.detect),
+            ("linearize", self.linearize),
+            ("discretize", self.discretize),
+            ("predict", self.predict),
+            ("condense", self.condense),
+            ("qp", self.qp),
+            ("safety", self.safety),
+        ]
+    }
+}
+
+/// A stopwatch read between the parts of a step; without profiling it never reads the clock.
+struct Laps(Option<std::time::Instant>);
+
+impl Laps {
+    fn start(on: bool) -> Self {
+        Laps(on.then(std::time::Instant::now))
+    }
+
+    /// Seconds since the last lap (0 when off).
+    fn lap(&mut self) -> f64 {
+        match &mut self.0 {
+            Some(t) => {
+                let now = std::time::Instant::now();
+                let s = (now - *t).as_secs_f64();
+                *t = now;
+                s
+            }
+            None => 0.0,
+        }
+    }
 }
 
 pub struct Mpc {
@@ -248,6 +308,8 @@ pub struct Mpc {
     per_mcg: f64,
     fallbacks: u32,
     detector: Option<MealDetector>,
+    /// Time each part of every step (for `trial bench`)?
+    profiling: bool,
     pub last_step: StepStats,
 }
 
@@ -285,8 +347,15 @@ impl Mpc {
             estimator: None,
             last: None,
             fallbacks: 0,
+            profiling: false,
             last_step: StepStats::default(),
         }
+    }
+
+    /// Times the parts of every step into `last_step.parts` (off by default: the clock is
+    /// then never read).
+    pub fn profile(&mut self, on: bool) {
+        self.profiling = on;
     }
 
     pub fn settings(&self) -> &MpcSettings {
@@ -436,6 +505,7 @@ impl Mpc {
         x0: &[f64; N],
         bolus_u: f64,
         max_pram_mcg: f64,
+        laps: &mut Laps,
     ) -> Option<(f64, f64)> {
         let s = &self.settings;
         let np = s.horizon_steps;
@@ -480,6 +550,7 @@ impl Mpc {
         }
         let g0 = x0[0] * c_row;
         let r = self.reference(g0);
+        let predict = laps.lap();
 
         let nb = s.blocks.len();
         let nv = if independent { 2 * nb } else { nb };
@@ -522,7 +593,7 @@ impl Mpc {
         if s.fault_unsolvable_qp {
             lo.iter_mut().zip(&hi).for_each(|(l, h)| *l = h + 1.0);
         }
-        let started = std::time::Instant::now();
+        let condense = laps.lap();
         let solution = match s.qp_solver {
             QpSolver::ActiveSet => box_qp::solve(&h, &g, &lo, &hi)
                 .map(|b| (b.u, b.iterations))
@@ -531,15 +602,14 @@ impl Mpc {
                 .map(|q| (q.u, q.iterations))
                 .ok(),
         };
-        let qp_seconds = started.elapsed().as_secs_f64();
+        let qp = laps.lap();
         let qp_check =
             (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(&h, &g, &lo, &hi));
-        self.last_step = StepStats {
-            qp_iterations: solution.as_ref().map_or(0, |x| x.1),
-            solved: solution.is_some(),
-            qp_seconds,
-            qp_check,
-        };
+        self.last_step.qp_iterations = solution.as_ref().map_or(0, |x| x.1);
+        self.last_step.solved = solution.is_some();
+        self.last_step.qp_check = qp_check;
+        let parts = &mut self.last_step.parts;
+        (parts.predict, parts.condense, parts.qp) = (predict, condense, qp);
         solution.map(|(u, _)| (u[0], if independent { u[nb] } else { 0.0 }))
     }
 }
@@ -617,7 +687,10 @@ impl Controller for Mpc {
     fn step(&mut self, obs: &Observation<'_>) -> Command {
         let basal_step_u = obs.therapy.basal_u_per_h * PERIOD / 60.0;
         let basal_model = basal_step_u * self.per_u;
+        let mut laps = Laps::start(self.profiling);
+        self.last_step = StepStats::default();
         self.estimate(obs, basal_model);
+        self.last_step.parts.estimate = laps.lap();
         // No reading (a sensor dropout, docs/hazards.md): basal, as commercial systems give
         // when the sensor is silent, while the estimate runs on the model.
         if !obs.cgm_mg_dl.is_finite() || self.estimator.is_none() {
@@ -627,11 +700,14 @@ impl Controller for Mpc {
             };
         }
         let bolus = self.detect_and_dose(obs, basal_step_u);
+        self.last_step.parts.detect = laps.lap();
         let x0 = self.estimator.as_ref().expect("estimated").x;
         let (a, c) = continuous(&self.model, &x0, self.settings.linearization);
+        self.last_step.parts.linearize = laps.lap();
         let d = discretize(&self.model, &a, &c, PERIOD);
+        self.last_step.parts.discretize = laps.lap();
         let max_pram = self.pramlintide_room(obs);
-        let decision = self.optimise(basal_step_u, &d, &x0, bolus, max_pram);
+        let decision = self.optimise(basal_step_u, &d, &x0, bolus, max_pram, &mut laps);
         self.last = Some(d);
 
         let (mut insulin, pram) = match decision {
@@ -654,6 +730,7 @@ impl Controller for Mpc {
         if obs.cgm_mg_dl < 70.0 {
             insulin = 0.0;
         }
+        self.last_step.parts.safety = laps.lap();
         Command {
             insulin_u: insulin.max(0.0),
             pramlintide_mcg: pram.clamp(0.0, max_pram),
