@@ -30,6 +30,7 @@ run: build
 # Regenerate the committed cohorts (byte-identical; a test checks it).
 cohorts: build
 	$(TRIAL) cohort generate --n 99 --seed 2019 --out cohorts/ohsu99.csv
+	$(TRIAL) cohort generate --n 274 --seed 2019 --out cohorts/ohsu274.csv
 	$(TRIAL) cohort generate --n 6 --seed 7 --out cohorts/smoke.csv
 
 # Every arm on simglucose's 30 UVA/Padova patients (runs/uva_padova_arms), and the parity day
@@ -42,6 +43,7 @@ uva-padova: build
 # Accept a deliberate change of the smoke scenario's results.
 golden:
 	UPDATE_GOLDEN=1 cargo test --release --test cli golden
+	UPDATE_GOLDEN=1 cargo test --release --test golden_trace
 
 ci:
 	bash .ci/run

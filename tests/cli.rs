@@ -350,6 +350,7 @@ fn committed_cohorts_are_reproduced_by_their_documented_commands() {
     let tmp = tempfile::tempdir().unwrap();
     for (file, n, seed) in [
         ("cohorts/ohsu99.csv", "99", "2019"),
+        ("cohorts/ohsu274.csv", "274", "2019"),
         ("cohorts/smoke.csv", "6", "7"),
     ] {
         let out = tmp.path().join("c.csv");
@@ -649,4 +650,26 @@ fn the_readme_settings_table_is_the_registry() {
         readme[start..end] == table,
         "README.md's settings table differs from `trial settings`: paste its output between the markers"
     );
+}
+
+/// Every committed scenario loads (so a scenario no test runs, like the million
+/// patient-days, still cannot rot); `scenarios/published/` holds published values instead.
+#[test]
+fn every_committed_scenario_loads() {
+    let mut dirs = vec![root().join("scenarios")];
+    let mut loaded = 0;
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                if !path.ends_with("published") {
+                    dirs.push(path);
+                }
+            } else if path.extension().is_some_and(|e| e == "toml") {
+                trial::scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                loaded += 1;
+            }
+        }
+    }
+    assert!(loaded >= 20, "{loaded} scenarios");
 }

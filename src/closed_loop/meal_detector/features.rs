@@ -19,7 +19,8 @@ use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
 pub const N_FEATURES: usize = 18;
 pub const WINDOW: usize = 12;
-const IOB_HISTORY: usize = 96;
+/// Periods of delivered insulin the insulin-on-board feature weighs (8 h).
+pub const IOB_HISTORY: usize = 96;
 
 pub const NAMES: [&str; N_FEATURES] = [
     "cgm_now",
@@ -53,14 +54,22 @@ pub fn iob_weight(age_min: f64) -> f64 {
     }
 }
 
+/// `iob_weight` of a dose 1, 2, ..., `IOB_HISTORY` periods old, computed once (the detector
+/// weighs the whole history every step).
+pub fn iob_weights_by_age() -> &'static [f64; IOB_HISTORY] {
+    static WEIGHTS: std::sync::LazyLock<[f64; IOB_HISTORY]> = std::sync::LazyLock::new(|| {
+        std::array::from_fn(|i| iob_weight(((i + 1) as u32 * CONTROL_PERIOD_MIN) as f64))
+    });
+    &WEIGHTS
+}
+
 /// Insulin on board (U) from the delivered history, oldest first; the last entry is one period old.
 pub fn insulin_on_board(insulin_u: &[f64]) -> f64 {
     insulin_u
         .iter()
         .rev()
-        .take(IOB_HISTORY)
-        .enumerate()
-        .map(|(i, u)| u * iob_weight(((i + 1) as u32 * CONTROL_PERIOD_MIN) as f64))
+        .zip(iob_weights_by_age())
+        .map(|(u, w)| u * w)
         .sum()
 }
 

@@ -99,9 +99,25 @@ impl Network {
         let mut width = N_FEATURES;
         let last = self.layers.len() - 1;
         for (li, layer) in self.layers.iter().enumerate() {
-            for (o, (row, bias)) in layer.w.iter().zip(&layer.b).enumerate() {
-                let z = bias + row.iter().zip(&a[..width]).map(|(w, x)| w * x).sum::<f64>();
-                b[o] = if li == last { z } else { z.tanh() };
+            // Four outputs side by side: each its own sum in its own order (from -0.0, as
+            // `Iterator::sum` starts, over the inputs in turn, then the bias), so the bits are
+            // those of `activations`, but the sums no longer wait on one another.
+            let x = &a[..width];
+            for (o0, (rows, biases)) in layer.w.chunks(4).zip(layer.b.chunks(4)).enumerate() {
+                // A short last group repeats its first row (and drops the extra sums).
+                let row: [&[f64]; 4] =
+                    std::array::from_fn(|c| &rows[c * usize::from(c < rows.len())][..]);
+                assert!(row.iter().all(|r| r.len() == width));
+                let mut sums = [-0.0f64; 4];
+                for (i, xi) in x.iter().enumerate() {
+                    for c in 0..4 {
+                        sums[c] += row[c][i] * xi;
+                    }
+                }
+                for (c, (sum, bias)) in sums.iter().zip(biases).enumerate() {
+                    let z = bias + sum;
+                    b[o0 * 4 + c] = if li == last { z } else { z.tanh() };
+                }
             }
             width = layer.b.len();
             std::mem::swap(&mut a, &mut b);
@@ -202,6 +218,33 @@ mod tests {
         // The allocation-free path computes exactly what the training path does.
         let acts = net.activations(&x).pop().unwrap();
         assert_eq!(net.forward(&x).logit, acts[0]);
+    }
+
+    /// The in-loop pass (outputs summed four side by side) gives the training path's bits on
+    /// random inputs, with the committed weights (layers of 32, 16 and 2: whole groups and a
+    /// short one) and with layers of 13 and 5.
+    #[test]
+    fn the_in_loop_pass_equals_the_training_pass_bit_for_bit() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/mdd_insulin_only.json");
+        let committed = Network::load(Path::new(path)).unwrap();
+        let mut k = 0.0;
+        let odd = Network::new(&[N_FEATURES, 13, 5, 2], 50.0, |_, _| {
+            k += 0.37;
+            (k * 3.1f64).sin()
+        });
+        let mut rng = crate::rng::Rng::from_seed(5);
+        for net in [&committed, &odd] {
+            for _ in 0..500 {
+                let x: [f64; N_FEATURES] = std::array::from_fn(|_| 2.0 * rng.normal());
+                let out = net.forward(&x);
+                let acts = net.activations(&x).pop().unwrap();
+                assert_eq!(out.logit.to_bits(), acts[0].to_bits());
+                assert_eq!(
+                    out.carbs_g.to_bits(),
+                    (acts[1] * net.carb_scale_g).to_bits()
+                );
+            }
+        }
     }
 
     #[test]

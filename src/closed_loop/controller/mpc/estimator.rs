@@ -9,6 +9,7 @@
 //! follow the known doses exactly.
 
 use super::model::{N, ProcessModel, ix};
+use super::zero_skipping::{mat_mat, mat_mat_transposed, mat_vec};
 use crate::plant::integrator::rk4_step;
 use nalgebra::{SMatrix, SVector};
 
@@ -104,7 +105,8 @@ impl Estimator {
             });
         }
         self.clamp();
-        self.p = ad * self.p * ad.transpose() + self.q;
+        // ad P ad' + Q; the products skip exact zeros (same bits, zero_skipping.rs).
+        self.p = mat_mat_transposed(&mat_mat(ad, &self.p), ad) + self.q;
     }
 
     /// Announced carbohydrate, grams, into the first gut compartment.
@@ -123,7 +125,7 @@ impl Estimator {
     pub fn update(&mut self, cgm_mg_dl: f64) {
         let mut h = SVector::<f64, N>::zeros();
         h[ix::Q1] = 1.0 / super::model::VDG_DL_PER_KG;
-        let ph = self.p * h;
+        let ph = mat_vec(&self.p, &h);
         let s = h.dot(&ph) + self.r;
         let k = ph / s;
         let innovation = cgm_mg_dl - self.glucose_mg_dl();
@@ -131,7 +133,7 @@ impl Estimator {
             self.x[i] += k[i] * innovation;
         }
         let ikh = SMatrix::<f64, N, N>::identity() - k * h.transpose();
-        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * self.r;
+        self.p = mat_mat_transposed(&mat_mat(&ikh, &self.p), &ikh) + k * k.transpose() * self.r;
         self.clamp();
     }
 

@@ -5,9 +5,9 @@
 //!
 //! Both give dx/dt = A x + B u + c, discretised at Ts = 5 min exactly (inputs held over the
 //! period): Ad = exp(A Ts), Bd = G B, cd = G c with G the integral of exp(A s) over the
-//! period, by balanced scaling and squaring of a Taylor series (2-5 us per step), checked in
-//! the tests against nalgebra's Pade exponential of the augmented system [[A, B, c], [0, 0,
-//! 0]] Ts.
+//! period, by balanced scaling and squaring of a Taylor series (its cost: docs/performance.md),
+//! checked in the tests against nalgebra's Pade exponential of the augmented system
+//! [[A, B, c], [0, 0, 0]] Ts.
 
 use super::model::{N, ProcessModel};
 use nalgebra::SMatrix;
@@ -43,13 +43,19 @@ pub fn continuous(
     (a, c)
 }
 
-/// c = a b.
+/// c = a b, each c(i, j) summed over k ascending; a term whose a(i, k) is exactly 0 is left
+/// out, which changes no bit of a nonzero sum (zero_skipping.rs): the model's matrices are
+/// mostly zeros. (Leaving out b's zeros too, by the span of each row's nonzeros, was slower:
+/// the inner loop of fixed length is what the compiler vectorises.)
 #[inline(always)]
 fn mul<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M]) -> [[f64; M]; M] {
     let mut c = [[0.0; M]; M];
     for i in 0..M {
         for k in 0..M {
             let aik = a[i][k];
+            if aik == 0.0 {
+                continue;
+            }
             for j in 0..M {
                 c[i][j] += aik * b[k][j];
             }

@@ -38,6 +38,7 @@ pub mod estimator;
 pub mod linearize;
 pub mod model;
 pub mod qp;
+pub mod zero_skipping;
 
 use super::{Command, Controller, Observation};
 use crate::closed_loop::meal_detector::network::Network;
@@ -88,15 +89,12 @@ impl IobCurve {
                 .enumerate()
                 .map(|(age, u)| (u - basal_step_u) * (1.0 - age as f64 / IOB_PERIODS as f64))
                 .sum(),
+            // The detector's weights by age in periods, over its 8 h.
             IobCurve::Ohsu2022 => history
                 .iter()
                 .rev()
-                .take(2 * IOB_PERIODS)
-                .enumerate()
-                .map(|(i, u)| {
-                    let age_min = f64::from((i as u32 + 1) * CONTROL_PERIOD_MIN);
-                    (u - basal_step_u) * features::iob_weight(age_min)
-                })
+                .zip(features::iob_weights_by_age())
+                .map(|(u, w)| (u - basal_step_u) * w)
                 .sum(),
         }
     }
@@ -308,6 +306,9 @@ pub struct Mpc {
     per_mcg: f64,
     fallbacks: u32,
     detector: Option<MealDetector>,
+    /// exp(-k Ts / reference_tau_min) for k = 1..=horizon: the reference's approach from
+    /// below, the same at every step.
+    approach: Vec<f64>,
     /// Time each part of every step (for `trial bench`)?
     profiling: bool,
     pub last_step: StepStats,
@@ -334,6 +335,9 @@ impl Mpc {
             }),
             _ => None,
         };
+        let approach = (1..=settings.horizon_steps)
+            .map(|k| (-(k as f64) * PERIOD / settings.reference_tau_min).exp())
+            .collect();
         Mpc {
             twin_model,
             per_u: u_per_h_to_model(60.0 / PERIOD, weight_kg),
@@ -347,6 +351,7 @@ impl Mpc {
             estimator: None,
             last: None,
             fallbacks: 0,
+            approach,
             profiling: false,
             last_step: StepStats::default(),
         }
@@ -380,7 +385,7 @@ impl Mpc {
                 if g0 > t {
                     g0 + (t - g0) * k as f64 / np as f64
                 } else {
-                    t - (t - g0) * (-(k as f64) * PERIOD / self.settings.reference_tau_min).exp()
+                    t - (t - g0) * self.approach[k - 1]
                 }
             })
             .collect()
@@ -390,6 +395,10 @@ impl Mpc {
     /// bound, and what is left of the daily budget over the last 24 h.
     fn pramlintide_room(&self, obs: &Observation<'_>) -> f64 {
         let s = &self.settings;
+        // Only the independent arm chooses pramlintide; the others' room bounds a 0.
+        if s.pramlintide != PramlintidePlan::Independent {
+            return s.max_pramlintide_mcg_per_step;
+        }
         let Some(per_u) = s.pramlintide_budget_mcg_per_u_tdi else {
             return s.max_pramlintide_mcg_per_step;
         };
@@ -527,21 +536,30 @@ impl Mpc {
         let b_pram = d.bd.column(1) * self.per_mcg;
         let c_row = 1.0 / model::VDG_DL_PER_KG;
 
-        // Free response (no decision inputs) and unit step responses of each channel.
+        // Free response (no decision inputs) and unit step responses of each channel; the
+        // pramlintide channel only where the MPC chooses pramlintide. The products skip
+        // exact zeros (same bits as dense ones, zero_skipping.rs).
         let mut x = SMatrix::<f64, N, 1>::from_column_slice(x0);
         let mut free = Vec::with_capacity(np);
         let (mut vi, mut vp) = (b_ins, b_pram);
         let (mut step_i, mut step_p) = (vec![0.0; np + 1], vec![0.0; np + 1]);
+        // A unit step moves only the states its input reaches (insulin: 5 of 11), so its
+        // products need only those rows and columns of Ad.
+        let ad = zero_skipping::SparseRows::of(&d.ad);
+        let ad_i = zero_skipping::SparseRows::reaching(&d.ad, &b_ins);
+        let ad_p = independent.then(|| zero_skipping::SparseRows::reaching(&d.ad, &b_pram));
         for k in 0..np {
-            x = d.ad * x + d.cd + known;
+            x = ad.mat_vec(&x) + d.cd + known;
             if k == 0 {
                 x += b_ins * bolus_u;
             }
             free.push(x[0] * c_row);
             step_i[k + 1] = step_i[k] + vi[0] * c_row;
-            step_p[k + 1] = step_p[k] + vp[0] * c_row;
-            vi = d.ad * vi;
-            vp = d.ad * vp;
+            vi = ad_i.mat_vec(&vi);
+            if let Some(ad_p) = &ad_p {
+                step_p[k + 1] = step_p[k] + vp[0] * c_row;
+                vp = ad_p.mat_vec(&vp);
+            }
         }
         // Pramlintide acts on predicted glucose only through a meal in the model's gut: with
         // none there, its decisions have no effect and their optimum is exactly 0.
@@ -554,25 +572,23 @@ impl Mpc {
 
         let nb = s.blocks.len();
         let nv = if independent { 2 * nb } else { nb };
-        let mut gamma = DMatrix::<f64>::zeros(np, nv);
+        // Gamma (np x nv, row k - 1 the glucose at step k per unit of each block's move),
+        // column by column.
+        let mut gamma = vec![0.0; np * nv];
         let mut start = 0;
         for (j, &len) in s.blocks.iter().enumerate() {
             let end = start + len;
-            for k in 1..=np {
-                if k > start {
-                    let hi = k - start;
-                    let lo = k - end.min(k);
-                    gamma[(k - 1, j)] = step_i[hi] - step_i[lo];
-                    if independent {
-                        gamma[(k - 1, nb + j)] = step_p[hi] - step_p[lo];
-                    }
+            for k in start + 1..=np {
+                let (hi, lo) = (k - start, k - end.min(k));
+                gamma[j * np + k - 1] = step_i[hi] - step_i[lo];
+                if independent {
+                    gamma[(nb + j) * np + k - 1] = step_p[hi] - step_p[lo];
                 }
             }
             start = end;
         }
-        let err = DVector::from_iterator(np, free.iter().zip(&r).map(|(f, r)| f - r));
-        let mut h = gamma.transpose() * &gamma * 2.0;
-        let mut g = gamma.transpose() * &err * 2.0;
+        let (h, g) = condense(&gamma, &free, &r);
+        let (mut h, mut g) = (DMatrix::from_column_slice(nv, nv, &h), DVector::from_vec(g));
         let wi = s.insulin_weight / (basal_step_u * basal_step_u);
         for (j, &len) in s.blocks.iter().enumerate() {
             h[(j, j)] += 2.0 * wi * len as f64;
@@ -612,6 +628,58 @@ impl Mpc {
         (parts.predict, parts.condense, parts.qp) = (predict, condense, qp);
         solution.map(|(u, _)| (u[0], if independent { u[nb] } else { 0.0 }))
     }
+}
+
+/// The condensed QP's tracking part from Gamma (column-major, one column per decision) and
+/// the free response's error from the reference: H = 2 Gamma'Gamma and g = 2 Gamma'(free -
+/// r), each entry a sum over the horizon in order, as nalgebra's dense products form it, so
+/// with the same bits (zero_skipping.rs); H's lower triangle is its upper one, the products
+/// being the same numbers. H is column-major.
+fn condense(gamma: &[f64], free: &[f64], r: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let np = free.len();
+    let nv = gamma.len() / np;
+    let column = |j: usize| &gamma[j * np..(j + 1) * np];
+    let err: Vec<f64> = free.iter().zip(r).map(|(f, r)| f - r).collect();
+    // Every sum H and g need, with where it goes (g's as row nv).
+    let mut sums: Vec<(&[f64], &[f64], usize, usize)> = Vec::with_capacity(nv * (nv + 3) / 2);
+    for i in 0..nv {
+        for j in i..nv {
+            sums.push((column(i), column(j), i, j));
+        }
+        sums.push((column(i), &err, i, nv));
+    }
+    let (mut h, mut g) = (vec![0.0; nv * nv], vec![0.0; nv]);
+    for group in sums.chunks(4) {
+        // A short last group repeats its first sum.
+        let pick = |c: usize| group[c.min(group.len() - 1) * usize::from(c < group.len())];
+        let values = dots4(
+            std::array::from_fn(|c| pick(c).0),
+            std::array::from_fn(|c| pick(c).1),
+        );
+        for (v, &(_, _, i, j)) in values.iter().zip(group) {
+            if j == nv {
+                g[i] = v * 2.0;
+            } else {
+                h[j * nv + i] = v * 2.0;
+                h[i * nv + j] = v * 2.0;
+            }
+        }
+    }
+    (h, g)
+}
+
+/// Four dot products side by side, each summed from its first term in order (so none waits
+/// on another).
+fn dots4(xs: [&[f64]; 4], ys: [&[f64]; 4]) -> [f64; 4] {
+    let n = xs[0].len();
+    assert!(xs.iter().chain(&ys).all(|v| v.len() == n));
+    let mut acc = [0.0; 4];
+    for k in 0..n {
+        for c in 0..4 {
+            acc[c] += xs[c][k] * ys[c][k];
+        }
+    }
+    acc
 }
 
 /// Solves the QP with both solvers and compares them. clarabel (at 1e-12 tolerances) gives
