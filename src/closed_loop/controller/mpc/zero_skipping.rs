@@ -53,13 +53,23 @@ impl SparseRows {
     /// x and every state reachable from them through a's nonzeros. For the vectors a^k x
     /// this gives the same bits as `of(a)`: every entry left out multiplies an exact zero.
     pub fn reaching(a: &SMatrix<f64, N, N>, x: &SVector<f64, N>) -> Self {
-        let mut moved: [bool; N] = std::array::from_fn(|i| x[i] != 0.0);
-        let mut to_visit: Vec<usize> = (0..N).filter(|&k| moved[k]).collect();
-        while let Some(k) = to_visit.pop() {
+        // Each state enters the stack once, when first found moved: N places suffice, and
+        // the step's hot path allocates nothing here.
+        let mut moved = [false; N];
+        let (mut stack, mut top) = ([0usize; N], 0);
+        for k in (0..N).filter(|&k| x[k] != 0.0) {
+            moved[k] = true;
+            stack[top] = k;
+            top += 1;
+        }
+        while top > 0 {
+            top -= 1;
+            let k = stack[top];
             for i in 0..N {
                 if !moved[i] && a[(i, k)] != 0.0 {
                     moved[i] = true;
-                    to_visit.push(i);
+                    stack[top] = i;
+                    top += 1;
                 }
             }
         }
