@@ -66,7 +66,10 @@ fn mul<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M]) -> [[f64; M]; M] {
 
 /// exp(X) and phi1(X) = (exp(X) - 1) / X for ||X||_1 <= 1/8 (Taylor, degree 7, by Horner).
 #[inline(always)]
-fn exp_phi1<const M: usize>(x: &[[f64; M]; M]) -> ([[f64; M]; M], [[f64; M]; M]) {
+fn exp_phi1<const M: usize>(
+    x: &[[f64; M]; M],
+    mul: impl Fn(&[[f64; M]; M], &[[f64; M]; M]) -> [[f64; M]; M],
+) -> ([[f64; M]; M], [[f64; M]; M]) {
     const DEGREE: usize = 7;
     const INV_FACTORIAL: [f64; 9] = [
         1.0,
@@ -79,11 +82,14 @@ fn exp_phi1<const M: usize>(x: &[[f64; M]; M]) -> ([[f64; M]; M], [[f64; M]; M])
         1.0 / 5040.0,
         1.0 / 40320.0,
     ];
-    let mut f = [[0.0; M]; M];
+    // Horner from the identity times 1/8!: its first product, x times a multiple of the
+    // identity, is that multiple of x, with the same bits (each of its sums has a single
+    // term that can be nonzero; a zero's sign aside, zero_skipping.rs).
+    let mut f = x.map(|row| row.map(|v| v * INV_FACTORIAL[DEGREE + 1]));
     for (i, row) in f.iter_mut().enumerate() {
-        row[i] = INV_FACTORIAL[DEGREE + 1];
+        row[i] += INV_FACTORIAL[DEGREE];
     }
-    for k in (0..DEGREE).rev() {
+    for k in (0..DEGREE - 1).rev() {
         f = mul(x, &f);
         for (i, row) in f.iter_mut().enumerate() {
             row[i] += INV_FACTORIAL[k + 1];
@@ -96,11 +102,13 @@ fn exp_phi1<const M: usize>(x: &[[f64; M]; M]) -> ([[f64; M]; M], [[f64; M]; M])
     (e, f)
 }
 
-/// (Ad, G) on the states `idx` (compact, M of them): see [`discretize`].
+/// (Ad, G) on the states `idx` (compact, M of them), with `mul` for every matrix product:
+/// see [`discretize`].
 fn discretize_states<const M: usize>(
     a: &[[f64; N]; N],
     idx: &[usize; M],
     ts_min: f64,
+    mul: impl Fn(&[[f64; M]; M], &[[f64; M]; M]) -> [[f64; M]; M] + Copy,
 ) -> ([[f64; M]; M], [[f64; M]; M]) {
     let mut x = [[0.0; M]; M];
     for (r, &i) in idx.iter().enumerate() {
@@ -124,7 +132,7 @@ fn discretize_states<const M: usize>(
             *v *= scale;
         }
     }
-    let (mut e, mut g) = exp_phi1(&x);
+    let (mut e, mut g) = exp_phi1(&x, mul);
     let h = ts_min * scale;
     for row in g.iter_mut() {
         for v in row.iter_mut() {
@@ -203,11 +211,13 @@ fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
 /// phi1(z) = (exp(z) - 1) / z on A Ts scaled by 2^-s until its 1-norm is at most 1/8, then s
 /// doublings G(2h) = G(h) + exp(A h) G(h), exp(2Ah) = exp(Ah)^2. Truncation after degree 7
 /// leaves a relative error below 1e-12. A pram-unaware model's pramlintide states never
-/// move, so they are left out of the products.
+/// move, so they are left out of the products. Where A lies on the model's pattern (always,
+/// unless the model changes), the products are the pattern's own (structure.rs), with the
+/// same bits as the general ones.
 pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min: f64) -> Discrete {
-    use super::model::ix;
+    use super::structure::{AWARE_COMPACT, UNAWARE_COMPACT, UNAWARE_STATES, products};
     const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
-    const NO_PRAM: [usize; 8] = [ix::Q1, ix::Q2, ix::XI, ix::I, ix::X, ix::M1, ix::M2, ix::D];
+    const NO_PRAM: [usize; 8] = UNAWARE_STATES;
     let b = model.input_matrix();
     let mut d = Discrete {
         ad: SMatrix::identity(),
@@ -232,13 +242,26 @@ pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min:
         }
     }
     if model.pram_aware {
-        let (e, g) = discretize_states(a, &ALL, ts_min);
+        let (e, g) = if fits_on(a, &ALL, &AWARE_COMPACT) {
+            discretize_states(a, &ALL, ts_min, products::aware)
+        } else {
+            discretize_states(a, &ALL, ts_min, mul)
+        };
         scatter(&mut d, &ALL, &e, &g, &b, c);
     } else {
-        let (e, g) = discretize_states(a, &NO_PRAM, ts_min);
+        let (e, g) = if fits_on(a, &NO_PRAM, &UNAWARE_COMPACT) {
+            discretize_states(a, &NO_PRAM, ts_min, products::unaware)
+        } else {
+            discretize_states(a, &NO_PRAM, ts_min, mul)
+        };
         scatter(&mut d, &NO_PRAM, &e, &g, &b, c);
     }
     d
+}
+
+/// Is every nonzero entry of `a` among the states `idx` on the (compact) mask?
+fn fits_on<const M: usize>(a: &[[f64; N]; N], idx: &[usize; M], mask: &[[bool; M]; M]) -> bool {
+    (0..M).all(|r| (0..M).all(|q| mask[r][q] || a[idx[r]][idx[q]] == 0.0))
 }
 
 #[cfg(test)]

@@ -38,6 +38,7 @@ pub mod estimator;
 pub mod linearize;
 pub mod model;
 pub mod qp;
+pub mod structure;
 pub mod zero_skipping;
 
 use super::{Command, Controller, Observation};
@@ -48,7 +49,7 @@ use dosing::{DetectionDose, DosingSettings, Twin, TwinModel, TwinStart};
 use estimator::{Estimator, EstimatorSettings};
 use linearize::{Discrete, Linearization, continuous, discretize};
 use model::{N, ProcessModel, u_per_h_to_model};
-use nalgebra::{DMatrix, DVector, SMatrix};
+use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
 
 /// Meal detection and dosing: the detector, and how the MPC doses what it detects.
@@ -309,6 +310,8 @@ pub struct Mpc {
     /// exp(-k Ts / reference_tau_min) for k = 1..=horizon: the reference's approach from
     /// below, the same at every step.
     approach: Vec<f64>,
+    /// The optimisation's buffers, kept from step to step.
+    work: Workspace,
     /// Time each part of every step (for `trial bench`)?
     profiling: bool,
     pub last_step: StepStats,
@@ -352,6 +355,7 @@ impl Mpc {
             last: None,
             fallbacks: 0,
             approach,
+            work: Workspace::default(),
             profiling: false,
             last_step: StepStats::default(),
         }
@@ -377,18 +381,17 @@ impl Mpc {
         self.estimator.as_ref().map(|e| &e.x)
     }
 
-    /// Reference trajectory for k = 1..=horizon.
-    fn reference(&self, g0: f64) -> Vec<f64> {
+    /// Reference trajectory for k = 1..=horizon, into `r`.
+    fn reference(&self, g0: f64, r: &mut Vec<f64>) {
         let (t, np) = (self.settings.target_mg_dl, self.settings.horizon_steps);
-        (1..=np)
-            .map(|k| {
-                if g0 > t {
-                    g0 + (t - g0) * k as f64 / np as f64
-                } else {
-                    t - (t - g0) * self.approach[k - 1]
-                }
-            })
-            .collect()
+        r.clear();
+        r.extend((1..=np).map(|k| {
+            if g0 > t {
+                g0 + (t - g0) * k as f64 / np as f64
+            } else {
+                t - (t - g0) * self.approach[k - 1]
+            }
+        }));
     }
 
     /// The most pramlintide the MPC may choose this period (independent arm): the per-period
@@ -521,14 +524,15 @@ impl Mpc {
         let mut independent = s.pramlintide == PramlintidePlan::Independent && s.pram_aware;
         // Effective input columns per decision: insulin (with its co-formulated pramlintide).
         let mut b_ins = d.bd.column(0) * self.per_u;
-        let mut known = SMatrix::<f64, N, 1>::zeros();
+        // The known input's effect per period (basal pramlintide), where there is one.
+        let mut known = None;
         if s.pram_aware {
             match s.pramlintide {
                 PramlintidePlan::FixedRatio { mcg_per_u } => {
                     b_ins += d.bd.column(1) * (mcg_per_u * self.per_mcg)
                 }
                 PramlintidePlan::Basal { mcg_per_h } => {
-                    known = d.bd.column(1) * (mcg_per_h * PERIOD / 60.0 * self.per_mcg)
+                    known = Some(d.bd.column(1) * (mcg_per_h * PERIOD / 60.0 * self.per_mcg))
                 }
                 _ => {}
             }
@@ -537,28 +541,74 @@ impl Mpc {
         let c_row = 1.0 / model::VDG_DL_PER_KG;
 
         // Free response (no decision inputs) and unit step responses of each channel; the
-        // pramlintide channel only where the MPC chooses pramlintide. The products skip
-        // exact zeros (same bits as dense ones, zero_skipping.rs).
-        let mut x = SMatrix::<f64, N, 1>::from_column_slice(x0);
-        let mut free = Vec::with_capacity(np);
-        let (mut vi, mut vp) = (b_ins, b_pram);
-        let (mut step_i, mut step_p) = (vec![0.0; np + 1], vec![0.0; np + 1]);
-        // A unit step moves only the states its input reaches (insulin: 5 of 11), so its
-        // products need only those rows and columns of Ad.
-        let ad = zero_skipping::SparseRows::of(&d.ad);
-        let ad_i = zero_skipping::SparseRows::reaching(&d.ad, &b_ins);
-        let ad_p = independent.then(|| zero_skipping::SparseRows::reaching(&d.ad, &b_pram));
-        for k in 0..np {
-            x = ad.mat_vec(&x) + d.cd + known;
-            if k == 0 {
-                x += b_ins * bolus_u;
-            }
-            free.push(x[0] * c_row);
-            step_i[k + 1] = step_i[k] + vi[0] * c_row;
-            vi = ad_i.mat_vec(&vi);
-            if let Some(ad_p) = &ad_p {
-                step_p[k + 1] = step_p[k] + vp[0] * c_row;
-                vp = ad_p.mat_vec(&vp);
+        // pramlintide channel only where the MPC chooses pramlintide.
+        let mut work = std::mem::take(&mut self.work);
+        let Workspace {
+            free,
+            step_i,
+            step_p,
+            reference: r,
+            gamma,
+            pairs,
+            err,
+            lo,
+            hi,
+        } = &mut work;
+        free.clear();
+        for v in [&mut *step_i, &mut *step_p] {
+            v.clear();
+            v.resize(np + 1, 0.0);
+        }
+        let h = Horizon {
+            x0: *x0,
+            cd: d.cd.into(),
+            known: known.map(Into::into),
+            bolus: (b_ins * bolus_u).into(),
+            b_ins: b_ins.into(),
+            b_pram: independent.then(|| b_pram.into()),
+            c_row,
+        };
+        // By the model's structure where Ad fits it (straight-line products,
+        // structure.rs), else by Ad's nonzeros (zero_skipping.rs): the same bits either way.
+        // A unit step of insulin alone moves 5 of the 11 states.
+        let a = structure::entries(&d.ad);
+        let insulin_states = b_ins
+            .iter()
+            .skip(structure::INSULIN_STATES)
+            .all(|&v| v == 0.0);
+        let out = (&mut *free, &mut step_i[..], &mut step_p[..]);
+        let unaware = structure::fits(&d.ad, &structure::UNAWARE);
+        match (
+            unaware || structure::fits(&d.ad, &structure::AWARE),
+            insulin_states,
+        ) {
+            (true, true) if unaware => h.run(
+                np,
+                |x| structure::unaware(a, x),
+                |v| structure::insulin(a, v),
+                out,
+            ),
+            (true, true) => h.run(
+                np,
+                |x| structure::aware(a, x),
+                |v| structure::insulin(a, v),
+                out,
+            ),
+            (true, false) => h.run(
+                np,
+                |x| structure::aware(a, x),
+                |v| structure::aware(a, v),
+                out,
+            ),
+            (false, _) => {
+                let ad = zero_skipping::SparseRows::of(&d.ad);
+                let ad_i = zero_skipping::SparseRows::reaching(&d.ad, &b_ins);
+                h.run(
+                    np,
+                    |x| ad.mat_vec(&(*x).into()).into(),
+                    |v| ad_i.mat_vec(&(*v).into()).into(),
+                    out,
+                )
             }
         }
         // Pramlintide acts on predicted glucose only through a meal in the model's gut: with
@@ -567,14 +617,15 @@ impl Mpc {
             independent = false;
         }
         let g0 = x0[0] * c_row;
-        let r = self.reference(g0);
+        self.reference(g0, r);
         let predict = laps.lap();
 
         let nb = s.blocks.len();
         let nv = if independent { 2 * nb } else { nb };
         // Gamma (np x nv, row k - 1 the glucose at step k per unit of each block's move),
         // column by column.
-        let mut gamma = vec![0.0; np * nv];
+        gamma.clear();
+        gamma.resize(np * nv, 0.0);
         let mut start = 0;
         for (j, &len) in s.blocks.iter().enumerate() {
             let end = start + len;
@@ -587,8 +638,7 @@ impl Mpc {
             }
             start = end;
         }
-        let (h, g) = condense(&gamma, &free, &r);
-        let (mut h, mut g) = (DMatrix::from_column_slice(nv, nv, &h), DVector::from_vec(g));
+        let (mut h, mut g) = condense(gamma, free, r, pairs, err);
         let wi = s.insulin_weight / (basal_step_u * basal_step_u);
         for (j, &len) in s.blocks.iter().enumerate() {
             h[(j, j)] += 2.0 * wi * len as f64;
@@ -598,8 +648,10 @@ impl Mpc {
             }
         }
         let hi_u = s.max_basal_multiple * basal_step_u;
-        let mut lo = vec![0.0; nv];
-        let mut hi = vec![hi_u; nv];
+        lo.clear();
+        lo.resize(nv, 0.0);
+        hi.clear();
+        hi.resize(nv, hi_u);
         if independent {
             for v in nb..nv {
                 lo[v] = 0.0;
@@ -607,20 +659,21 @@ impl Mpc {
             }
         }
         if s.fault_unsolvable_qp {
-            lo.iter_mut().zip(&hi).for_each(|(l, h)| *l = h + 1.0);
+            lo.iter_mut().zip(hi.iter()).for_each(|(l, h)| *l = h + 1.0);
         }
         let condense = laps.lap();
         let solution = match s.qp_solver {
-            QpSolver::ActiveSet => box_qp::solve(&h, &g, &lo, &hi)
+            QpSolver::ActiveSet => box_qp::solve(&h, &g, lo, hi)
                 .map(|b| (b.u, b.iterations))
                 .ok(),
-            QpSolver::Clarabel => qp::solve_box(&h, &g, &lo, &hi)
+            QpSolver::Clarabel => qp::solve_box(&h, &g, lo, hi)
                 .map(|q| (q.u, q.iterations))
                 .ok(),
         };
         let qp = laps.lap();
         let qp_check =
-            (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(&h, &g, &lo, &hi));
+            (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(&h, &g, lo, hi));
+        self.work = work;
         self.last_step.qp_iterations = solution.as_ref().map_or(0, |x| x.1);
         self.last_step.solved = solution.is_some();
         self.last_step.qp_check = qp_check;
@@ -630,42 +683,125 @@ impl Mpc {
     }
 }
 
+/// What the prediction over the horizon starts from, as plain arrays.
+struct Horizon {
+    x0: [f64; N],
+    cd: [f64; N],
+    /// The known input's effect per period (basal pramlintide), where there is one.
+    known: Option<[f64; N]>,
+    /// This period's meal bolus, already decided, in the first step.
+    bolus: [f64; N],
+    b_ins: [f64; N],
+    /// The pramlintide channel, where the MPC chooses pramlintide.
+    b_pram: Option<[f64; N]>,
+    c_row: f64,
+}
+
+impl Horizon {
+    /// Into `free`, the free response's glucose at steps 1..=np; into `step_i` and `step_p`,
+    /// each unit step's glucose summed from step 0 (index k + 1 after k steps). `ad` is the
+    /// product with Ad for the free response (and pramlintide), `ad_i` for the insulin step.
+    /// Each state's update is that product's entry plus cd (plus the known input, plus the
+    /// bolus at the first step), added in that order.
+    #[inline(always)]
+    fn run(
+        &self,
+        np: usize,
+        ad: impl Fn(&[f64; N]) -> [f64; N],
+        ad_i: impl Fn(&[f64; N]) -> [f64; N],
+        (free, step_i, step_p): (&mut Vec<f64>, &mut [f64], &mut [f64]),
+    ) {
+        let (mut x, mut vi, mut vp) = (self.x0, self.b_ins, self.b_pram);
+        for k in 0..np {
+            x = ad(&x);
+            for (xi, c) in x.iter_mut().zip(&self.cd) {
+                *xi += c;
+            }
+            // Adding a known input of zero would change no bit but a zero's sign.
+            if let Some(known) = &self.known {
+                for (xi, c) in x.iter_mut().zip(known) {
+                    *xi += c;
+                }
+            }
+            if k == 0 {
+                for (xi, c) in x.iter_mut().zip(&self.bolus) {
+                    *xi += c;
+                }
+            }
+            free.push(x[0] * self.c_row);
+            step_i[k + 1] = step_i[k] + vi[0] * self.c_row;
+            vi = ad_i(&vi);
+            if let Some(v) = &mut vp {
+                step_p[k + 1] = step_p[k] + v[0] * self.c_row;
+                *v = ad(v);
+            }
+        }
+    }
+}
+
 /// The condensed QP's tracking part from Gamma (column-major, one column per decision) and
 /// the free response's error from the reference: H = 2 Gamma'Gamma and g = 2 Gamma'(free -
 /// r), each entry a sum over the horizon in order, as nalgebra's dense products form it, so
 /// with the same bits (zero_skipping.rs); H's lower triangle is its upper one, the products
 /// being the same numbers. H is column-major.
-fn condense(gamma: &[f64], free: &[f64], r: &[f64]) -> (Vec<f64>, Vec<f64>) {
+fn condense(
+    gamma: &[f64],
+    free: &[f64],
+    r: &[f64],
+    pairs: &mut Vec<(usize, usize)>,
+    err: &mut Vec<f64>,
+) -> (DMatrix<f64>, DVector<f64>) {
     let np = free.len();
     let nv = gamma.len() / np;
-    let column = |j: usize| &gamma[j * np..(j + 1) * np];
-    let err: Vec<f64> = free.iter().zip(r).map(|(f, r)| f - r).collect();
-    // Every sum H and g need, with where it goes (g's as row nv).
-    let mut sums: Vec<(&[f64], &[f64], usize, usize)> = Vec::with_capacity(nv * (nv + 3) / 2);
-    for i in 0..nv {
-        for j in i..nv {
-            sums.push((column(i), column(j), i, j));
+    err.clear();
+    err.extend(free.iter().zip(r).map(|(f, r)| f - r));
+    let err = &err[..];
+    // Column j of Gamma, or the error for j = nv.
+    let column = |j: usize| {
+        if j == nv {
+            err
+        } else {
+            &gamma[j * np..(j + 1) * np]
         }
-        sums.push((column(i), &err, i, nv));
+    };
+    // Every sum H and g need, as (i, j): H's (i, j), or g's i for j = nv.
+    pairs.clear();
+    for i in 0..nv {
+        pairs.extend((i..=nv).map(|j| (i, j)));
     }
-    let (mut h, mut g) = (vec![0.0; nv * nv], vec![0.0; nv]);
-    for group in sums.chunks(4) {
+    let (mut h, mut g) = (DMatrix::zeros(nv, nv), DVector::zeros(nv));
+    for group in pairs.chunks(4) {
         // A short last group repeats its first sum.
         let pick = |c: usize| group[c.min(group.len() - 1) * usize::from(c < group.len())];
         let values = dots4(
-            std::array::from_fn(|c| pick(c).0),
-            std::array::from_fn(|c| pick(c).1),
+            std::array::from_fn(|c| column(pick(c).0)),
+            std::array::from_fn(|c| column(pick(c).1)),
         );
-        for (v, &(_, _, i, j)) in values.iter().zip(group) {
+        for (v, &(i, j)) in values.iter().zip(group) {
             if j == nv {
                 g[i] = v * 2.0;
             } else {
-                h[j * nv + i] = v * 2.0;
-                h[i * nv + j] = v * 2.0;
+                h[(i, j)] = v * 2.0;
+                h[(j, i)] = v * 2.0;
             }
         }
     }
     (h, g)
+}
+
+/// The optimisation's buffers, reused from step to step so that the step allocates only
+/// what the QP and its matrices need.
+#[derive(Clone, Debug, Default)]
+struct Workspace {
+    free: Vec<f64>,
+    step_i: Vec<f64>,
+    step_p: Vec<f64>,
+    reference: Vec<f64>,
+    gamma: Vec<f64>,
+    pairs: Vec<(usize, usize)>,
+    err: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
 }
 
 /// Four dot products side by side, each summed from its first term in order (so none waits

@@ -100,12 +100,18 @@ impl SparseRows {
     /// y = a x, each y(i) the sum over the nonzero a(i, k), k ascending.
     #[inline]
     pub fn mat_vec(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        // The columns are below N, so a 16-wide copy of x indexed by `k & 15` reads the
+        // same entries without a bounds check on every term.
+        let mut xs = [0.0; 16];
+        xs[..N].copy_from_slice(x.as_slice());
         let mut y = [0.0; N];
         for (i, yi) in y.iter_mut().enumerate() {
             let row = self.row_start[i] as usize..self.row_start[i + 1] as usize;
+            let mut sum = 0.0;
             for (v, &k) in self.values[row.clone()].iter().zip(&self.columns[row]) {
-                *yi += v * x[k as usize];
+                sum += v * xs[usize::from(k) & 15];
             }
+            *yi = sum;
         }
         SVector::from(y)
     }

@@ -1,0 +1,385 @@
+//! The process model's sparsity, written out: products of the discrete transition matrix
+//! with a vector as straight-line code over the entries the model's equations can make
+//! nonzero, for the prediction's 60 steps (docs/performance.md, "The MPC step").
+//!
+//! From the equations (model.rs), Ad = exp(A Ts) can be nonzero only where a state is
+//! reachable through A's couplings: glucose (Q1, Q2) from every state, the insulin chain
+//! (xI -> I -> X) and the pramlintide chain (QP1 -> QP2 -> QP3) each from its own upstream
+//! states, the gut (M1, M2) from itself and the pramlintide that slows it, D from itself. A
+//! pram-unaware model leaves the pramlintide states out of the discretisation, so its Ad
+//! has the identity there and no pramlintide couplings.
+//!
+//! Each kernel sums row i over its listed columns in ascending order from 0, the order of
+//! nalgebra's dense product and of `zero_skipping`, so every nonzero sum has the same bits
+//! (a listed entry that happens to be 0 adds a zero, which changes no nonzero sum). The
+//! kernels apply only when Ad has no nonzero outside the list ([`fits`]); the caller falls
+//! back to the general sparse product otherwise, so the shortcut can never change a result.
+//!
+//! The same pattern serves the discretisation (`linearize.rs`): it is closed under products
+//! (a state reachable from one reachable from j is reachable from j), so every matrix that
+//! the Taylor series and the squarings form from A Ts lies on it, and [`products`] multiplies
+//! two such matrices over only the terms the pattern allows, in the same ascending order.
+//!
+//! States are numbered as in `model::ix`: Q1 0, Q2 1, xI 2, I 3, X 4, M1 5, M2 6, QP1-QP3
+//! 7-9, D 10. Matrices are nalgebra's, column-major: a(i, k) is `a[k * N + i]`; the
+//! discretisation's are row-major arrays, `a[i][k]`.
+
+use super::model::N;
+use nalgebra::SMatrix;
+
+/// Defines a kernel `y = a x` over the listed entries (row: columns ascending) and the
+/// mask of those entries, from one list, so the two cannot disagree.
+macro_rules! kernel {
+    ($(#[$doc:meta])* $name:ident, $mask:ident: $([$i:expr; $($k:expr),+]),+ $(,)?) => {
+        $(#[$doc])*
+        #[inline(always)]
+        pub fn $name(a: &[f64; N * N], x: &[f64; N]) -> [f64; N] {
+            let mut y = [0.0; N];
+            $(
+                y[$i] = {
+                    let mut sum = 0.0;
+                    $( sum += a[$k * N + $i] * x[$k]; )+
+                    sum
+                };
+            )+
+            y
+        }
+
+        /// The entries the kernel of the same name reads.
+        pub const $mask: [[bool; N]; N] = {
+            let mut m = [[false; N]; N];
+            $( $( m[$i][$k] = true; )+ )+
+            m
+        };
+    };
+}
+
+kernel! {
+    /// Ad x for a pram-aware model: 44 entries.
+    aware, AWARE:
+    [0; 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+    [1; 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+    [2; 2],
+    [3; 2, 3],
+    [4; 2, 3, 4],
+    [5; 5, 7, 8, 9],
+    [6; 5, 6, 7, 8, 9],
+    [7; 7],
+    [8; 7, 8],
+    [9; 7, 8, 9],
+    [10; 10],
+}
+
+kernel! {
+    /// Ad x for a pram-unaware model: 29 entries (the pramlintide states' identity
+    /// included).
+    unaware, UNAWARE:
+    [0; 0, 1, 2, 3, 4, 5, 6, 10],
+    [1; 0, 1, 2, 3, 4, 5, 6, 10],
+    [2; 2],
+    [3; 2, 3],
+    [4; 2, 3, 4],
+    [5; 5],
+    [6; 5, 6],
+    [7; 7],
+    [8; 8],
+    [9; 9],
+    [10; 10],
+}
+
+kernel! {
+    /// Ad x for an x that moves only glucose and the insulin chain (an insulin unit step):
+    /// 16 entries. It equals `aware` and `unaware` on such an x, as no other state is
+    /// reachable from those.
+    insulin, INSULIN:
+    [0; 0, 1, 2, 3, 4],
+    [1; 0, 1, 2, 3, 4],
+    [2; 2],
+    [3; 2, 3],
+    [4; 2, 3, 4],
+}
+
+/// Defines `c = a b` for M x M row-major matrices on a pattern, from the list of each
+/// entry's terms (`[i, j; k...]`, k ascending): every entry of c the sum of its terms in
+/// that order (from -0.0, which adds nothing to any sum), the entries off the list 0.
+macro_rules! product {
+    ($(#[$doc:meta])* $name:ident, $m:literal: $([$i:literal, $j:literal; $($k:literal),+]),+ $(,)?) => {
+        $(#[$doc])*
+        #[inline(always)]
+        pub fn $name(a: &[[f64; $m]; $m], b: &[[f64; $m]; $m]) -> [[f64; $m]; $m] {
+            let mut c = [[0.0; $m]; $m];
+            $( c[$i][$j] = -0.0 $( + a[$i][$k] * b[$k][$j] )+; )+
+            c
+        }
+    };
+}
+
+pub mod products;
+
+/// The pram-unaware discretisation's states (linearize.rs): the model without pramlintide.
+pub const UNAWARE_STATES: [usize; 8] = {
+    use super::model::ix;
+    [ix::Q1, ix::Q2, ix::XI, ix::I, ix::X, ix::M1, ix::M2, ix::D]
+};
+
+/// The pram-aware pattern, as the discretisation's products use it (all 11 states).
+pub const AWARE_COMPACT: [[bool; N]; N] = AWARE;
+
+/// The pram-unaware pattern on `UNAWARE_STATES`, as the discretisation's products use it.
+pub const UNAWARE_COMPACT: [[bool; 8]; 8] = {
+    let mut m = [[false; 8]; 8];
+    let mut r = 0;
+    while r < 8 {
+        let mut q = 0;
+        while q < 8 {
+            m[r][q] = UNAWARE[UNAWARE_STATES[r]][UNAWARE_STATES[q]];
+            q += 1;
+        }
+        r += 1;
+    }
+    m
+};
+
+/// The states an insulin unit step may move for the `insulin` kernel to apply.
+pub const INSULIN_STATES: usize = 5;
+
+/// Is every nonzero entry of `a` among the mask's?
+pub fn fits(a: &SMatrix<f64, N, N>, mask: &[[bool; N]; N]) -> bool {
+    (0..N).all(|k| (0..N).all(|i| mask[i][k] || a[(i, k)] == 0.0))
+}
+
+/// `a`'s entries as the kernels read them.
+pub fn entries(a: &SMatrix<f64, N, N>) -> &[f64; N * N] {
+    a.as_slice().try_into().expect("an N x N matrix")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use nalgebra::SVector;
+
+    /// A random matrix on the mask, with some entries on it exactly zero, its values over
+    /// 12 decades so that a sum in another order would round differently.
+    fn on_mask(rng: &mut Rng, mask: &[[bool; N]; N]) -> SMatrix<f64, N, N> {
+        SMatrix::from_fn(|i, k| {
+            if !mask[i][k] || rng.uniform() < 0.1 {
+                0.0
+            } else {
+                rng.normal() * 10f64.powf(12.0 * rng.uniform() - 6.0)
+            }
+        })
+    }
+
+    fn same(p: f64, q: f64) -> bool {
+        p.to_bits() == q.to_bits() || (p == 0.0 && q == 0.0)
+    }
+
+    #[test]
+    fn kernels_equal_the_dense_product_bit_for_bit() {
+        let mut rng = Rng::from_seed(5);
+        type Kernel = fn(&[f64; N * N], &[f64; N]) -> [f64; N];
+        let kernels: [(Kernel, _, usize); 3] = [
+            (aware, AWARE, N),
+            (unaware, UNAWARE, N),
+            (insulin, INSULIN, INSULIN_STATES),
+        ];
+        for (kernel, mask, states) in kernels {
+            let mut nonzero = 0;
+            for _ in 0..300 {
+                let a = on_mask(&mut rng, &mask);
+                assert!(fits(&a, &mask));
+                let x = SVector::<f64, N>::from_fn(|k, _| {
+                    if k < states {
+                        rng.normal() * 10f64.powf(6.0 * rng.uniform() - 3.0)
+                    } else {
+                        0.0
+                    }
+                });
+                let (dense, fast) = (a * x, kernel(entries(&a), &x.into()));
+                for i in 0..N {
+                    assert!(same(dense[i], fast[i]), "row {i}: {} {}", dense[i], fast[i]);
+                    nonzero += usize::from(dense[i] != 0.0);
+                }
+            }
+            assert!(nonzero > 300 * states / 2, "{nonzero}");
+        }
+    }
+
+    /// The terms of every entry of a product on `mask`: (i, j, the k ascending).
+    fn terms<const M: usize>(mask: &[[bool; M]; M]) -> Vec<(usize, usize, Vec<usize>)> {
+        let mut out = Vec::new();
+        for i in 0..M {
+            for j in 0..M {
+                let ks: Vec<usize> = (0..M).filter(|&k| mask[i][k] && mask[k][j]).collect();
+                if !ks.is_empty() {
+                    out.push((i, j, ks));
+                }
+            }
+        }
+        out
+    }
+
+    /// products.rs as the masks give it.
+    fn products_source() -> String {
+        let mut s = String::from(
+            "//! Generated from the masks in structure/mod.rs by its test \
+             `products_rs_is_generated_from_the_masks`\n//! (`UPDATE_GENERATED=1 cargo test \
+             --release --lib products_rs` rewrites it): do not edit.\n//! Each entry of c = a b \
+             lists its terms `[i, j; k...]`, k ascending.\n\n",
+        );
+        let aware = terms(&AWARE_COMPACT);
+        let unaware = terms(&UNAWARE_COMPACT);
+        for (name, m, doc, list) in [
+            (
+                "aware",
+                N,
+                "the pram-aware pattern (`AWARE_COMPACT`)",
+                aware,
+            ),
+            (
+                "unaware",
+                8,
+                "the pram-unaware pattern (`UNAWARE_COMPACT`)",
+                unaware,
+            ),
+        ] {
+            let count: usize = list.iter().map(|t| t.2.len()).sum();
+            s += &format!(
+                "#[rustfmt::skip]\nproduct! {{\n    /// c = a b for a and b on {doc}: {count} terms.\n    {name}, {m}:\n"
+            );
+            for (i, j, ks) in list {
+                let ks: Vec<String> = ks.iter().map(usize::to_string).collect();
+                s += &format!("    [{i}, {j}; {}],\n", ks.join(", "));
+            }
+            s += "}\n\n";
+        }
+        s.pop();
+        s
+    }
+
+    #[test]
+    fn products_rs_is_generated_from_the_masks() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("src/closed_loop/controller/mpc/structure/products.rs");
+        let want = products_source();
+        if std::env::var_os("UPDATE_GENERATED").is_some() {
+            std::fs::write(&path, &want).unwrap();
+        }
+        let have = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            have == want,
+            "products.rs is stale: UPDATE_GENERATED=1 regenerates it"
+        );
+    }
+
+    /// The patterns are closed under products and hold the diagonal, so every matrix the
+    /// discretisation forms from one on them stays on them.
+    #[test]
+    fn the_patterns_are_closed_under_products() {
+        fn closed<const M: usize>(mask: &[[bool; M]; M]) -> bool {
+            (0..M).all(|i| {
+                mask[i][i]
+                    && (0..M).all(|j| mask[i][j] || !(0..M).any(|k| mask[i][k] && mask[k][j]))
+            })
+        }
+        assert!(closed(&AWARE_COMPACT) && closed(&UNAWARE_COMPACT));
+        let open = {
+            let mut m = AWARE_COMPACT;
+            m[0][5] = false; // Q1 from M1, which reaches it through M2
+            m
+        };
+        assert!(!closed(&open));
+    }
+
+    /// The generated products against the general one bit for bit, on random matrices on
+    /// the patterns with values over 12 decades.
+    #[test]
+    fn the_products_equal_the_general_product_bit_for_bit() {
+        fn general<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M]) -> [[f64; M]; M] {
+            let mut c = [[0.0; M]; M];
+            for i in 0..M {
+                for j in 0..M {
+                    for k in 0..M {
+                        c[i][j] += a[i][k] * b[k][j];
+                    }
+                }
+            }
+            c
+        }
+        fn random<const M: usize>(rng: &mut Rng, mask: &[[bool; M]; M]) -> [[f64; M]; M] {
+            std::array::from_fn(|i| {
+                std::array::from_fn(|k| {
+                    if mask[i][k] && rng.uniform() > 0.1 {
+                        rng.normal() * 10f64.powf(12.0 * rng.uniform() - 6.0)
+                    } else {
+                        0.0
+                    }
+                })
+            })
+        }
+        type Product<const M: usize> = fn(&[[f64; M]; M], &[[f64; M]; M]) -> [[f64; M]; M];
+        fn check<const M: usize>(rng: &mut Rng, mask: &[[bool; M]; M], fast: Product<M>) {
+            let mut nonzero = 0;
+            for _ in 0..300 {
+                let (a, b) = (random(rng, mask), random(rng, mask));
+                let (want, have) = (general(&a, &b), fast(&a, &b));
+                for i in 0..M {
+                    for j in 0..M {
+                        assert!(same(want[i][j], have[i][j]), "({i}, {j})");
+                        nonzero += usize::from(want[i][j] != 0.0);
+                    }
+                }
+            }
+            assert!(nonzero > 300 * M * 2, "{nonzero}");
+        }
+        let mut rng = Rng::from_seed(8);
+        check(&mut rng, &AWARE_COMPACT, products::aware);
+        check(&mut rng, &UNAWARE_COMPACT, products::unaware);
+    }
+
+    #[test]
+    fn a_matrix_off_the_mask_does_not_fit() {
+        let mut a = SMatrix::<f64, N, N>::identity();
+        assert!(fits(&a, &UNAWARE) && fits(&a, &AWARE));
+        a[(5, 8)] = 1e-30; // M1 slowed by QP2: aware only
+        assert!(fits(&a, &AWARE) && !fits(&a, &UNAWARE));
+        a[(2, 0)] = 1.0; // glucose feeding xI: neither
+        assert!(!fits(&a, &AWARE));
+    }
+
+    /// The model's own matrices fit: pram-aware with a meal and pramlintide on board (FOH
+    /// and ZOH), pram-unaware with a meal.
+    #[test]
+    fn the_models_transition_matrices_fit_their_kernels() {
+        use super::super::linearize::{Linearization, continuous, discretize};
+        use super::super::model::{ProcessModel, ix, u_per_h_to_model};
+        for (aware, kind) in [
+            (true, Linearization::Foh),
+            (true, Linearization::Zoh),
+            (false, Linearization::Foh),
+        ] {
+            let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
+            let mut x = m.steady_state(180.0, u_per_h_to_model(1.1, 75.0));
+            x[ix::M1] = 40.0;
+            x[ix::M2] = 20.0;
+            x[ix::QP1] = 1e5;
+            x[ix::QP2] = 3e3;
+            x[ix::QP3] = 1e4;
+            let (a, c) = continuous(&m, &x, kind);
+            let d = discretize(&m, &a, &c, 5.0);
+            let mask = if aware { &AWARE } else { &UNAWARE };
+            assert!(fits(&d.ad, mask), "aware {aware} {kind:?}");
+            // The mask is not loose: with FOH, every entry on it is nonzero here (ZOH
+            // freezes the pramlintide slowing, so its Ad has no pramlintide couplings).
+            if kind == Linearization::Zoh {
+                continue;
+            }
+            for (i, row) in mask.iter().enumerate() {
+                for (k, &on) in row.iter().enumerate() {
+                    assert!(!on || d.ad[(i, k)] != 0.0, "({i}, {k})");
+                }
+            }
+        }
+    }
+}
