@@ -67,9 +67,12 @@ pub fn solve(
             active[i] = Bound::Upper;
         }
     }
+    // With no bound touched, the first working set's solution is the one just computed
+    // (the same system from the same numbers), so it is not solved again.
+    let mut known = active.iter().all(|&b| b == Bound::Free).then(|| u.clone());
     let limit = 10 * (n as u32 + 1) + 20;
     for iteration in 1..=limit {
-        let Some(target) = free_solve(h, g, &active, &u) else {
+        let Some(target) = known.take().or_else(|| free_solve(h, g, &active, &u)) else {
             return Err(BoxFailure::NotPositiveDefinite);
         };
         // The largest step in [0, 1] towards the working set's solution that stays feasible.

@@ -456,7 +456,8 @@ impl Mpc {
             return 0.0;
         };
         let h = &obs.history.cgm_mg_dl;
-        let mut cgm: Vec<f64> = h[h.len().saturating_sub(features::WINDOW)..].to_vec();
+        let mut cgm = Vec::with_capacity(features::WINDOW + 1);
+        cgm.extend_from_slice(&h[h.len().saturating_sub(features::WINDOW)..]);
         cgm.push(obs.cgm_mg_dl);
         // A window with a missing reading (a sensor dropout) detects nothing.
         if cgm.iter().any(|g| !g.is_finite()) {
