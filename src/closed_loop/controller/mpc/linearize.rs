@@ -212,7 +212,7 @@ fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
 /// doublings G(2h) = G(h) + exp(A h) G(h), exp(2Ah) = exp(Ah)^2. Truncation after degree 7
 /// leaves a relative error below 1e-12. A pram-unaware model's pramlintide states never
 /// move, so they are left out of the products. Where A lies on the model's pattern (always,
-/// unless the model changes), the products are the pattern's own (structure.rs), with the
+/// unless the model changes), the products are the pattern's own (`structure/`), with the
 /// same bits as the general ones.
 pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min: f64) -> Discrete {
     use super::structure::{AWARE_COMPACT, UNAWARE_COMPACT, UNAWARE_STATES, products};

@@ -570,7 +570,7 @@ impl Mpc {
             c_row,
         };
         // By the model's structure where Ad fits it (straight-line products,
-        // structure.rs), else by Ad's nonzeros (zero_skipping.rs): the same bits either way.
+        // structure/), else by Ad's nonzeros (zero_skipping.rs): the same bits either way.
         // A unit step of insulin alone moves 5 of the 11 states.
         let a = structure::entries(&d.ad);
         let insulin_states = b_ins

@@ -35,7 +35,8 @@ pub fn mat_vec(a: &SMatrix<f64, N, N>, x: &SVector<f64, N>) -> SVector<f64, N> {
 
 /// A matrix's nonzero entries row by row (compressed sparse rows), for the many products of
 /// one matrix with vectors: the MPC's prediction multiplies the discrete transition matrix,
-/// about 44 of whose 121 entries are nonzero, by three vectors at each of 60 steps.
+/// about 44 of whose 121 entries are nonzero, by three vectors at each of 60 steps. (It does
+/// so by the model's pattern, `structure/`, and by these rows only when Ad is off it.)
 #[derive(Clone, Debug)]
 pub struct SparseRows {
     values: [f64; N * N],
