@@ -215,7 +215,7 @@ fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
 /// unless the model changes), the products are the pattern's own (`structure/`), with the
 /// same bits as the general ones.
 pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min: f64) -> Discrete {
-    use super::structure::{AWARE_COMPACT, UNAWARE_COMPACT, UNAWARE_STATES, products};
+    use super::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
     const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
     const NO_PRAM: [usize; 8] = UNAWARE_STATES;
     let b = model.input_matrix();
@@ -242,7 +242,7 @@ pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min:
         }
     }
     if model.pram_aware {
-        let (e, g) = if fits_on(a, &ALL, &AWARE_COMPACT) {
+        let (e, g) = if fits_on(a, &ALL, &AWARE) {
             discretize_states(a, &ALL, ts_min, products::aware)
         } else {
             discretize_states(a, &ALL, ts_min, mul)

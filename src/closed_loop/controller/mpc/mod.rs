@@ -578,30 +578,29 @@ impl Mpc {
             .skip(structure::INSULIN_STATES)
             .all(|&v| v == 0.0);
         let out = (&mut *free, &mut step_i[..], &mut step_p[..]);
+        // The unaware pattern lies inside the aware one, so either fit allows the aware kernel.
         let unaware = structure::fits(&d.ad, &structure::UNAWARE);
-        match (
-            unaware || structure::fits(&d.ad, &structure::AWARE),
-            insulin_states,
-        ) {
-            (true, true) if unaware => h.run(
+        let aware = unaware || structure::fits(&d.ad, &structure::AWARE);
+        match (unaware, aware, insulin_states) {
+            (true, _, true) => h.run(
                 np,
                 |x| structure::unaware(a, x),
                 |v| structure::insulin(a, v),
                 out,
             ),
-            (true, true) => h.run(
+            (false, true, true) => h.run(
                 np,
                 |x| structure::aware(a, x),
                 |v| structure::insulin(a, v),
                 out,
             ),
-            (true, false) => h.run(
+            (_, true, false) => h.run(
                 np,
                 |x| structure::aware(a, x),
                 |v| structure::aware(a, v),
                 out,
             ),
-            (false, _) => {
+            (_, false, _) => {
                 let ad = zero_skipping::SparseRows::of(&d.ad);
                 let ad_i = zero_skipping::SparseRows::reaching(&d.ad, &b_ins);
                 h.run(

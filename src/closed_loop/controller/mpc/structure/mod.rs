@@ -122,9 +122,6 @@ pub const UNAWARE_STATES: [usize; 8] = {
     [ix::Q1, ix::Q2, ix::XI, ix::I, ix::X, ix::M1, ix::M2, ix::D]
 };
 
-/// The pram-aware pattern, as the discretisation's products use it (all 11 states).
-pub const AWARE_COMPACT: [[bool; N]; N] = AWARE;
-
 /// The pram-unaware pattern on `UNAWARE_STATES`, as the discretisation's products use it.
 pub const UNAWARE_COMPACT: [[bool; 8]; 8] = {
     let mut m = [[false; 8]; 8];
@@ -228,15 +225,10 @@ mod tests {
              --release --lib products_rs` rewrites it): do not edit.\n//! Each entry of c = a b \
              lists its terms `[i, j; k...]`, k ascending.\n\n",
         );
-        let aware = terms(&AWARE_COMPACT);
+        let aware = terms(&AWARE);
         let unaware = terms(&UNAWARE_COMPACT);
         for (name, m, doc, list) in [
-            (
-                "aware",
-                N,
-                "the pram-aware pattern (`AWARE_COMPACT`)",
-                aware,
-            ),
+            ("aware", N, "the pram-aware pattern (`AWARE`)", aware),
             (
                 "unaware",
                 8,
@@ -283,9 +275,9 @@ mod tests {
                     && (0..M).all(|j| mask[i][j] || !(0..M).any(|k| mask[i][k] && mask[k][j]))
             })
         }
-        assert!(closed(&AWARE_COMPACT) && closed(&UNAWARE_COMPACT));
+        assert!(closed(&AWARE) && closed(&UNAWARE_COMPACT));
         let open = {
-            let mut m = AWARE_COMPACT;
+            let mut m = AWARE;
             m[0][5] = false; // Q1 from M1, which reaches it through M2
             m
         };
@@ -334,7 +326,7 @@ mod tests {
             assert!(nonzero > 300 * M * 2, "{nonzero}");
         }
         let mut rng = Rng::from_seed(8);
-        check(&mut rng, &AWARE_COMPACT, products::aware);
+        check(&mut rng, &AWARE, products::aware);
         check(&mut rng, &UNAWARE_COMPACT, products::unaware);
     }
 

@@ -4,7 +4,7 @@
 
 #[rustfmt::skip]
 product! {
-    /// c = a b for a and b on the pram-aware pattern (`AWARE_COMPACT`): 134 terms.
+    /// c = a b for a and b on the pram-aware pattern (`AWARE`): 134 terms.
     aware, 11:
     [0, 0; 0, 1],
     [0, 1; 0, 1],
