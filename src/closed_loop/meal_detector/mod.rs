@@ -67,9 +67,15 @@ impl MealDetector {
         &self.settings
     }
 
+    /// Can a meal be detected at `time_min` (not within the lock-out of the last)? When
+    /// not, `detect` says no without looking at the features.
+    pub fn ready(&self, time_min: u32) -> bool {
+        time_min >= self.next_allowed_min
+    }
+
     /// The estimated carbohydrate if a meal is detected now.
     pub fn detect(&mut self, time_min: u32, x: &[f64; features::N_FEATURES]) -> Option<f64> {
-        if time_min < self.next_allowed_min {
+        if !self.ready(time_min) {
             return None;
         }
         let out = self.settings.network.forward(x);

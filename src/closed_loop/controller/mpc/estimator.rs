@@ -8,6 +8,7 @@
 //! sees the glucose rise continue over its horizon), while the insulin and pramlintide states
 //! follow the known doses exactly.
 
+use super::covariance;
 use super::model::{N, ProcessModel, ix};
 use super::zero_skipping::{mat_mat, mat_mat_transposed, mat_vec};
 use crate::plant::integrator::rk4_step;
@@ -54,6 +55,9 @@ pub struct Estimator {
     r: f64,
     /// Variance added to M1 per gram of a detected meal, squared: (sd fraction)^2.
     meal_variance_per_g2: f64,
+    /// Is `p` on the covariance block (covariance.rs), so that its products may skip the
+    /// rest? Cleared for good if a transition matrix ever leaves the block.
+    on_block: bool,
 }
 
 impl Estimator {
@@ -76,6 +80,7 @@ impl Estimator {
         p[(ix::Q1, ix::Q1)] = 25.0;
         Estimator {
             x,
+            on_block: covariance::on_the_block(&p) && covariance::on_the_block(&q),
             p,
             q,
             r: settings.cgm_variance,
@@ -105,8 +110,14 @@ impl Estimator {
             });
         }
         self.clamp();
-        // ad P ad' + Q; the products skip exact zeros (same bits, zero_skipping.rs).
-        self.p = mat_mat_transposed(&mat_mat(ad, &self.p), ad) + self.q;
+        // ad P ad' + Q, on the covariance's block where it stays there, else skipping exact
+        // zeros: the same bits either way (covariance.rs, zero_skipping.rs).
+        self.on_block &= covariance::keeps_the_block(ad);
+        if self.on_block {
+            covariance::propagate(&mut self.p, ad, &self.q);
+        } else {
+            self.p = mat_mat_transposed(&mat_mat(ad, &self.p), ad) + self.q;
+        }
     }
 
     /// Announced carbohydrate, grams, into the first gut compartment.
@@ -132,8 +143,12 @@ impl Estimator {
         for i in 0..N {
             self.x[i] += k[i] * innovation;
         }
-        let ikh = SMatrix::<f64, N, N>::identity() - k * h.transpose();
-        self.p = mat_mat_transposed(&mat_mat(&ikh, &self.p), &ikh) + k * k.transpose() * self.r;
+        if self.on_block {
+            covariance::correct(&mut self.p, &k, h[ix::Q1], self.r);
+        } else {
+            let ikh = SMatrix::<f64, N, N>::identity() - k * h.transpose();
+            self.p = mat_mat_transposed(&mat_mat(&ikh, &self.p), &ikh) + k * k.transpose() * self.r;
+        }
         self.clamp();
     }
 
@@ -200,5 +215,62 @@ mod tests {
         }
         // After 2 h the estimate follows plasma glucose within 1 mg/dL for the rest of the day.
         assert!(worst_late < 1.0, "worst error after 2 h: {worst_late}");
+    }
+
+    /// The covariance on its block (covariance.rs) against the full products, bit for bit
+    /// (a zero's sign aside), over a day of a pram-aware model with pramlintide on board
+    /// and detected meals; and a transition matrix off the block takes the full products
+    /// from then on.
+    #[test]
+    fn the_covariance_block_gives_the_full_products_bits() {
+        let model = ProcessModel::new(75.0, 1.1, true, 10000.0);
+        let ub = u_per_h_to_model(1.1, 75.0);
+        let mut fast = Estimator::new(&model, &EstimatorSettings::default(), 180.0, ub);
+        assert!(fast.on_block);
+        let mut full = fast.clone();
+        full.on_block = false;
+        let same = |p: f64, q: f64| p.to_bits() == q.to_bits() || (p == 0.0 && q == 0.0);
+        let mut compared = 0;
+        for k in 0..288 {
+            let (a, c) = continuous(&model, &fast.x, Linearization::Foh);
+            let ad = discretize(&model, &a, &c, 5.0).ad;
+            let pram = if k % 36 == 0 { 3e4 } else { 0.0 };
+            fast.predict(&model, ub, pram, 5.0, &ad);
+            full.predict(&model, ub, pram, 5.0, &ad);
+            if k % 72 == 10 {
+                fast.add_detected_meal(45.0);
+                full.add_detected_meal(45.0);
+            }
+            let cgm = 150.0 + 40.0 * (k as f64 / 20.0).sin();
+            fast.update(cgm);
+            full.update(cgm);
+            assert!(fast.on_block, "step {k}");
+            for i in 0..N {
+                assert!(same(fast.x[i], full.x[i]), "step {k}: x {i}");
+                for j in 0..N {
+                    assert!(same(fast.p[(i, j)], full.p[(i, j)]), "step {k}: p {i},{j}");
+                    compared += usize::from(fast.p[(i, j)] != 0.0);
+                }
+            }
+        }
+        // Not vacuous: the block's 36 entries are mostly nonzero sums, the meal's included.
+        assert!(compared > 288 * 30, "{compared}");
+        assert!(fast.p[(ix::M2, ix::Q1)] != 0.0);
+        // A transition matrix that takes M2 into the insulin chain leaves the block.
+        let (a, c) = continuous(&model, &fast.x, Linearization::Foh);
+        let mut ad = discretize(&model, &a, &c, 5.0).ad;
+        ad[(ix::I, ix::M2)] = 1e-3;
+        fast.predict(&model, ub, 0.0, 5.0, &ad);
+        full.predict(&model, ub, 0.0, 5.0, &ad);
+        assert!(!fast.on_block);
+        assert!(fast.p[(ix::I, ix::Q1)] != 0.0);
+        for i in 0..N {
+            for j in 0..N {
+                assert!(
+                    same(fast.p[(i, j)], full.p[(i, j)]),
+                    "off the block: p {i},{j}"
+                );
+            }
+        }
     }
 }

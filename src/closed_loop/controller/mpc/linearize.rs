@@ -48,8 +48,8 @@ pub fn continuous(
 /// mostly zeros. (Leaving out b's zeros too, by the span of each row's nonzeros, was slower:
 /// the inner loop of fixed length is what the compiler vectorises.)
 #[inline(always)]
-fn mul<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M]) -> [[f64; M]; M] {
-    let mut c = [[0.0; M]; M];
+fn mul<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M], c: &mut [[f64; M]; M]) {
+    *c = [[0.0; M]; M];
     for i in 0..M {
         for k in 0..M {
             let aik = a[i][k];
@@ -61,14 +61,21 @@ fn mul<const M: usize>(a: &[[f64; M]; M], b: &[[f64; M]; M]) -> [[f64; M]; M] {
             }
         }
     }
-    c
+}
+
+/// A matrix product into its third argument: [`mul`], or a pattern's own (`structure/`),
+/// which writes only the pattern's entries.
+trait Product<const M: usize>: Fn(&[[f64; M]; M], &[[f64; M]; M], &mut [[f64; M]; M]) + Copy {}
+impl<const M: usize, F> Product<M> for F where
+    F: Fn(&[[f64; M]; M], &[[f64; M]; M], &mut [[f64; M]; M]) + Copy
+{
 }
 
 /// exp(X) and phi1(X) = (exp(X) - 1) / X for ||X||_1 <= 1/8 (Taylor, degree 7, by Horner).
 #[inline(always)]
 fn exp_phi1<const M: usize>(
     x: &[[f64; M]; M],
-    mul: impl Fn(&[[f64; M]; M], &[[f64; M]; M]) -> [[f64; M]; M],
+    mul: impl Product<M>,
 ) -> ([[f64; M]; M], [[f64; M]; M]) {
     const DEGREE: usize = 7;
     const INV_FACTORIAL: [f64; 9] = [
@@ -85,21 +92,26 @@ fn exp_phi1<const M: usize>(
     // Horner from the identity times 1/8!: its first product, x times a multiple of the
     // identity, is that multiple of x, with the same bits (each of its sums has a single
     // term that can be nonzero; a zero's sign aside, zero_skipping.rs).
-    let mut f = x.map(|row| row.map(|v| v * INV_FACTORIAL[DEGREE + 1]));
-    for (i, row) in f.iter_mut().enumerate() {
+    let mut first = x.map(|row| row.map(|v| v * INV_FACTORIAL[DEGREE + 1]));
+    for (i, row) in first.iter_mut().enumerate() {
         row[i] += INV_FACTORIAL[DEGREE];
     }
+    // Two buffers in turn (the references swap, not the matrices).
+    let mut other = [[0.0; M]; M];
+    let (mut f, mut next) = (&mut first, &mut other);
     for k in (0..DEGREE - 1).rev() {
-        f = mul(x, &f);
-        for (i, row) in f.iter_mut().enumerate() {
+        mul(x, f, next);
+        for (i, row) in next.iter_mut().enumerate() {
             row[i] += INV_FACTORIAL[k + 1];
         }
+        std::mem::swap(&mut f, &mut next);
     }
-    let mut e = mul(x, &f);
+    let mut e = [[0.0; M]; M];
+    mul(x, f, &mut e);
     for (i, row) in e.iter_mut().enumerate() {
         row[i] += 1.0;
     }
-    (e, f)
+    (e, *f)
 }
 
 /// (Ad, G) on the states `idx` (compact, M of them), with `mul` for every matrix product:
@@ -108,7 +120,7 @@ fn discretize_states<const M: usize>(
     a: &[[f64; N]; N],
     idx: &[usize; M],
     ts_min: f64,
-    mul: impl Fn(&[[f64; M]; M], &[[f64; M]; M]) -> [[f64; M]; M] + Copy,
+    mul: impl Product<M>,
 ) -> ([[f64; M]; M], [[f64; M]; M]) {
     let mut x = [[0.0; M]; M];
     for (r, &i) in idx.iter().enumerate() {
@@ -139,14 +151,17 @@ fn discretize_states<const M: usize>(
             *v *= h;
         }
     }
+    let (mut eg, mut other) = ([[0.0; M]; M], [[0.0; M]; M]);
+    let (mut e, mut squared) = (&mut e, &mut other);
     for _ in 0..squarings {
-        let eg = mul(&e, &g);
+        mul(e, &g, &mut eg);
         for r in 0..M {
             for q in 0..M {
                 g[r][q] += eg[r][q];
             }
         }
-        e = mul(&e, &e);
+        mul(e, e, squared);
+        std::mem::swap(&mut e, &mut squared);
     }
     // Undo the balancing: exp(X) = D exp(X~) D^-1, and the same for G.
     for r in 0..M {
@@ -156,7 +171,7 @@ fn discretize_states<const M: usize>(
             g[r][q] *= f;
         }
     }
-    (e, g)
+    (*e, g)
 }
 
 /// Parlett-Reinsch balancing in base 2: scales `x` in place to D^-1 x D, making each state's
@@ -296,6 +311,68 @@ mod tests {
             bd: e.fixed_view::<N, 2>(0, N).into_owned(),
             cd: e.fixed_view::<N, 1>(0, N + 2).into_owned(),
         }
+    }
+
+    /// On the model's pattern (its products, `structure/`) the discretisation has the bits
+    /// of the general one, over states from fasting to a large meal with pramlintide on
+    /// board, in both forms and models.
+    #[test]
+    fn the_patterns_discretisation_has_the_general_ones_bits() {
+        use super::super::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
+        const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
+        let same = |p: &[[f64; 11]], q: &[[f64; 11]]| {
+            p.as_flattened()
+                .iter()
+                .zip(q.as_flattened())
+                .all(|(p, q)| p.to_bits() == q.to_bits() || (*p == 0.0 && *q == 0.0))
+        };
+        let same8 = |p: &[[f64; 8]], q: &[[f64; 8]]| {
+            p.as_flattened()
+                .iter()
+                .zip(q.as_flattened())
+                .all(|(p, q)| p.to_bits() == q.to_bits() || (*p == 0.0 && *q == 0.0))
+        };
+        let mut compared = 0;
+        for (aware, kind) in [
+            (false, Linearization::Foh),
+            (true, Linearization::Foh),
+            (true, Linearization::Zoh),
+        ] {
+            let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
+            let ub = u_per_h_to_model(1.1, 75.0);
+            for step in 0..40 {
+                let f = step as f64 / 40.0;
+                let mut x = m.steady_state(60.0 + 300.0 * f, ub * (0.2 + 4.0 * f * f));
+                x[ix::M1] = 120.0 * (1.0 - f);
+                x[ix::M2] = 60.0 * f;
+                x[ix::D] = 0.5 - f;
+                if aware {
+                    x[ix::QP1] = 4e5 * f;
+                    x[ix::QP2] = 3e3 * (1.0 - f);
+                    x[ix::QP3] = 1e4 * f;
+                }
+                let (a, _) = continuous(&m, &x, kind);
+                if aware {
+                    assert!(fits_on(&a, &ALL, &AWARE));
+                    let fast = discretize_states(&a, &ALL, 5.0, products::aware);
+                    let general = discretize_states(&a, &ALL, 5.0, mul);
+                    assert!(
+                        same(&fast.0, &general.0) && same(&fast.1, &general.1),
+                        "{step}"
+                    );
+                } else {
+                    assert!(fits_on(&a, &UNAWARE_STATES, &UNAWARE_COMPACT));
+                    let fast = discretize_states(&a, &UNAWARE_STATES, 5.0, products::unaware);
+                    let general = discretize_states(&a, &UNAWARE_STATES, 5.0, mul);
+                    assert!(
+                        same8(&fast.0, &general.0) && same8(&fast.1, &general.1),
+                        "{step}"
+                    );
+                }
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 120);
     }
 
     #[test]

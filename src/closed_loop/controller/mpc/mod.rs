@@ -33,6 +33,7 @@
 //! the QP then plans knowing that bolus, and the IOB limit applies to the MPC's own share.
 
 pub mod box_qp;
+mod covariance;
 pub mod dosing;
 pub mod estimator;
 pub mod linearize;
@@ -455,6 +456,10 @@ impl Mpc {
         let Some(detector) = self.detector.as_mut() else {
             return 0.0;
         };
+        // Within a detection's lock-out the features would not be looked at.
+        if !detector.ready(obs.time_min) {
+            return 0.0;
+        }
         let h = &obs.history.cgm_mg_dl;
         let mut cgm = Vec::with_capacity(features::WINDOW + 1);
         cgm.extend_from_slice(&h[h.len().saturating_sub(features::WINDOW)..]);
@@ -629,12 +634,14 @@ impl Mpc {
         let mut start = 0;
         for (j, &len) in s.blocks.iter().enumerate() {
             let end = start + len;
-            for k in start + 1..=np {
-                let (hi, lo) = (k - start, k - end.min(k));
-                gamma[j * np + k - 1] = step_i[hi] - step_i[lo];
-                if independent {
-                    gamma[(nb + j) * np + k - 1] = step_p[hi] - step_p[lo];
-                }
+            move_column(&mut gamma[j * np..(j + 1) * np], step_i, start, end);
+            if independent {
+                move_column(
+                    &mut gamma[(nb + j) * np..(nb + j + 1) * np],
+                    step_p,
+                    start,
+                    end,
+                );
             }
             start = end;
         }
@@ -736,6 +743,25 @@ impl Horizon {
                 *v = ad(v);
             }
         }
+    }
+}
+
+/// Into `column` (zero on entry), Gamma's column of a move held over periods start..end:
+/// the glucose at step k (row k - 1) is `step[k - start] - step[k - min(k, end)]`, `step`
+/// being the unit step response summed from step 0 (`step[0]` is 0).
+fn move_column(column: &mut [f64], step: &[f64], start: usize, end: usize) {
+    let np = column.len();
+    let start = start.min(np);
+    let held = end.clamp(start, np);
+    for (g, s) in column[start..held].iter_mut().zip(&step[1..]) {
+        *g = s - step[0];
+    }
+    for ((g, s), before) in column[held..]
+        .iter_mut()
+        .zip(&step[held - start + 1..])
+        .zip(&step[1..])
+    {
+        *g = s - before;
     }
 }
 

@@ -100,16 +100,16 @@ kernel! {
 }
 
 /// Defines `c = a b` for M x M row-major matrices on a pattern, from the list of each
-/// entry's terms (`[i, j; k...]`, k ascending): every entry of c the sum of its terms in
-/// that order (from -0.0, which adds nothing to any sum), the entries off the list 0.
+/// entry's terms (`[i, j; k...]`, k ascending): every listed entry of c the sum of its
+/// terms in that order (from -0.0, which adds nothing to any sum). The entries off the list
+/// are left as they are: the caller's buffers hold zeros there (the discretisation's
+/// matrices all lie on the pattern), so no product clears or copies a whole matrix.
 macro_rules! product {
     ($(#[$doc:meta])* $name:ident, $m:literal: $([$i:literal, $j:literal; $($k:literal),+]),+ $(,)?) => {
         $(#[$doc])*
         #[inline(always)]
-        pub fn $name(a: &[[f64; $m]; $m], b: &[[f64; $m]; $m]) -> [[f64; $m]; $m] {
-            let mut c = [[0.0; $m]; $m];
+        pub fn $name(a: &[[f64; $m]; $m], b: &[[f64; $m]; $m], c: &mut [[f64; $m]; $m]) {
             $( c[$i][$j] = -0.0 $( + a[$i][$k] * b[$k][$j] )+; )+
-            c
         }
     };
 }
@@ -140,7 +140,9 @@ pub const UNAWARE_COMPACT: [[bool; 8]; 8] = {
 /// The states an insulin unit step may move for the `insulin` kernel to apply.
 pub const INSULIN_STATES: usize = 5;
 
-/// Is every nonzero entry of `a` among the mask's?
+/// Is every nonzero entry of `a` among the mask's? (Inlined, so that a constant mask's
+/// entries decide at compile time which of `a`'s are compared.)
+#[inline(always)]
 pub fn fits(a: &SMatrix<f64, N, N>, mask: &[[bool; N]; N]) -> bool {
     (0..N).all(|k| (0..N).all(|i| mask[i][k] || a[(i, k)] == 0.0))
 }
@@ -310,12 +312,16 @@ mod tests {
                 })
             })
         }
-        type Product<const M: usize> = fn(&[[f64; M]; M], &[[f64; M]; M]) -> [[f64; M]; M];
+        type Product<const M: usize> = fn(&[[f64; M]; M], &[[f64; M]; M], &mut [[f64; M]; M]);
         fn check<const M: usize>(rng: &mut Rng, mask: &[[bool; M]; M], fast: Product<M>) {
             let mut nonzero = 0;
+            // One buffer for all products, as the discretisation uses its own: zero off the
+            // pattern from the start, and never written there.
+            let mut have = [[0.0; M]; M];
             for _ in 0..300 {
                 let (a, b) = (random(rng, mask), random(rng, mask));
-                let (want, have) = (general(&a, &b), fast(&a, &b));
+                let want = general(&a, &b);
+                fast(&a, &b, &mut have);
                 for i in 0..M {
                     for j in 0..M {
                         assert!(same(want[i][j], have[i][j]), "({i}, {j})");
