@@ -94,29 +94,34 @@ impl Network {
     /// One forward pass without allocating (the in-loop path); same arithmetic, in the
     /// same order, as [`Network::activations`].
     pub fn forward(&self, x: &[f64; N_FEATURES]) -> Output {
-        let (mut a, mut b) = ([0.0f64; MAX_WIDTH], [0.0f64; MAX_WIDTH]);
-        a[..N_FEATURES].copy_from_slice(x);
+        let (mut input, mut output) = ([0.0f64; MAX_WIDTH], [0.0f64; MAX_WIDTH]);
+        input[..N_FEATURES].copy_from_slice(x);
+        // Each layer reads one buffer and writes the other; the references swap, not the
+        // buffers.
+        let (mut a, mut b) = (&mut input, &mut output);
         let mut width = N_FEATURES;
         let last = self.layers.len() - 1;
         for (li, layer) in self.layers.iter().enumerate() {
-            // Four outputs side by side: each its own sum in its own order (from -0.0, as
+            // Eight outputs side by side: each its own sum in its own order (from -0.0, as
             // `Iterator::sum` starts, over the inputs in turn, then the bias), so the bits are
-            // those of `activations`, but the sums no longer wait on one another.
+            // those of `activations`, but the sums no longer wait on one another (eight
+            // keep the adder busy while each waits on its last addition).
+            const SIDE: usize = 8;
             let x = &a[..width];
-            for (o0, (rows, biases)) in layer.w.chunks(4).zip(layer.b.chunks(4)).enumerate() {
+            for (o0, (rows, biases)) in layer.w.chunks(SIDE).zip(layer.b.chunks(SIDE)).enumerate() {
                 // A short last group repeats its first row (and drops the extra sums).
-                let row: [&[f64]; 4] =
+                let row: [&[f64]; SIDE] =
                     std::array::from_fn(|c| &rows[c * usize::from(c < rows.len())][..]);
                 assert!(row.iter().all(|r| r.len() == width));
-                let mut sums = [-0.0f64; 4];
+                let mut sums = [-0.0f64; SIDE];
                 for (i, xi) in x.iter().enumerate() {
-                    for c in 0..4 {
+                    for c in 0..SIDE {
                         sums[c] += row[c][i] * xi;
                     }
                 }
                 for (c, (sum, bias)) in sums.iter().zip(biases).enumerate() {
                     let z = bias + sum;
-                    b[o0 * 4 + c] = if li == last { z } else { z.tanh() };
+                    b[o0 * SIDE + c] = if li == last { z } else { z.tanh() };
                 }
             }
             width = layer.b.len();

@@ -9,6 +9,7 @@
 //! vectors. `qp::solve_box` (clarabel) remains the general solver and the reference a test
 //! checks this one against on every step of a committed scenario.
 
+use super::cholesky;
 use nalgebra::{DMatrix, DVector};
 
 /// Where a variable sits.
@@ -179,31 +180,52 @@ pub fn polish(
 }
 
 /// The minimiser over the free variables with the others fixed at `u` (their bounds):
-/// H_FF x_F = -(g_F + H_FB u_B). `None` if H_FF is not positive definite.
+/// H_FF x_F = -(g_F + H_FB u_B). `None` if H_FF is not positive definite. The system is
+/// formed on the stack for up to 16 variables (the MPC has 5 or 10) and solved by
+/// `cholesky.rs`, with the bits of nalgebra's factorisation.
 fn free_solve(h: &DMatrix<f64>, g: &DVector<f64>, active: &[Bound], u: &[f64]) -> Option<Vec<f64>> {
+    const STACK: usize = 16;
     let n = g.len();
-    let free: Vec<usize> = (0..n).filter(|&i| active[i] == Bound::Free).collect();
     let mut x = u.to_vec();
+    let (mut free_store, mut free_heap) = ([0usize; STACK], Vec::new());
+    let free: &mut [usize] = if n <= STACK {
+        &mut free_store[..n]
+    } else {
+        free_heap.resize(n, 0);
+        &mut free_heap
+    };
+    let mut m = 0;
+    for i in (0..n).filter(|&i| active[i] == Bound::Free) {
+        free[m] = i;
+        m += 1;
+    }
+    let free = &free[..m];
     if free.is_empty() {
         return Some(x);
     }
-    let m = free.len();
-    let mut a = DMatrix::<f64>::zeros(m, m);
-    let mut b = DVector::<f64>::zeros(m);
-    for (r, &i) in free.iter().enumerate() {
-        for (c, &j) in free.iter().enumerate() {
-            a[(r, c)] = h[(i, j)];
+    let (mut a_store, mut b_store, mut heap) = ([0.0; STACK * STACK], [0.0; STACK], Vec::new());
+    let (a, b): (&mut [f64], &mut [f64]) = if m <= STACK {
+        (&mut a_store[..m * m], &mut b_store[..m])
+    } else {
+        heap.resize(m * m + m, 0.0);
+        heap.split_at_mut(m * m)
+    };
+    // Column-major, as nalgebra's matrices.
+    for (c, &j) in free.iter().enumerate() {
+        for (r, &i) in free.iter().enumerate() {
+            a[c * m + r] = h[(i, j)];
         }
+    }
+    for (r, &i) in free.iter().enumerate() {
         b[r] = -g[i]
             - (0..n)
                 .filter(|&j| active[j] != Bound::Free)
                 .map(|j| h[(i, j)] * u[j])
                 .sum::<f64>();
     }
-    let chol = a.cholesky()?;
-    let sol = chol.solve(&b);
+    cholesky::solve(a, m, b)?;
     for (r, &i) in free.iter().enumerate() {
-        x[i] = sol[r];
+        x[i] = b[r];
     }
     Some(x)
 }

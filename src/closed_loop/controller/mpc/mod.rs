@@ -33,6 +33,7 @@
 //! the QP then plans knowing that bolus, and the IOB limit applies to the MPC's own share.
 
 pub mod box_qp;
+mod cholesky;
 mod covariance;
 pub mod dosing;
 pub mod estimator;
@@ -582,6 +583,12 @@ impl Mpc {
             .iter()
             .skip(structure::INSULIN_STATES)
             .all(|&v| v == 0.0);
+        // A unit step of pramlintide moves glucose, the gut and the pramlintide chain.
+        let pram_states = h.b_pram.is_some_and(|v| {
+            (0..N)
+                .filter(|i| !structure::PRAMLINTIDE_STATES.contains(i))
+                .all(|i| v[i] == 0.0)
+        });
         let out = (&mut *free, &mut step_i[..], &mut step_p[..]);
         // The unaware pattern lies inside the aware one, so either fit allows the aware kernel.
         let unaware = structure::fits(&d.ad, &structure::UNAWARE);
@@ -591,17 +598,27 @@ impl Mpc {
                 np,
                 |x| structure::unaware(a, x),
                 |v| structure::insulin(a, v),
+                |v| structure::unaware(a, v),
+                out,
+            ),
+            (false, true, true) if pram_states => h.run(
+                np,
+                |x| structure::aware(a, x),
+                |v| structure::insulin(a, v),
+                |v| structure::pramlintide(a, v),
                 out,
             ),
             (false, true, true) => h.run(
                 np,
                 |x| structure::aware(a, x),
                 |v| structure::insulin(a, v),
+                |v| structure::aware(a, v),
                 out,
             ),
             (_, true, false) => h.run(
                 np,
                 |x| structure::aware(a, x),
+                |v| structure::aware(a, v),
                 |v| structure::aware(a, v),
                 out,
             ),
@@ -612,6 +629,7 @@ impl Mpc {
                     np,
                     |x| ad.mat_vec(&(*x).into()).into(),
                     |v| ad_i.mat_vec(&(*v).into()).into(),
+                    |v| ad.mat_vec(&(*v).into()).into(),
                     out,
                 )
             }
@@ -707,7 +725,8 @@ struct Horizon {
 impl Horizon {
     /// Into `free`, the free response's glucose at steps 1..=np; into `step_i` and `step_p`,
     /// each unit step's glucose summed from step 0 (index k + 1 after k steps). `ad` is the
-    /// product with Ad for the free response (and pramlintide), `ad_i` for the insulin step.
+    /// product with Ad for the free response, `ad_i` for the insulin step, `ad_p` for the
+    /// pramlintide step.
     /// Each state's update is that product's entry plus cd (plus the known input, plus the
     /// bolus at the first step), added in that order.
     #[inline(always)]
@@ -716,6 +735,7 @@ impl Horizon {
         np: usize,
         ad: impl Fn(&[f64; N]) -> [f64; N],
         ad_i: impl Fn(&[f64; N]) -> [f64; N],
+        ad_p: impl Fn(&[f64; N]) -> [f64; N],
         (free, step_i, step_p): (&mut Vec<f64>, &mut [f64], &mut [f64]),
     ) {
         let (mut x, mut vi, mut vp) = (self.x0, self.b_ins, self.b_pram);
@@ -740,7 +760,7 @@ impl Horizon {
             vi = ad_i(&vi);
             if let Some(v) = &mut vp {
                 step_p[k + 1] = step_p[k] + v[0] * self.c_row;
-                *v = ad(v);
+                *v = ad_p(v);
             }
         }
     }
@@ -796,6 +816,20 @@ fn condense(
         pairs.extend((i..=nv).map(|j| (i, j)));
     }
     let (mut h, mut g) = (DMatrix::zeros(nv, nv), DVector::zeros(nv));
+    if nv == 5 {
+        // The usual case (one channel, five moves): all 20 sums over one pass of the
+        // columns.
+        let values = sums_of_five(std::array::from_fn(column));
+        for (v, &(i, j)) in values.iter().zip(pairs.iter()) {
+            if j == nv {
+                g[i] = v * 2.0;
+            } else {
+                h[(i, j)] = v * 2.0;
+                h[(j, i)] = v * 2.0;
+            }
+        }
+        return (h, g);
+    }
     for group in pairs.chunks(4) {
         // A short last group repeats its first sum.
         let pick = |c: usize| group[c.min(group.len() - 1) * usize::from(c < group.len())];
@@ -828,6 +862,46 @@ struct Workspace {
     err: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
+}
+
+/// The 20 sums H and g need for five decisions, in `condense`'s order of pairs ((0, 0),
+/// (0, 1), ..., (0, 5), (1, 1), ..., (4, 5); column 5 the error), each summed from its
+/// first term in order, as `dots4` sums them: every column's entry is read once per
+/// period for the ten sums of each half, which keep their values in registers.
+fn sums_of_five(columns: [&[f64]; 6]) -> [f64; 20] {
+    const PAIRS: [(usize, usize); 20] = {
+        let mut pairs = [(0, 0); 20];
+        let (mut i, mut n) = (0, 0);
+        while i < 5 {
+            let mut j = i;
+            while j <= 5 {
+                pairs[n] = (i, j);
+                n += 1;
+                j += 1;
+            }
+            i += 1;
+        }
+        pairs
+    };
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // k picks one entry of each of six columns
+    fn half<const FROM: usize>(columns: &[&[f64]; 6], acc: &mut [f64; 20]) {
+        let n = columns[0].len();
+        assert!(columns.iter().all(|c| c.len() == n));
+        let mut sums = [0.0; 10];
+        for k in 0..n {
+            let v: [f64; 6] = std::array::from_fn(|c| columns[c][k]);
+            for (p, sum) in sums.iter_mut().enumerate() {
+                let (i, j) = PAIRS[FROM + p];
+                *sum += v[i] * v[j];
+            }
+        }
+        acc[FROM..FROM + 10].copy_from_slice(&sums);
+    }
+    let mut acc = [0.0; 20];
+    half::<0>(&columns, &mut acc);
+    half::<10>(&columns, &mut acc);
+    acc
 }
 
 /// Four dot products side by side, each summed from its first term in order (so none waits
@@ -979,6 +1053,32 @@ impl Controller for Mpc {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The five-decision sums against four at a time, bit for bit, on columns whose
+    /// entries span twelve decades (so that another order of any sum would show).
+    #[test]
+    fn the_five_decision_sums_equal_four_at_a_time() {
+        let mut rng = crate::rng::Rng::from_seed(5);
+        for _ in 0..100 {
+            let cols: Vec<Vec<f64>> = (0..6)
+                .map(|_| {
+                    (0..60)
+                        .map(|_| rng.normal() * 10f64.powf(12.0 * rng.uniform() - 6.0))
+                        .collect()
+                })
+                .collect();
+            let all = sums_of_five(std::array::from_fn(|c| &cols[c][..]));
+            let mut n = 0;
+            for i in 0..5 {
+                for j in i..=5 {
+                    let four = dots4([&cols[i][..]; 4], [&cols[j][..]; 4]);
+                    assert_eq!(all[n].to_bits(), four[0].to_bits(), "({i}, {j})");
+                    n += 1;
+                }
+            }
+            assert_eq!(n, 20);
+        }
+    }
 
     /// Both insulin-on-board curves on a hand-computed history: a 2 U bolus 30 min ago (6
     /// periods) and 1 U 3 h ago (36 periods), on a basal of 0.1 U per period.

@@ -99,6 +99,23 @@ kernel! {
     [4; 2, 3, 4],
 }
 
+kernel! {
+    /// Ad x for an x that moves only glucose, the gut and the pramlintide chain (a
+    /// pramlintide unit step, [`PRAMLINTIDE_STATES`]): 29 entries. It equals `aware` on
+    /// such an x, as no other state is reachable from those.
+    pramlintide, PRAMLINTIDE:
+    [0; 0, 1, 5, 6, 7, 8, 9],
+    [1; 0, 1, 5, 6, 7, 8, 9],
+    [5; 5, 7, 8, 9],
+    [6; 5, 6, 7, 8, 9],
+    [7; 7],
+    [8; 7, 8],
+    [9; 7, 8, 9],
+}
+
+/// The states a pramlintide unit step may move for the `pramlintide` kernel to apply.
+pub const PRAMLINTIDE_STATES: [usize; 7] = [0, 1, 5, 6, 7, 8, 9];
+
 /// Defines `c = a b` for M x M row-major matrices on a pattern, from the list of each
 /// entry's terms (`[i, j; k...]`, k ascending): every listed entry of c the sum of its
 /// terms in that order (from -0.0, which adds nothing to any sum). The entries off the list
@@ -178,18 +195,23 @@ mod tests {
     fn kernels_equal_the_dense_product_bit_for_bit() {
         let mut rng = Rng::from_seed(5);
         type Kernel = fn(&[f64; N * N], &[f64; N]) -> [f64; N];
-        let kernels: [(Kernel, _, usize); 3] = [
-            (aware, AWARE, N),
-            (unaware, UNAWARE, N),
-            (insulin, INSULIN, INSULIN_STATES),
+        // Each kernel on matrices on its model's mask (the unit steps' on the aware one,
+        // which holds the unaware), for an x on the states it may move.
+        let all: Vec<usize> = (0..N).collect();
+        let insulin_states: Vec<usize> = (0..INSULIN_STATES).collect();
+        let kernels: [(Kernel, _, &[usize]); 4] = [
+            (aware, AWARE, &all),
+            (unaware, UNAWARE, &all),
+            (insulin, AWARE, &insulin_states),
+            (pramlintide, AWARE, &PRAMLINTIDE_STATES),
         ];
-        for (kernel, mask, states) in kernels {
-            let mut nonzero = 0;
+        for (kernel, mask, moved) in kernels {
+            let (mut nonzero, states) = (0, moved.len());
             for _ in 0..300 {
                 let a = on_mask(&mut rng, &mask);
                 assert!(fits(&a, &mask));
                 let x = SVector::<f64, N>::from_fn(|k, _| {
-                    if k < states {
+                    if moved.contains(&k) {
                         rng.normal() * 10f64.powf(6.0 * rng.uniform() - 3.0)
                     } else {
                         0.0
