@@ -55,10 +55,10 @@ pub fn solve(
     // Start at the box's projection of the unconstrained minimiser, with the bounds it
     // touches as the working set.
     let mut active = vec![Bound::Free; n];
-    let mut u: Vec<f64> = match free_solve(h, g, &vec![Bound::Free; n], &vec![0.0; n]) {
-        Some(x) => x,
-        None => return Err(BoxFailure::NotPositiveDefinite),
-    };
+    let mut u = vec![0.0; n];
+    if free_solve(h, g, &active, &mut u).is_none() {
+        return Err(BoxFailure::NotPositiveDefinite);
+    }
     for i in 0..n {
         if u[i] <= lo[i] || lo[i] == hi[i] {
             u[i] = lo[i];
@@ -70,12 +70,14 @@ pub fn solve(
     }
     // With no bound touched, the first working set's solution is the one just computed
     // (the same system from the same numbers), so it is not solved again.
-    let mut known = active.iter().all(|&b| b == Bound::Free).then(|| u.clone());
+    let mut known = active.iter().all(|&b| b == Bound::Free);
     let limit = 10 * (n as u32 + 1) + 20;
+    let (mut target, mut grad) = (vec![0.0; n], vec![0.0; n]);
     for iteration in 1..=limit {
-        let Some(target) = known.take().or_else(|| free_solve(h, g, &active, &u)) else {
+        target.copy_from_slice(&u);
+        if !std::mem::take(&mut known) && free_solve(h, g, &active, &mut target).is_none() {
             return Err(BoxFailure::NotPositiveDefinite);
-        };
+        }
         // The largest step in [0, 1] towards the working set's solution that stays feasible.
         let mut step = 1.0;
         let mut blocking: Option<(usize, Bound)> = None;
@@ -109,9 +111,9 @@ pub fn solve(
             continue;
         }
         // u solves the working set: check the multipliers of its bounds.
-        let grad: Vec<f64> = (0..n)
-            .map(|i| g[i] + (0..n).map(|j| h[(i, j)] * u[j]).sum::<f64>())
-            .collect();
+        for (i, gi) in grad.iter_mut().enumerate() {
+            *gi = g[i] + (0..n).map(|j| h[(i, j)] * u[j]).sum::<f64>();
+        }
         let mut worst: Option<(usize, f64)> = None;
         for i in 0..n {
             if lo[i] == hi[i] {
@@ -160,7 +162,8 @@ pub fn polish(
             Bound::Free => 0.0,
         })
         .collect();
-    let u = free_solve(h, g, active, &at)?;
+    let mut u = at;
+    free_solve(h, g, active, &mut u)?;
     let grad: Vec<f64> = (0..n)
         .map(|i| g[i] + (0..n).map(|j| h[(i, j)] * u[j]).sum::<f64>())
         .collect();
@@ -179,14 +182,13 @@ pub fn polish(
     Some(u)
 }
 
-/// The minimiser over the free variables with the others fixed at `u` (their bounds):
-/// H_FF x_F = -(g_F + H_FB u_B). `None` if H_FF is not positive definite. The system is
-/// formed on the stack for up to 16 variables (the MPC has 5 or 10) and solved by
-/// `cholesky.rs`, with the bits of nalgebra's factorisation.
-fn free_solve(h: &DMatrix<f64>, g: &DVector<f64>, active: &[Bound], u: &[f64]) -> Option<Vec<f64>> {
+/// The minimiser over the free variables with the others fixed at `x` (their bounds), into
+/// `x`'s free entries: H_FF x_F = -(g_F + H_FB x_B). `None` if H_FF is not positive
+/// definite. The system is formed on the stack for up to 16 variables (the MPC has 5 or
+/// 10) and solved by `cholesky.rs`, with the bits of nalgebra's factorisation.
+fn free_solve(h: &DMatrix<f64>, g: &DVector<f64>, active: &[Bound], x: &mut [f64]) -> Option<()> {
     const STACK: usize = 16;
     let n = g.len();
-    let mut x = u.to_vec();
     let (mut free_store, mut free_heap) = ([0usize; STACK], Vec::new());
     let free: &mut [usize] = if n <= STACK {
         &mut free_store[..n]
@@ -201,7 +203,7 @@ fn free_solve(h: &DMatrix<f64>, g: &DVector<f64>, active: &[Bound], u: &[f64]) -
     }
     let free = &free[..m];
     if free.is_empty() {
-        return Some(x);
+        return Some(());
     }
     let (mut a_store, mut b_store, mut heap) = ([0.0; STACK * STACK], [0.0; STACK], Vec::new());
     let (a, b): (&mut [f64], &mut [f64]) = if m <= STACK {
@@ -220,14 +222,14 @@ fn free_solve(h: &DMatrix<f64>, g: &DVector<f64>, active: &[Bound], u: &[f64]) -
         b[r] = -g[i]
             - (0..n)
                 .filter(|&j| active[j] != Bound::Free)
-                .map(|j| h[(i, j)] * u[j])
+                .map(|j| h[(i, j)] * x[j])
                 .sum::<f64>();
     }
     cholesky::solve(a, m, b)?;
     for (r, &i) in free.iter().enumerate() {
         x[i] = b[r];
     }
-    Some(x)
+    Some(())
 }
 
 #[cfg(test)]

@@ -560,6 +560,8 @@ impl Mpc {
             err,
             lo,
             hi,
+            h: qp_h,
+            g: qp_g,
         } = &mut work;
         free.clear();
         for v in [&mut *step_i, &mut *step_p] {
@@ -594,11 +596,13 @@ impl Mpc {
         let unaware = structure::fits(&d.ad, &structure::UNAWARE);
         let aware = unaware || structure::fits(&d.ad, &structure::AWARE);
         match (unaware, aware, insulin_states) {
+            // (A pram-unaware model has no pramlintide step; the aware kernel serves any
+            // other, and leaves the unaware one inlined once.)
             (true, _, true) => h.run(
                 np,
                 |x| structure::unaware(a, x),
                 |v| structure::insulin(a, v),
-                |v| structure::unaware(a, v),
+                |v| structure::aware(a, v),
                 out,
             ),
             (false, true, true) if pram_states => h.run(
@@ -663,7 +667,8 @@ impl Mpc {
             }
             start = end;
         }
-        let (mut h, mut g) = condense(gamma, free, r, pairs, err);
+        condense(gamma, free, r, pairs, err, qp_h, qp_g);
+        let (h, g) = (qp_h, qp_g);
         let wi = s.insulin_weight / (basal_step_u * basal_step_u);
         for (j, &len) in s.blocks.iter().enumerate() {
             h[(j, j)] += 2.0 * wi * len as f64;
@@ -688,16 +693,16 @@ impl Mpc {
         }
         let condense = laps.lap();
         let solution = match s.qp_solver {
-            QpSolver::ActiveSet => box_qp::solve(&h, &g, lo, hi)
+            QpSolver::ActiveSet => box_qp::solve(h, g, lo, hi)
                 .map(|b| (b.u, b.iterations))
                 .ok(),
-            QpSolver::Clarabel => qp::solve_box(&h, &g, lo, hi)
+            QpSolver::Clarabel => qp::solve_box(h, g, lo, hi)
                 .map(|q| (q.u, q.iterations))
                 .ok(),
         };
         let qp = laps.lap();
         let qp_check =
-            (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(&h, &g, lo, hi));
+            (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(h, g, lo, hi));
         self.work = work;
         self.last_step.qp_iterations = solution.as_ref().map_or(0, |x| x.1);
         self.last_step.solved = solution.is_some();
@@ -796,7 +801,9 @@ fn condense(
     r: &[f64],
     pairs: &mut Vec<(usize, usize)>,
     err: &mut Vec<f64>,
-) -> (DMatrix<f64>, DVector<f64>) {
+    h: &mut DMatrix<f64>,
+    g: &mut DVector<f64>,
+) {
     let np = free.len();
     let nv = gamma.len() / np;
     err.clear();
@@ -815,7 +822,13 @@ fn condense(
     for i in 0..nv {
         pairs.extend((i..=nv).map(|j| (i, j)));
     }
-    let (mut h, mut g) = (DMatrix::zeros(nv, nv), DVector::zeros(nv));
+    // Every entry of both is written below; they are the last step's when of its size.
+    if h.shape() != (nv, nv) {
+        *h = DMatrix::zeros(nv, nv);
+    }
+    if g.len() != nv {
+        *g = DVector::zeros(nv);
+    }
     if nv == 5 {
         // The usual case (one channel, five moves): all 20 sums over one pass of the
         // columns.
@@ -828,7 +841,7 @@ fn condense(
                 h[(j, i)] = v * 2.0;
             }
         }
-        return (h, g);
+        return;
     }
     for group in pairs.chunks(4) {
         // A short last group repeats its first sum.
@@ -846,7 +859,6 @@ fn condense(
             }
         }
     }
-    (h, g)
 }
 
 /// The optimisation's buffers, reused from step to step so that the step allocates only
@@ -862,6 +874,9 @@ struct Workspace {
     err: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// The QP's H and g.
+    h: DMatrix<f64>,
+    g: DVector<f64>,
 }
 
 /// The 20 sums H and g need for five decisions, in `condense`'s order of pairs ((0, 0),
