@@ -313,6 +313,26 @@ mod tests {
         }
     }
 
+    /// The model's forms the tests cover: (pram-aware, linearisation).
+    const FORMS: [(bool, Linearization); 3] = [
+        (false, Linearization::Foh),
+        (true, Linearization::Foh),
+        (true, Linearization::Zoh),
+    ];
+
+    /// Both matrices of two (Ad, G) pairs equal bit for bit, or both zero of either sign.
+    fn same_bits<const M: usize>(
+        p: &([[f64; M]; M], [[f64; M]; M]),
+        q: &([[f64; M]; M], [[f64; M]; M]),
+    ) -> bool {
+        [(&p.0, &q.0), (&p.1, &q.1)].iter().all(|(p, q)| {
+            p.as_flattened()
+                .iter()
+                .zip(q.as_flattened())
+                .all(|(p, q)| p.to_bits() == q.to_bits() || (*p == 0.0 && *q == 0.0))
+        })
+    }
+
     /// On the model's pattern (its products, `structure/`) the discretisation has the bits
     /// of the general one, over states from fasting to a large meal with pramlintide on
     /// board, in both forms and models.
@@ -320,24 +340,8 @@ mod tests {
     fn the_patterns_discretisation_has_the_general_ones_bits() {
         use super::super::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
         const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
-        let same = |p: &[[f64; 11]], q: &[[f64; 11]]| {
-            p.as_flattened()
-                .iter()
-                .zip(q.as_flattened())
-                .all(|(p, q)| p.to_bits() == q.to_bits() || (*p == 0.0 && *q == 0.0))
-        };
-        let same8 = |p: &[[f64; 8]], q: &[[f64; 8]]| {
-            p.as_flattened()
-                .iter()
-                .zip(q.as_flattened())
-                .all(|(p, q)| p.to_bits() == q.to_bits() || (*p == 0.0 && *q == 0.0))
-        };
         let mut compared = 0;
-        for (aware, kind) in [
-            (false, Linearization::Foh),
-            (true, Linearization::Foh),
-            (true, Linearization::Zoh),
-        ] {
+        for (aware, kind) in FORMS {
             let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
             let ub = u_per_h_to_model(1.1, 75.0);
             for step in 0..40 {
@@ -356,18 +360,12 @@ mod tests {
                     assert!(fits_on(&a, &ALL, &AWARE));
                     let fast = discretize_states(&a, &ALL, 5.0, products::aware);
                     let general = discretize_states(&a, &ALL, 5.0, mul);
-                    assert!(
-                        same(&fast.0, &general.0) && same(&fast.1, &general.1),
-                        "{step}"
-                    );
+                    assert!(same_bits(&fast, &general), "{step}");
                 } else {
                     assert!(fits_on(&a, &UNAWARE_STATES, &UNAWARE_COMPACT));
                     let fast = discretize_states(&a, &UNAWARE_STATES, 5.0, products::unaware);
                     let general = discretize_states(&a, &UNAWARE_STATES, 5.0, mul);
-                    assert!(
-                        same8(&fast.0, &general.0) && same8(&fast.1, &general.1),
-                        "{step}"
-                    );
+                    assert!(same_bits(&fast, &general), "{step}");
                 }
                 compared += 1;
             }
@@ -377,11 +375,7 @@ mod tests {
 
     #[test]
     fn the_taylor_discretisation_equals_the_pade_exponential() {
-        for (aware, kind) in [
-            (false, Linearization::Foh),
-            (true, Linearization::Foh),
-            (true, Linearization::Zoh),
-        ] {
+        for (aware, kind) in FORMS {
             let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
             let ub = u_per_h_to_model(1.1, 75.0);
             let mut x = m.steady_state(220.0, ub);
