@@ -830,8 +830,8 @@ fn condense(
         *g = DVector::zeros(nv);
     }
     if nv == 5 {
-        // The usual case (one channel, five moves): all 20 sums over one pass of the
-        // columns.
+        // The usual case (one channel, five moves): all 20 sums in two passes of ten over
+        // the columns (`pairs` is in `sums_of_five`'s order, built by the same rule).
         let values = sums_of_five(std::array::from_fn(column));
         for (v, &(i, j)) in values.iter().zip(pairs.iter()) {
             if j == nv {
@@ -862,7 +862,7 @@ fn condense(
 }
 
 /// The optimisation's buffers, reused from step to step so that the step allocates only
-/// what the QP and its matrices need.
+/// the QP's own few vectors.
 #[derive(Clone, Debug, Default)]
 struct Workspace {
     free: Vec<f64>,
