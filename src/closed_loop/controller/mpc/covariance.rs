@@ -23,10 +23,13 @@ const M: usize = 6;
 
 type Block = [[f64; M]; M];
 
+fn inside(i: usize) -> bool {
+    STATES.contains(&i)
+}
+
 /// Does `ad` take no state of the block to one outside it (so a covariance on the block
 /// stays there)?
 pub fn keeps_the_block(ad: &SMatrix<f64, N, N>) -> bool {
-    let inside = |i: usize| STATES.contains(&i);
     (0..N)
         .filter(|&i| !inside(i))
         .all(|i| STATES.iter().all(|&k| ad[(i, k)] == 0.0))
@@ -34,7 +37,6 @@ pub fn keeps_the_block(ad: &SMatrix<f64, N, N>) -> bool {
 
 /// Is `p` zero outside the block?
 pub fn on_the_block(p: &SMatrix<f64, N, N>) -> bool {
-    let inside = |i: usize| STATES.contains(&i);
     (0..N).all(|i| (0..N).all(|j| (inside(i) && inside(j)) || p[(i, j)] == 0.0))
 }
 

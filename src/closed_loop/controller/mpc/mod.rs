@@ -579,18 +579,13 @@ impl Mpc {
         };
         // By the model's structure where Ad fits it (straight-line products,
         // structure/), else by Ad's nonzeros (zero_skipping.rs): the same bits either way.
-        // A unit step of insulin alone moves 5 of the 11 states.
+        // A unit step of insulin alone moves 5 of the 11 states; one of pramlintide,
+        // glucose, the gut and the pramlintide chain.
         let a = structure::entries(&d.ad);
-        let insulin_states = b_ins
-            .iter()
-            .skip(structure::INSULIN_STATES)
-            .all(|&v| v == 0.0);
-        // A unit step of pramlintide moves glucose, the gut and the pramlintide chain.
-        let pram_states = h.b_pram.is_some_and(|v| {
-            (0..N)
-                .filter(|i| !structure::PRAMLINTIDE_STATES.contains(i))
-                .all(|i| v[i] == 0.0)
-        });
+        let insulin_states = structure::moves_within(&h.b_ins, &structure::INSULIN);
+        let pram_states = h
+            .b_pram
+            .is_some_and(|v| structure::moves_within(&v, &structure::PRAMLINTIDE));
         let out = (&mut *free, &mut step_i[..], &mut step_p[..]);
         // The unaware pattern lies inside the aware one, so either fit allows the aware kernel.
         let unaware = structure::fits(&d.ad, &structure::UNAWARE);

@@ -101,8 +101,8 @@ kernel! {
 
 kernel! {
     /// Ad x for an x that moves only glucose, the gut and the pramlintide chain (a
-    /// pramlintide unit step, [`PRAMLINTIDE_STATES`]): 29 entries. It equals `aware` on
-    /// such an x, as no other state is reachable from those.
+    /// pramlintide unit step): 29 entries. It equals `aware` on such an x ([`moves_within`]),
+    /// as no other state is reachable from those.
     pramlintide, PRAMLINTIDE:
     [0; 0, 1, 5, 6, 7, 8, 9],
     [1; 0, 1, 5, 6, 7, 8, 9],
@@ -112,9 +112,6 @@ kernel! {
     [8; 7, 8],
     [9; 7, 8, 9],
 }
-
-/// The states a pramlintide unit step may move for the `pramlintide` kernel to apply.
-pub const PRAMLINTIDE_STATES: [usize; 7] = [0, 1, 5, 6, 7, 8, 9];
 
 /// Defines `c = a b` for M x M row-major matrices on a pattern, from the list of each
 /// entry's terms (`[i, j; k...]`, k ascending): every listed entry of c the sum of its
@@ -154,8 +151,13 @@ pub const UNAWARE_COMPACT: [[bool; 8]; 8] = {
     m
 };
 
-/// The states an insulin unit step may move for the `insulin` kernel to apply.
-pub const INSULIN_STATES: usize = 5;
+/// Is `x` zero on every state whose row the kernel of `mask` leaves out? Then the kernel
+/// equals the full product on x and on every Ad^k x (the rows it writes are closed under
+/// Ad's couplings): the check that lets a unit step use `insulin` or `pramlintide`.
+#[inline(always)]
+pub fn moves_within(x: &[f64; N], mask: &[[bool; N]; N]) -> bool {
+    (0..N).all(|i| mask[i].contains(&true) || x[i] == 0.0)
+}
 
 /// Is every nonzero entry of `a` among the mask's? (Inlined, so that a constant mask's
 /// entries decide at compile time which of `a`'s are compared.)
@@ -196,16 +198,15 @@ mod tests {
         let mut rng = Rng::from_seed(5);
         type Kernel = fn(&[f64; N * N], &[f64; N]) -> [f64; N];
         // Each kernel on matrices on its model's mask (the unit steps' on the aware one,
-        // which holds the unaware), for an x on the states it may move.
-        let all: Vec<usize> = (0..N).collect();
-        let insulin_states: Vec<usize> = (0..INSULIN_STATES).collect();
-        let kernels: [(Kernel, _, &[usize]); 4] = [
-            (aware, AWARE, &all),
-            (unaware, UNAWARE, &all),
-            (insulin, AWARE, &insulin_states),
-            (pramlintide, AWARE, &PRAMLINTIDE_STATES),
+        // which holds the unaware), for an x on the states its own mask writes.
+        let kernels: [(Kernel, _, _); 4] = [
+            (aware, AWARE, AWARE),
+            (unaware, UNAWARE, UNAWARE),
+            (insulin, AWARE, INSULIN),
+            (pramlintide, AWARE, PRAMLINTIDE),
         ];
-        for (kernel, mask, moved) in kernels {
+        for (kernel, mask, own) in kernels {
+            let moved: Vec<usize> = (0..N).filter(|&k| own[k].contains(&true)).collect();
             let (mut nonzero, states) = (0, moved.len());
             for _ in 0..300 {
                 let a = on_mask(&mut rng, &mask);
@@ -217,6 +218,7 @@ mod tests {
                         0.0
                     }
                 });
+                assert!(moves_within(&x.into(), &own));
                 let (dense, fast) = (a * x, kernel(entries(&a), &x.into()));
                 for i in 0..N {
                     assert!(same(dense[i], fast[i]), "row {i}: {} {}", dense[i], fast[i]);
