@@ -103,7 +103,7 @@ fn detector_costs(
     use crate::closed_loop::controller::mpc::model::{ProcessModel, ix, u_per_h_to_model};
     use crate::closed_loop::meal_detector::features::N_FEATURES;
     use crate::closed_loop::meal_detector::network::Network;
-    let net = Network::load(model)?;
+    let net = Network::load(model)?.inference();
     let mut rng = crate::rng::Rng::from_seed(3);
     let inputs: Vec<[f64; N_FEATURES]> = (0..1000)
         .map(|_| std::array::from_fn(|_| rng.normal()))

@@ -10,8 +10,9 @@
 
 pub mod features;
 pub mod network;
+pub mod tanh;
 
-use network::Network;
+use network::{Inference, Network};
 use std::sync::Arc;
 
 /// A detection, as logged by the device.
@@ -50,6 +51,8 @@ impl DetectorSettings {
 #[derive(Clone, Debug)]
 pub struct MealDetector {
     settings: DetectorSettings,
+    /// The settings' network laid out for the in-loop pass.
+    inference: Inference,
     next_allowed_min: u32,
     pub log: Vec<Detection>,
 }
@@ -57,6 +60,7 @@ pub struct MealDetector {
 impl MealDetector {
     pub fn new(settings: DetectorSettings) -> Self {
         MealDetector {
+            inference: settings.network.inference(),
             settings,
             next_allowed_min: 0,
             log: Vec::new(),
@@ -78,7 +82,7 @@ impl MealDetector {
         if !self.ready(time_min) {
             return None;
         }
-        let out = self.settings.network.forward(x);
+        let out = self.inference.forward(x);
         if out.probability() < self.settings.threshold {
             return None;
         }

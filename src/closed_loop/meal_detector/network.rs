@@ -91,45 +91,34 @@ impl Network {
         acts
     }
 
-    /// One forward pass without allocating (the in-loop path); same arithmetic, in the
-    /// same order, as [`Network::activations`].
-    pub fn forward(&self, x: &[f64; N_FEATURES]) -> Output {
-        let (mut input, mut output) = ([0.0f64; MAX_WIDTH], [0.0f64; MAX_WIDTH]);
-        input[..N_FEATURES].copy_from_slice(x);
-        // Each layer reads one buffer and writes the other; the references swap, not the
-        // buffers.
-        let (mut a, mut b) = (&mut input, &mut output);
-        let mut width = N_FEATURES;
-        let last = self.layers.len() - 1;
-        for (li, layer) in self.layers.iter().enumerate() {
-            // Eight outputs side by side: each its own sum in its own order (from -0.0, as
-            // `Iterator::sum` starts, over the inputs in turn, then the bias), so the bits are
-            // those of `activations`, but the sums no longer wait on one another (eight
-            // keep the adder busy while each waits on its last addition).
-            const SIDE: usize = 8;
-            let x = &a[..width];
-            for (o0, (rows, biases)) in layer.w.chunks(SIDE).zip(layer.b.chunks(SIDE)).enumerate() {
-                // A short last group repeats its first row (and drops the extra sums).
-                let row: [&[f64]; SIDE] =
-                    std::array::from_fn(|c| &rows[c * usize::from(c < rows.len())][..]);
-                assert!(row.iter().all(|r| r.len() == width));
-                let mut sums = [-0.0f64; SIDE];
-                for (i, xi) in x.iter().enumerate() {
-                    for c in 0..SIDE {
-                        sums[c] += row[c][i] * xi;
+    /// The in-loop form of these weights ([`Inference`]).
+    pub fn inference(&self) -> Inference {
+        let layers = self
+            .layers
+            .iter()
+            .map(|layer| {
+                let width = layer.w.first().map_or(0, Vec::len);
+                let groups = layer.b.len().div_ceil(SIDE);
+                let mut w = vec![0.0; groups * width * SIDE];
+                let mut b = vec![0.0; groups * SIDE];
+                for (o, (row, &bias)) in layer.w.iter().zip(&layer.b).enumerate() {
+                    let (group, c) = (o / SIDE, o % SIDE);
+                    for (i, &v) in row.iter().enumerate() {
+                        w[(group * width + i) * SIDE + c] = v;
                     }
+                    b[o] = bias;
                 }
-                for (c, (sum, bias)) in sums.iter().zip(biases).enumerate() {
-                    let z = bias + sum;
-                    b[o0 * SIDE + c] = if li == last { z } else { z.tanh() };
+                Packed {
+                    width,
+                    outputs: layer.b.len(),
+                    w,
+                    b,
                 }
-            }
-            width = layer.b.len();
-            std::mem::swap(&mut a, &mut b);
-        }
-        Output {
-            logit: a[0],
-            carbs_g: a[1] * self.carb_scale_g,
+            })
+            .collect();
+        Inference {
+            layers,
+            carb_scale_g: self.carb_scale_g,
         }
     }
 
@@ -202,6 +191,74 @@ impl Network {
     }
 }
 
+/// Outputs computed side by side in the in-loop pass: each its own sum in its own order, so
+/// that the sums do not wait on one another (eight keep the adder busy while each waits on
+/// its last addition), and adjacent in memory, so that two go in one instruction.
+const SIDE: usize = 8;
+
+/// One layer's weights in groups of [`SIDE`] outputs, input by input: `w[(group * width +
+/// i) * SIDE + c]` is output `group * SIDE + c`'s weight of input i; a short last group is
+/// padded with zero weights, whose sums are dropped.
+#[derive(Clone, Debug, PartialEq)]
+struct Packed {
+    width: usize,
+    outputs: usize,
+    w: Vec<f64>,
+    b: Vec<f64>,
+}
+
+/// A network laid out for the in-loop pass ([`Network::inference`]): one forward pass
+/// without allocating, each output's sum in the order of [`Network::activations`] (from
+/// -0.0, as `Iterator::sum` starts, over the inputs in turn, then the bias).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Inference {
+    layers: Vec<Packed>,
+    carb_scale_g: f64,
+}
+
+impl Inference {
+    /// One forward pass with the detector's own tanh (`super::tanh`: the same bits on every
+    /// machine, within a few units in the last place of libm's, which training keeps).
+    pub fn forward(&self, x: &[f64; N_FEATURES]) -> Output {
+        self.forward_with(x, super::tanh::tanh)
+    }
+
+    /// [`Inference::forward`] with a given activation: with libm's tanh, the bits of
+    /// [`Network::activations`].
+    #[inline(always)]
+    pub fn forward_with(&self, x: &[f64; N_FEATURES], tanh: impl Fn(f64) -> f64) -> Output {
+        let (mut input, mut output) = ([0.0f64; MAX_WIDTH], [0.0f64; MAX_WIDTH]);
+        input[..N_FEATURES].copy_from_slice(x);
+        // Each layer reads one buffer and writes the other; the references swap, not the
+        // buffers.
+        let (mut a, mut b) = (&mut input, &mut output);
+        let last = self.layers.len() - 1;
+        for (li, layer) in self.layers.iter().enumerate() {
+            let x = &a[..layer.width];
+            let groups = layer.w.chunks_exact(layer.width * SIDE);
+            for (o0, (w, biases)) in groups.zip(layer.b.chunks_exact(SIDE)).enumerate() {
+                let mut sums = [-0.0f64; SIDE];
+                for (wi, xi) in w.chunks_exact(SIDE).zip(x) {
+                    let wi: &[f64; SIDE] = wi.try_into().expect("a group's weights");
+                    sums = std::array::from_fn(|c| sums[c] + wi[c] * xi);
+                }
+                let z: [f64; SIDE] = std::array::from_fn(|c| biases[c] + sums[c]);
+                // (A closure, which the compiler inlines; `&tanh` it called.)
+                #[allow(clippy::redundant_closure)]
+                let sums = if li == last { z } else { z.map(|v| tanh(v)) };
+                let o = o0 * SIDE;
+                let kept = SIDE.min(layer.outputs - o);
+                b[o..o + kept].copy_from_slice(&sums[..kept]);
+            }
+            std::mem::swap(&mut a, &mut b);
+        }
+        Output {
+            logit: a[0],
+            carbs_g: a[1] * self.carb_scale_g,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -218,18 +275,14 @@ mod tests {
         std::fs::write(&p, net.to_json()).unwrap();
         let back = Network::load(&p).unwrap();
         assert_eq!(back, net);
-        let x = [0.3; N_FEATURES];
-        assert_eq!(back.forward(&x), net.forward(&x));
-        // The allocation-free path computes exactly what the training path does.
-        let acts = net.activations(&x).pop().unwrap();
-        assert_eq!(net.forward(&x).logit, acts[0]);
     }
 
-    /// The in-loop pass (outputs summed four side by side) gives the training path's bits on
-    /// random inputs, with the committed weights (layers of 32, 16 and 2: whole groups and a
-    /// short one) and with layers of 13 and 5.
+    /// The in-loop pass (outputs summed eight side by side, from packed weights) gives the training path's bits on
+    /// random inputs with libm's tanh, and within 1e-14 of them with the detector's own,
+    /// with the committed weights (layers of 32, 16 and 2: whole groups and a short one) and
+    /// with layers of 13 and 5.
     #[test]
-    fn the_in_loop_pass_equals_the_training_pass_bit_for_bit() {
+    fn the_in_loop_pass_is_the_training_pass() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/mdd_insulin_only.json");
         let committed = Network::load(Path::new(path)).unwrap();
         let mut k = 0.0;
@@ -238,18 +291,27 @@ mod tests {
             (k * 3.1f64).sin()
         });
         let mut rng = crate::rng::Rng::from_seed(5);
+        let mut worst = 0.0f64;
         for net in [&committed, &odd] {
+            let inference = net.inference();
             for _ in 0..500 {
                 let x: [f64; N_FEATURES] = std::array::from_fn(|_| 2.0 * rng.normal());
-                let out = net.forward(&x);
+                let out = inference.forward_with(&x, f64::tanh);
                 let acts = net.activations(&x).pop().unwrap();
                 assert_eq!(out.logit.to_bits(), acts[0].to_bits());
                 assert_eq!(
                     out.carbs_g.to_bits(),
                     (acts[1] * net.carb_scale_g).to_bits()
                 );
+                let ours = inference.forward(&x);
+                worst = worst.max((ours.logit - acts[0]).abs() / acts[0].abs().max(1.0));
             }
         }
+        assert!(worst < 1e-14, "{worst}");
+        assert!(
+            worst > 0.0,
+            "the two tanh agree everywhere: is the test still testing?"
+        );
     }
 
     #[test]

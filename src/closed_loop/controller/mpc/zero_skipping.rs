@@ -14,6 +14,7 @@
 //! Matrices are nalgebra's, column-major: `a.as_slice()[k * N + i]` is a(i, k).
 
 use super::model::N;
+use super::structure::ORDER;
 use nalgebra::{SMatrix, SVector};
 
 /// y = a x, each y(i) the sum over k ascending of a(i, k) x(k), without the k where x(k)
@@ -36,7 +37,8 @@ pub fn mat_vec(a: &SMatrix<f64, N, N>, x: &SVector<f64, N>) -> SVector<f64, N> {
 /// A matrix's nonzero entries row by row (compressed sparse rows), for the many products of
 /// one matrix with vectors: the MPC's prediction multiplies the discrete transition matrix,
 /// about 44 of whose 121 entries are nonzero, by three vectors at each of 60 steps. (It does
-/// so by the model's pattern, `structure/`, and by these rows only when Ad is off it.)
+/// so by the model's pattern, `structure/`, and by these rows only when Ad is off it; so
+/// each row lists its entries in the pattern's order, `structure::ORDER`, not ascending.)
 #[derive(Clone, Debug)]
 pub struct SparseRows {
     values: [f64; N * N],
@@ -86,7 +88,7 @@ impl SparseRows {
         };
         let mut n = 0;
         for i in 0..N {
-            for k in 0..N {
+            for k in ORDER {
                 if states[i] && states[k] && a[(i, k)] != 0.0 {
                     m.values[n] = a[(i, k)];
                     m.columns[n] = k as u8;
@@ -98,7 +100,7 @@ impl SparseRows {
         m
     }
 
-    /// y = a x, each y(i) the sum over the nonzero a(i, k), k ascending.
+    /// y = a x, each y(i) the sum over the nonzero a(i, k), k in `structure::ORDER`.
     #[inline]
     pub fn mat_vec(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
         // The columns are below N, so a 16-wide copy of x indexed by `k & 15` reads the
@@ -108,7 +110,7 @@ impl SparseRows {
         let mut y = [0.0; N];
         for (i, yi) in y.iter_mut().enumerate() {
             let row = self.row_start[i] as usize..self.row_start[i + 1] as usize;
-            let mut sum = 0.0;
+            let mut sum = -0.0;
             for (v, &k) in self.values[row.clone()].iter().zip(&self.columns[row]) {
                 sum += v * xs[usize::from(k) & 15];
             }
@@ -144,6 +146,7 @@ pub fn mat_mat_transposed(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> SMa
 
 #[cfg(test)]
 mod tests {
+    use super::super::structure::tests::in_order;
     use super::*;
     use crate::rng::Rng;
 
@@ -171,17 +174,20 @@ mod tests {
             let (dense_c, fast_c) = (a * b, mat_mat(&a, &b));
             let (dense_t, fast_t) = (a * b.transpose(), mat_mat_transposed(&a, &b));
             let (dense_y, fast_y) = (a * x, mat_vec(&a, &x));
+            // The sparse rows sum in the prediction's order, as its kernels do.
+            let ordered_y = in_order(&a, &x.into());
             let sparse_y = SparseRows::of(&a).mat_vec(&x);
-            // a^3 x through the reachable states alone, against dense products.
+            // a^3 x through the reachable states alone, against products over every state.
             let reach = SparseRows::reaching(&a, &x);
             let (mut dense_p, mut reach_p) = (x, x);
             for _ in 0..3 {
-                (dense_p, reach_p) = (a * dense_p, reach.mat_vec(&reach_p));
+                dense_p = in_order(&a, &dense_p.into()).into();
+                reach_p = reach.mat_vec(&reach_p);
             }
             for i in 0..N {
                 assert!(same(dense_p[i], reach_p[i]), "a^3 x {i}");
                 assert!(same(dense_y[i], fast_y[i]), "y {i}");
-                assert!(same(dense_y[i], sparse_y[i]), "sparse y {i}");
+                assert!(same(ordered_y[i], sparse_y[i]), "sparse y {i}");
                 for j in 0..N {
                     assert!(same(dense_c[(i, j)], fast_c[(i, j)]), "ab {i},{j}");
                     assert!(same(dense_t[(i, j)], fast_t[(i, j)]), "ab' {i},{j}");
@@ -195,7 +201,7 @@ mod tests {
 
     /// On the model's own transition matrix (pram-aware, after a meal with pramlintide on
     /// board), 60 steps of an insulin unit step through the reachable states alone equal
-    /// dense products bit for bit, and they are fewer than all the states.
+    /// products over every state bit for bit, and they are fewer than all the states.
     #[test]
     fn the_insulin_step_response_needs_only_the_states_insulin_reaches() {
         use super::super::linearize::{Linearization, continuous, discretize};
@@ -216,7 +222,8 @@ mod tests {
         );
         let (mut dense, mut fast) = (b, b);
         for _ in 0..60 {
-            (dense, fast) = (d.ad * dense, reach.mat_vec(&fast));
+            dense = in_order(&d.ad, &dense.into()).into();
+            fast = reach.mat_vec(&fast);
             for i in 0..N {
                 assert!(same(dense[i], fast[i]), "state {i}");
             }

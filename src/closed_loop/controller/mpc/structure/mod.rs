@@ -9,11 +9,15 @@
 //! pram-unaware model leaves the pramlintide states out of the discretisation, so its Ad
 //! has the identity there and no pramlintide couplings.
 //!
-//! Each kernel sums row i over its listed columns in ascending order from 0, the order of
-//! nalgebra's dense product and of `zero_skipping`, so every nonzero sum has the same bits
-//! (a listed entry that happens to be 0 adds a zero, which changes no nonzero sum). The
-//! kernels apply only when Ad has no nonzero outside the list ([`fits`]); the caller falls
-//! back to the general sparse product otherwise, so the shortcut can never change a result.
+//! Each kernel sums row i over its listed columns in the prediction's order, [`ORDER`]:
+//! every other state's term first, glucose's two last, so that each step's glucose waits on
+//! the step before's only through two additions (not eight to eleven, as in nalgebra's
+//! ascending order; this rounds differently from it, within issue 21's allowance:
+//! docs/performance.md, "Rounding allowed to change"). A listed entry that happens to be 0
+//! adds a zero, which changes no nonzero sum. The kernels apply only when Ad has no nonzero
+//! outside the list ([`fits`]); the caller falls back to the general sparse product
+//! otherwise (`zero_skipping::SparseRows`, which sums in the same order), so the shortcut
+//! can never change a result.
 //!
 //! The same pattern serves the discretisation (`linearize.rs`): it is closed under products
 //! (a state reachable from one reachable from j is reachable from j), so every matrix that
@@ -27,8 +31,13 @@
 use super::model::N;
 use nalgebra::SMatrix;
 
-/// Defines a kernel `y = a x` over the listed entries (row: columns ascending) and the
-/// mask of those entries, from one list, so the two cannot disagree.
+/// The order in which the prediction sums the terms of each row of Ad x: the states
+/// upstream of glucose, then Q1 and Q2 (`model::ix`).
+pub const ORDER: [usize; N] = [2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1];
+
+/// Defines a kernel `y = a x` over the listed entries (row: columns in [`ORDER`], each sum
+/// from -0.0, which adds nothing) and the mask of those entries, from one list, so the two
+/// cannot disagree.
 macro_rules! kernel {
     ($(#[$doc:meta])* $name:ident, $mask:ident: $([$i:expr; $($k:expr),+]),+ $(,)?) => {
         $(#[$doc])*
@@ -37,7 +46,7 @@ macro_rules! kernel {
             let mut y = [0.0; N];
             $(
                 y[$i] = {
-                    let mut sum = 0.0;
+                    let mut sum = -0.0;
                     $( sum += a[$k * N + $i] * x[$k]; )+
                     sum
                 };
@@ -57,8 +66,8 @@ macro_rules! kernel {
 kernel! {
     /// Ad x for a pram-aware model: 44 entries.
     aware, AWARE:
-    [0; 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
-    [1; 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+    [0; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
+    [1; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
     [2; 2],
     [3; 2, 3],
     [4; 2, 3, 4],
@@ -74,8 +83,8 @@ kernel! {
     /// Ad x for a pram-unaware model: 29 entries (the pramlintide states' identity
     /// included).
     unaware, UNAWARE:
-    [0; 0, 1, 2, 3, 4, 5, 6, 10],
-    [1; 0, 1, 2, 3, 4, 5, 6, 10],
+    [0; 2, 3, 4, 5, 6, 10, 0, 1],
+    [1; 2, 3, 4, 5, 6, 10, 0, 1],
     [2; 2],
     [3; 2, 3],
     [4; 2, 3, 4],
@@ -92,8 +101,8 @@ kernel! {
     /// 16 entries. It equals `aware` and `unaware` on such an x, as no other state is
     /// reachable from those.
     insulin, INSULIN:
-    [0; 0, 1, 2, 3, 4],
-    [1; 0, 1, 2, 3, 4],
+    [0; 2, 3, 4, 0, 1],
+    [1; 2, 3, 4, 0, 1],
     [2; 2],
     [3; 2, 3],
     [4; 2, 3, 4],
@@ -104,8 +113,8 @@ kernel! {
     /// pramlintide unit step): 29 entries. It equals `aware` on such an x ([`moves_within`]),
     /// as no other state is reachable from those.
     pramlintide, PRAMLINTIDE:
-    [0; 0, 1, 5, 6, 7, 8, 9],
-    [1; 0, 1, 5, 6, 7, 8, 9],
+    [0; 5, 6, 7, 8, 9, 0, 1],
+    [1; 5, 6, 7, 8, 9, 0, 1],
     [5; 5, 7, 8, 9],
     [6; 5, 6, 7, 8, 9],
     [7; 7],
@@ -172,7 +181,7 @@ pub fn entries(a: &SMatrix<f64, N, N>) -> &[f64; N * N] {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::rng::Rng;
     use nalgebra::SVector;
@@ -193,8 +202,21 @@ mod tests {
         p.to_bits() == q.to_bits() || (p == 0.0 && q == 0.0)
     }
 
+    /// a x with every row summed over all columns in [`ORDER`]: the kernels' oracle.
+    pub(in super::super) fn in_order(a: &SMatrix<f64, N, N>, x: &[f64; N]) -> [f64; N] {
+        std::array::from_fn(|i| ORDER.iter().fold(-0.0, |sum, &k| sum + a[(i, k)] * x[k]))
+    }
+
     #[test]
-    fn kernels_equal_the_dense_product_bit_for_bit() {
+    fn order_holds_every_state_once_glucose_last() {
+        let mut seen = ORDER;
+        seen.sort();
+        assert_eq!(seen, std::array::from_fn(|k| k));
+        assert_eq!(ORDER[N - 2..], [0, 1]);
+    }
+
+    #[test]
+    fn kernels_equal_the_product_in_order_bit_for_bit() {
         let mut rng = Rng::from_seed(5);
         type Kernel = fn(&[f64; N * N], &[f64; N]) -> [f64; N];
         // Each kernel on matrices on its model's mask (the unit steps' on the aware one,
@@ -218,8 +240,9 @@ mod tests {
                         0.0
                     }
                 });
-                assert!(moves_within(&x.into(), &own));
-                let (dense, fast) = (a * x, kernel(entries(&a), &x.into()));
+                let x: [f64; N] = x.into();
+                assert!(moves_within(&x, &own));
+                let (dense, fast) = (in_order(&a, &x), kernel(entries(&a), &x));
                 for i in 0..N {
                     assert!(same(dense[i], fast[i]), "row {i}: {} {}", dense[i], fast[i]);
                     nonzero += usize::from(dense[i] != 0.0);
