@@ -114,12 +114,13 @@ fn exp_phi1<const M: usize>(
     (e, *f)
 }
 
-/// (Ad, G) on the states `idx` (compact, M of them), with `mul` for every matrix product:
-/// see [`discretize`].
+/// (Ad, G) on the states `idx` (compact, M of them), with `mul` for every matrix product,
+/// the balancing started from `d` and left there: see [`discretize`].
 fn discretize_states<const M: usize>(
     a: &[[f64; N]; N],
     idx: &[usize; M],
     ts_min: f64,
+    d: &mut [f64; M],
     mul: impl Product<M>,
 ) -> ([[f64; M]; M], [[f64; M]; M]) {
     let mut x = [[0.0; M]; M];
@@ -130,7 +131,8 @@ fn discretize_states<const M: usize>(
     }
     // Balance: X~ = D^-1 X D with D a diagonal of powers of two (exact in floating point),
     // so that the states' units (X in 1/min beside Q1 in mg/kg) do not inflate the norm.
-    let d = balance(&mut x);
+    balance(&mut x, d);
+    let d = *d;
     let norm = (0..M)
         .map(|q| (0..M).map(|r| x[r][q].abs()).sum::<f64>())
         .fold(0.0, f64::max);
@@ -175,10 +177,16 @@ fn discretize_states<const M: usize>(
 }
 
 /// Parlett-Reinsch balancing in base 2: scales `x` in place to D^-1 x D, making each state's
-/// off-diagonal row and column norms comparable, and returns D.
+/// off-diagonal row and column norms comparable, with D from `d` on (powers of two: the
+/// last step's, whose matrix was nearly this one's, so that a sweep usually finds nothing
+/// to change) and into `d`.
 #[allow(clippy::needless_range_loop)] // row i and column i side by side read best indexed
-fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
-    let mut d = [1.0; M];
+fn balance<const M: usize>(x: &mut [[f64; M]; M], d: &mut [f64; M]) {
+    for i in 0..M {
+        for j in 0..M {
+            x[i][j] *= d[j] / d[i];
+        }
+    }
     for _sweep in 0..10 {
         let mut changed = false;
         for i in 0..M {
@@ -218,7 +226,6 @@ fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
             break;
         }
     }
-    d
 }
 
 /// The exact discretisation over `ts_min` minutes: Ad = exp(A Ts) and G = the integral over
@@ -228,8 +235,34 @@ fn balance<const M: usize>(x: &mut [[f64; M]; M]) -> [f64; M] {
 /// leaves a relative error below 1e-12. A pram-unaware model's pramlintide states never
 /// move, so they are left out of the products. Where A lies on the model's pattern (always,
 /// unless the model changes), the products are the pattern's own (`structure/`), with the
-/// same bits as the general ones.
+/// same bits as the general ones. The balancing starts from nothing; [`discretize_from`]
+/// starts it where the step before left it.
 pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min: f64) -> Discrete {
+    discretize_from(model, a, c, ts_min, &mut Balancing::default())
+}
+
+/// The balancing's diagonal D, powers of two (on the discretised states, in their order),
+/// kept from one step to the next: a warm start. The discretisation's bits depend on D
+/// only through the number of squarings it leads to, since scaling by powers of two commutes
+/// with every rounding (barring underflow; docs/performance.md, "Rounding allowed to
+/// change").
+#[derive(Clone, Debug, PartialEq)]
+pub struct Balancing([f64; N]);
+
+impl Default for Balancing {
+    fn default() -> Self {
+        Balancing([1.0; N])
+    }
+}
+
+/// [`discretize`] with the balancing started from `balancing` and left in it.
+pub fn discretize_from(
+    model: &ProcessModel,
+    a: &[[f64; N]; N],
+    c: &[f64; N],
+    ts_min: f64,
+    balancing: &mut Balancing,
+) -> Discrete {
     use super::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
     const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
     const NO_PRAM: [usize; 8] = UNAWARE_STATES;
@@ -257,17 +290,19 @@ pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min:
         }
     }
     if model.pram_aware {
+        let dd = &mut balancing.0;
         let (e, g) = if fits_on(a, &ALL, &AWARE) {
-            discretize_states(a, &ALL, ts_min, products::aware)
+            discretize_states(a, &ALL, ts_min, dd, products::aware)
         } else {
-            discretize_states(a, &ALL, ts_min, mul)
+            discretize_states(a, &ALL, ts_min, dd, mul)
         };
         scatter(&mut d, &ALL, &e, &g, &b, c);
     } else {
+        let dd: &mut [f64; 8] = (&mut balancing.0[..8]).try_into().expect("8 states");
         let (e, g) = if fits_on(a, &NO_PRAM, &UNAWARE_COMPACT) {
-            discretize_states(a, &NO_PRAM, ts_min, products::unaware)
+            discretize_states(a, &NO_PRAM, ts_min, dd, products::unaware)
         } else {
-            discretize_states(a, &NO_PRAM, ts_min, mul)
+            discretize_states(a, &NO_PRAM, ts_min, dd, mul)
         };
         scatter(&mut d, &NO_PRAM, &e, &g, &b, c);
     }
@@ -358,19 +393,60 @@ mod tests {
                 let (a, _) = continuous(&m, &x, kind);
                 if aware {
                     assert!(fits_on(&a, &ALL, &AWARE));
-                    let fast = discretize_states(&a, &ALL, 5.0, products::aware);
-                    let general = discretize_states(&a, &ALL, 5.0, mul);
+                    let fast = discretize_states(&a, &ALL, 5.0, &mut [1.0; N], products::aware);
+                    let general = discretize_states(&a, &ALL, 5.0, &mut [1.0; N], mul);
                     assert!(same_bits(&fast, &general), "{step}");
                 } else {
                     assert!(fits_on(&a, &UNAWARE_STATES, &UNAWARE_COMPACT));
-                    let fast = discretize_states(&a, &UNAWARE_STATES, 5.0, products::unaware);
-                    let general = discretize_states(&a, &UNAWARE_STATES, 5.0, mul);
+                    let states = &UNAWARE_STATES;
+                    let fast = discretize_states(&a, states, 5.0, &mut [1.0; 8], products::unaware);
+                    let general = discretize_states(&a, states, 5.0, &mut [1.0; 8], mul);
                     assert!(same_bits(&fast, &general), "{step}");
                 }
                 compared += 1;
             }
         }
         assert_eq!(compared, 120);
+    }
+
+    /// The balancing carried from step to step (as the MPC does) leads to the squarings a
+    /// fresh one does, so to the same bits, over states from fasting to a large meal with
+    /// pramlintide on board, walked both ways; and started from its own result it changes
+    /// nothing.
+    #[test]
+    fn a_warm_balancing_gives_a_cold_ones_bits() {
+        let mut compared = 0;
+        for (aware, kind) in FORMS {
+            let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
+            let ub = u_per_h_to_model(1.1, 75.0);
+            let mut warm = Balancing::default();
+            for step in (0..40).chain((0..40).rev()) {
+                let f = step as f64 / 40.0;
+                let mut x = m.steady_state(60.0 + 300.0 * f, ub * (0.2 + 4.0 * f * f));
+                x[ix::M1] = 120.0 * (1.0 - f);
+                x[ix::M2] = 60.0 * f;
+                x[ix::D] = 0.5 - f;
+                if aware {
+                    x[ix::QP1] = 4e5 * f;
+                    x[ix::QP2] = 3e3 * (1.0 - f);
+                    x[ix::QP3] = 1e4 * f;
+                }
+                let (a, c) = continuous(&m, &x, kind);
+                let cold = discretize(&m, &a, &c, 5.0);
+                let hot = discretize_from(&m, &a, &c, 5.0, &mut warm);
+                let bits = |d: &Discrete| {
+                    let all = d.ad.iter().chain(d.bd.iter()).chain(d.cd.iter());
+                    all.map(|v| v.to_bits()).collect::<Vec<_>>()
+                };
+                assert_eq!(bits(&cold), bits(&hot), "{aware} {kind:?} step {step}");
+                let settled = warm.clone();
+                discretize_from(&m, &a, &c, 5.0, &mut warm);
+                assert_eq!(warm, settled);
+                compared += 1;
+            }
+            assert_ne!(warm, Balancing::default(), "the balancing scales something");
+        }
+        assert_eq!(compared, 240);
     }
 
     #[test]

@@ -49,7 +49,7 @@ use crate::closed_loop::meal_detector::{Detection, DetectorSettings, MealDetecto
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
 use dosing::{DetectionDose, DosingSettings, Twin, TwinModel, TwinStart};
 use estimator::{Estimator, EstimatorSettings};
-use linearize::{Discrete, Linearization, continuous, discretize};
+use linearize::{Balancing, Discrete, Linearization, continuous, discretize_from};
 use model::{N, ProcessModel, u_per_h_to_model};
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
@@ -304,6 +304,8 @@ pub struct Mpc {
     twin_model: Option<ProcessModel>,
     estimator: Option<Estimator>,
     last: Option<Discrete>,
+    /// The discretisation's balancing, kept from step to step.
+    balancing: Balancing,
     /// Model units per U of insulin and per mcg of pramlintide delivered over one period.
     per_u: f64,
     per_mcg: f64,
@@ -355,6 +357,7 @@ impl Mpc {
             model,
             estimator: None,
             last: None,
+            balancing: Balancing::default(),
             fallbacks: 0,
             approach,
             work: Workspace::default(),
@@ -1018,7 +1021,7 @@ impl Controller for Mpc {
         let x0 = self.estimator.as_ref().expect("estimated").x;
         let (a, c) = continuous(&self.model, &x0, self.settings.linearization);
         self.last_step.parts.linearize = laps.lap();
-        let d = discretize(&self.model, &a, &c, PERIOD);
+        let d = discretize_from(&self.model, &a, &c, PERIOD, &mut self.balancing);
         self.last_step.parts.discretize = laps.lap();
         let max_pram = self.pramlintide_room(obs);
         let decision = self.optimise(basal_step_u, &d, &x0, bolus, max_pram, &mut laps);
