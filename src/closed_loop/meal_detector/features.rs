@@ -93,15 +93,36 @@ pub fn features(
     f[13] = ((g(0) - g(3)) - (g(3) - g(6))) / 20.0;
     f[14] = insulin_on_board(insulin_u) / hourly;
     f[15] = insulin_u.iter().rev().take(6).sum::<f64>() / hourly;
-    let angle = std::f64::consts::TAU * f64::from(minute_of_day) / f64::from(MIN_PER_DAY);
-    f[16] = angle.sin();
-    f[17] = angle.cos();
+    [f[16], f[17]] = time_of_day(minute_of_day);
     f
+}
+
+/// sin and cos of 2 pi minute / 1440: from a table of every minute of the day, computed
+/// once by the same expression (so with the same bits), beyond it computed.
+fn time_of_day(minute_of_day: u32) -> [f64; 2] {
+    fn exact(minute: u32) -> [f64; 2] {
+        let angle = std::f64::consts::TAU * f64::from(minute) / f64::from(MIN_PER_DAY);
+        [angle.sin(), angle.cos()]
+    }
+    static TABLE: std::sync::LazyLock<Vec<[f64; 2]>> =
+        std::sync::LazyLock::new(|| (0..MIN_PER_DAY).map(exact).collect());
+    TABLE
+        .get(minute_of_day as usize)
+        .copied()
+        .unwrap_or_else(|| exact(minute_of_day))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_time_of_day_table_has_the_expressions_bits() {
+        for minute in [0, 1, 359, 360, 719, 720, 1234, 1439, 1440, 5000] {
+            let angle = std::f64::consts::TAU * f64::from(minute) / f64::from(MIN_PER_DAY);
+            assert_eq!(time_of_day(minute), [angle.sin(), angle.cos()], "{minute}");
+        }
+    }
 
     #[test]
     fn iob_curve_shape() {

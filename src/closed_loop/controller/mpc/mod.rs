@@ -465,15 +465,17 @@ impl Mpc {
             return 0.0;
         }
         let h = &obs.history.cgm_mg_dl;
-        let mut cgm = Vec::with_capacity(features::WINDOW + 1);
-        cgm.extend_from_slice(&h[h.len().saturating_sub(features::WINDOW)..]);
-        cgm.push(obs.cgm_mg_dl);
+        let past = &h[h.len().saturating_sub(features::WINDOW)..];
+        let mut window = [0.0; features::WINDOW + 1];
+        window[..past.len()].copy_from_slice(past);
+        window[past.len()] = obs.cgm_mg_dl;
+        let cgm = &window[..=past.len()];
         // A window with a missing reading (a sensor dropout) detects nothing.
         if cgm.iter().any(|g| !g.is_finite()) {
             return 0.0;
         }
         let x = features::features(
-            &cgm,
+            cgm,
             &obs.history.insulin_u,
             obs.minute_of_day,
             obs.therapy.tdir_u_per_day,
