@@ -368,6 +368,22 @@ mod tests {
         })
     }
 
+    /// A state of the walk from fasting (f = 0) to a large meal with pramlintide on board
+    /// (f = 1), for a model of 75 kg on 1.1 U/h.
+    fn walk(m: &ProcessModel, f: f64) -> [f64; N] {
+        let ub = u_per_h_to_model(1.1, 75.0);
+        let mut x = m.steady_state(60.0 + 300.0 * f, ub * (0.2 + 4.0 * f * f));
+        x[ix::M1] = 120.0 * (1.0 - f);
+        x[ix::M2] = 60.0 * f;
+        x[ix::D] = 0.5 - f;
+        if m.pram_aware {
+            x[ix::QP1] = 4e5 * f;
+            x[ix::QP2] = 3e3 * (1.0 - f);
+            x[ix::QP3] = 1e4 * f;
+        }
+        x
+    }
+
     /// On the model's pattern (its products, `structure/`) the discretisation has the bits
     /// of the general one, over states from fasting to a large meal with pramlintide on
     /// board, in both forms and models.
@@ -378,18 +394,8 @@ mod tests {
         let mut compared = 0;
         for (aware, kind) in FORMS {
             let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
-            let ub = u_per_h_to_model(1.1, 75.0);
             for step in 0..40 {
-                let f = step as f64 / 40.0;
-                let mut x = m.steady_state(60.0 + 300.0 * f, ub * (0.2 + 4.0 * f * f));
-                x[ix::M1] = 120.0 * (1.0 - f);
-                x[ix::M2] = 60.0 * f;
-                x[ix::D] = 0.5 - f;
-                if aware {
-                    x[ix::QP1] = 4e5 * f;
-                    x[ix::QP2] = 3e3 * (1.0 - f);
-                    x[ix::QP3] = 1e4 * f;
-                }
+                let x = walk(&m, step as f64 / 40.0);
                 let (a, _) = continuous(&m, &x, kind);
                 if aware {
                     assert!(fits_on(&a, &ALL, &AWARE));
@@ -418,19 +424,9 @@ mod tests {
         let mut compared = 0;
         for (aware, kind) in FORMS {
             let m = ProcessModel::new(75.0, 1.1, aware, 10000.0);
-            let ub = u_per_h_to_model(1.1, 75.0);
             let mut warm = Balancing::default();
             for step in (0..40).chain((0..40).rev()) {
-                let f = step as f64 / 40.0;
-                let mut x = m.steady_state(60.0 + 300.0 * f, ub * (0.2 + 4.0 * f * f));
-                x[ix::M1] = 120.0 * (1.0 - f);
-                x[ix::M2] = 60.0 * f;
-                x[ix::D] = 0.5 - f;
-                if aware {
-                    x[ix::QP1] = 4e5 * f;
-                    x[ix::QP2] = 3e3 * (1.0 - f);
-                    x[ix::QP3] = 1e4 * f;
-                }
+                let x = walk(&m, step as f64 / 40.0);
                 let (a, c) = continuous(&m, &x, kind);
                 let cold = discretize(&m, &a, &c, 5.0);
                 let hot = discretize_from(&m, &a, &c, 5.0, &mut warm);
