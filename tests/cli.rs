@@ -312,6 +312,66 @@ fn parquet_files_open_in_pyarrow_with_the_csv_columns_and_values() {
     );
 }
 
+/// `contrib/compare_outputs.py` (docs/performance.md) finds nothing between a run and its
+/// copy, reports a tiny change outside glucose without failing, and fails on glucose moved
+/// by more than its tolerance.
+#[test]
+fn compare_outputs_tells_a_moved_glucose_from_rounding_elsewhere() {
+    if !python_has_pyarrow() {
+        assert!(std::env::var("TRIAL_REQUIRE_PYARROW").is_err());
+        eprintln!("SKIPPED compare_outputs.py: python3 has no pyarrow");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (old, new) = (tmp.path().join("old"), tmp.path().join("new"));
+    let o = run_scenario(&root().join("scenarios/smoke.toml"), &old, &["--traces"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::create_dir(&new).unwrap();
+    for f in std::fs::read_dir(&old).unwrap() {
+        let f = f.unwrap().path();
+        if f.is_file() {
+            std::fs::copy(&f, new.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+    let compare = || {
+        let o = Command::new("python3")
+            .arg(root().join("contrib/compare_outputs.py"))
+            .args([&old, &new])
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+        )
+    };
+    assert_eq!(compare(), (Some(0), String::new()));
+    // Move one patient's value of a column by `by` in new/patients.csv.
+    let nudge = |column: &str, by: f64| {
+        let path = new.join("patients.csv");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let at = lines[0].split(',').position(|c| c == column).unwrap();
+        let mut cells: Vec<String> = lines[1].split(',').map(String::from).collect();
+        cells[at] = (cells[at].parse::<f64>().unwrap() + by).to_string();
+        lines[1] = cells.join(",");
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    };
+    nudge("insulin_u_per_day", 1e-12);
+    let (code, said) = compare();
+    assert_eq!(code, Some(0), "{said}");
+    assert!(
+        said.contains("patients.csv: insulin_u_per_day: 1 cells differ"),
+        "{said}"
+    );
+    nudge("mean_mg_dl", 1e-6);
+    let (code, said) = compare();
+    assert_eq!(code, Some(1), "{said}");
+    assert!(
+        said.contains("mean_mg_dl") && said.contains("BEYOND"),
+        "{said}"
+    );
+}
+
 #[test]
 fn metrics_agree_with_an_independent_implementation_on_peer_data() {
     let Some(peer) = trial::shared_inputs::shared_input("peer-data", "metrics cross-check") else {
