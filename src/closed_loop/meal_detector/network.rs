@@ -1,7 +1,7 @@
 //! The meal-detection network: fully connected layers (tanh) with two linear outputs, a meal
 //! logit and a carbohydrate estimate (in units of `carb_scale_g`), as Mosquera-Lopez et al.
-//! 2023 describe. Inference is written by hand from exported weights (well under a
-//! microsecond per call); training is in `crate::mdd`.
+//! 2023 describe. Inference is written by hand from exported weights, laid out for it
+//! ([`Inference`]: about a microsecond per call, `trial bench`); training is in `crate::mdd`.
 //!
 //! The weights file is JSON (format `trial-mdd-v1`): the feature names it was trained on,
 //! the layers, and a `training` record (command, data hash, seed, figures).

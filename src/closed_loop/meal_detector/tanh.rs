@@ -2,9 +2,9 @@
 //! allowed to change"). libm's tanh is the detector's largest single cost (about 60% of a
 //! forward pass), and which code it runs is chosen at run time by the processor (glibc takes
 //! an FMA build of its expm1 where the CPU has FMA), so its bits may depend on the machine.
-//! This one is a few multiplications and one division, the same on every x86-64 machine and
-//! every libm, and within a few units in the last place of the exact value (the test below
-//! measures it against libm's).
+//! This one is about thirty additions and multiplications and one division, with no branch
+//! on the value, so the same bits on every machine and whatever the libm, within a few units
+//! in the last place of the exact value (the test below measures it against libm's).
 //!
 //! tanh(x) = m / (m + 2) with m = exp(2|x|) - 1, the sign of x put back. exp(y) - 1 is
 //! 2^n (1 + p) - 1 with n the integer nearest y / ln 2 and p = exp(r) - 1 for the remainder
@@ -52,7 +52,7 @@ pub fn tanh(x: f64) -> f64 {
     // 2^n, n in 0..=55, from n's bits in t: (t's bits + 1023) << 52 keeps the low 12 bits,
     // 1023 + n, as the exponent (no conversion to an integer, so that the compiler can do
     // two at once). A NaN carries through p.
-    let two_n = f64::from_bits((t.to_bits() + 1023) << 52);
+    let two_n = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
     let m = two_n * p + (two_n - 1.0);
     (m / (m + 2.0)).copysign(x)
 }
