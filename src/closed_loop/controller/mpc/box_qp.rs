@@ -111,9 +111,7 @@ pub fn solve(
             continue;
         }
         // u solves the working set: check the multipliers of its bounds.
-        for (i, gi) in grad.iter_mut().enumerate() {
-            *gi = g[i] + (0..n).map(|j| h[(i, j)] * u[j]).sum::<f64>();
-        }
+        gradient(h, g, &u, &mut grad);
         let mut worst: Option<(usize, f64)> = None;
         for i in 0..n {
             if lo[i] == hi[i] {
@@ -164,9 +162,8 @@ pub fn polish(
         .collect();
     let mut u = at;
     free_solve(h, g, active, &mut u)?;
-    let grad: Vec<f64> = (0..n)
-        .map(|i| g[i] + (0..n).map(|j| h[(i, j)] * u[j]).sum::<f64>())
-        .collect();
+    let mut grad = vec![0.0; n];
+    gradient(h, g, &u, &mut grad);
     for i in 0..n {
         let tol = 1e-9 * (1.0 + g[i].abs() + h[(i, i)] * u[i].abs());
         let ok = match active[i] {
@@ -180,6 +177,13 @@ pub fn polish(
         }
     }
     Some(u)
+}
+
+/// The objective's gradient H u + g at `u`, into `grad`.
+fn gradient(h: &DMatrix<f64>, g: &DVector<f64>, u: &[f64], grad: &mut [f64]) {
+    for (i, gi) in grad.iter_mut().enumerate() {
+        *gi = g[i] + (0..u.len()).map(|j| h[(i, j)] * u[j]).sum::<f64>();
+    }
 }
 
 /// The minimiser over the free variables with the others fixed at `x` (their bounds), into

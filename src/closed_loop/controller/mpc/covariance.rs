@@ -23,6 +23,7 @@ const M: usize = 6;
 
 type Block = [[f64; M]; M];
 
+/// Is state `i` one of the block's?
 fn inside(i: usize) -> bool {
     STATES.contains(&i)
 }

@@ -817,11 +817,6 @@ fn condense(
             &gamma[j * np..(j + 1) * np]
         }
     };
-    // Every sum H and g need, as (i, j): H's (i, j), or g's i for j = nv.
-    pairs.clear();
-    for i in 0..nv {
-        pairs.extend((i..=nv).map(|j| (i, j)));
-    }
     // Every entry of both is written below; they are the last step's when of its size.
     if h.shape() != (nv, nv) {
         *h = DMatrix::zeros(nv, nv);
@@ -829,19 +824,29 @@ fn condense(
     if g.len() != nv {
         *g = DVector::zeros(nv);
     }
+    // The sum for (i, j): H's (i, j), or g's i for j = nv.
+    let mut put = |v: f64, (i, j): (usize, usize)| {
+        if j == nv {
+            g[i] = v * 2.0;
+        } else {
+            h[(i, j)] = v * 2.0;
+            h[(j, i)] = v * 2.0;
+        }
+    };
     if nv == 5 {
         // The usual case (one channel, five moves): all 20 sums in two passes of ten over
-        // the columns (`pairs` is in `sums_of_five`'s order, built by the same rule).
+        // the columns.
         let values = sums_of_five(std::array::from_fn(column));
-        for (v, &(i, j)) in values.iter().zip(pairs.iter()) {
-            if j == nv {
-                g[i] = v * 2.0;
-            } else {
-                h[(i, j)] = v * 2.0;
-                h[(j, i)] = v * 2.0;
-            }
-        }
+        values
+            .iter()
+            .zip(FIVE_PAIRS)
+            .for_each(|(&v, ij)| put(v, ij));
         return;
+    }
+    // Every sum H and g need, as (i, j), in the same order as `FIVE_PAIRS`.
+    pairs.clear();
+    for i in 0..nv {
+        pairs.extend((i..=nv).map(|j| (i, j)));
     }
     for group in pairs.chunks(4) {
         // A short last group repeats its first sum.
@@ -850,14 +855,7 @@ fn condense(
             std::array::from_fn(|c| column(pick(c).0)),
             std::array::from_fn(|c| column(pick(c).1)),
         );
-        for (v, &(i, j)) in values.iter().zip(group) {
-            if j == nv {
-                g[i] = v * 2.0;
-            } else {
-                h[(i, j)] = v * 2.0;
-                h[(j, i)] = v * 2.0;
-            }
-        }
+        values.iter().zip(group).for_each(|(&v, &ij)| put(v, ij));
     }
 }
 
@@ -879,25 +877,27 @@ struct Workspace {
     g: DVector<f64>,
 }
 
-/// The 20 sums H and g need for five decisions, in `condense`'s order of pairs ((0, 0),
-/// (0, 1), ..., (0, 5), (1, 1), ..., (4, 5); column 5 the error), each summed from its
-/// first term in order, as `dots4` sums them: every column's entry is read once per
-/// period for the ten sums of each half, which keep their values in registers.
-fn sums_of_five(columns: [&[f64]; 6]) -> [f64; 20] {
-    const PAIRS: [(usize, usize); 20] = {
-        let mut pairs = [(0, 0); 20];
-        let (mut i, mut n) = (0, 0);
-        while i < 5 {
-            let mut j = i;
-            while j <= 5 {
-                pairs[n] = (i, j);
-                n += 1;
-                j += 1;
-            }
-            i += 1;
+/// The 20 sums H and g need for five decisions, as (i, j) pairs of columns: (0, 0), (0, 1),
+/// ..., (0, 5), (1, 1), ..., (4, 5), column 5 being the error.
+const FIVE_PAIRS: [(usize, usize); 20] = {
+    let mut pairs = [(0, 0); 20];
+    let (mut i, mut n) = (0, 0);
+    while i < 5 {
+        let mut j = i;
+        while j <= 5 {
+            pairs[n] = (i, j);
+            n += 1;
+            j += 1;
         }
-        pairs
-    };
+        i += 1;
+    }
+    pairs
+};
+
+/// The sums of `FIVE_PAIRS`, in that order, each summed from its first term in order, as
+/// `dots4` sums them: every column's entry is read once per period for the ten sums of
+/// each half, which keep their values in registers.
+fn sums_of_five(columns: [&[f64]; 6]) -> [f64; 20] {
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // k picks one entry of each of six columns
     fn half<const FROM: usize>(columns: &[&[f64]; 6], acc: &mut [f64; 20]) {
@@ -907,7 +907,7 @@ fn sums_of_five(columns: [&[f64]; 6]) -> [f64; 20] {
         for k in 0..n {
             let v: [f64; 6] = std::array::from_fn(|c| columns[c][k]);
             for (p, sum) in sums.iter_mut().enumerate() {
-                let (i, j) = PAIRS[FROM + p];
+                let (i, j) = FIVE_PAIRS[FROM + p];
                 *sum += v[i] * v[j];
             }
         }
@@ -1086,6 +1086,7 @@ mod tests {
             let mut n = 0;
             for i in 0..5 {
                 for j in i..=5 {
+                    assert_eq!(FIVE_PAIRS[n], (i, j));
                     let four = dots4([&cols[i][..]; 4], [&cols[j][..]; 4]);
                     assert_eq!(all[n].to_bits(), four[0].to_bits(), "({i}, {j})");
                     n += 1;
