@@ -733,3 +733,60 @@ fn every_committed_scenario_loads() {
     }
     assert!(loaded >= 20, "{loaded} scenarios");
 }
+
+/// `trial bench --json` on small scenarios reports the MPC step timed without the parts'
+/// stopwatch, the same steps with it, the cost of one clock read, and every part of the step:
+/// the figures' presence and sanity, not their size (speed is a benchmark's business).
+#[test]
+fn bench_reports_the_step_with_and_without_the_parts_stopwatch() {
+    let o = trial(&[
+        "bench",
+        "--json",
+        "--repeat",
+        "1",
+        "--scenario",
+        "scenarios/smoke.toml",
+        "--uva-padova-scenario",
+        "scenarios/uva_padova/simglucose_parity.toml",
+        "--mpc-scenario",
+        "scenarios/smoke_mpc.toml",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
+    let figure = |k: &str| {
+        report
+            .get(k)
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or_else(|| panic!("no figure {k} in {report:?}"))
+    };
+    for k in [
+        "mpc_step_median_us",
+        "mpc_step_p99_us",
+        "mpc_step_profiled_median_us",
+        "clock_read_ns",
+    ] {
+        assert!(
+            figure(k).is_finite() && figure(k) > 0.0,
+            "{k}: {}",
+            figure(k)
+        );
+    }
+    assert!(figure("mpc_step_p99_us") >= figure("mpc_step_median_us"));
+    for part in [
+        "estimate",
+        "detect",
+        "linearize",
+        "discretize",
+        "predict",
+        "condense",
+        "qp",
+        "safety",
+    ] {
+        let share = figure(&format!("mpc_part_{part}_share"));
+        assert!(share > 0.0 && share < 1.0, "{part}: share {share}");
+        assert!(
+            figure(&format!("mpc_part_{part}_median_us")) >= 0.0,
+            "{part}"
+        );
+    }
+}

@@ -7,9 +7,12 @@
 //!   arm x patient on `--threads` threads: wall time and cost per patient-day;
 //! - the MPC (default `scenarios/bench_mpc.toml`: ohsu99, 2 days, every MPC arm): the cost of
 //!   one controller step (estimate + linearise + predict + QP + safety) as median and p99 over
-//!   all steps of its first arm, the median and share of each part of the step (estimate,
-//!   detect, linearise, discretise, predict, condense, QP, safety), the QP iterations, and
-//!   each arm's closed-loop cost per patient-day on `--threads` threads.
+//!   all steps of its first arm, timed as a run takes them (no clock read inside the step);
+//!   then, in a second pass over the same steps with a stopwatch between the parts, the
+//!   median and share of each part of the step (estimate, detect, linearise, discretise,
+//!   predict, condense, QP, safety) and the step's median with those reads; the cost of one
+//!   clock read; the QP iterations; and each arm's closed-loop cost per patient-day on
+//!   `--threads` threads.
 
 use super::Failure;
 use crate::closed_loop::controller::mpc::StepParts;
@@ -155,52 +158,68 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     let ControllerConfig::Mpc(settings) = &arm.controller else {
         unreachable!()
     };
-    let (mut steps, mut parts, mut iters) = (Vec::new(), Vec::new(), Vec::new());
+    // Each patient twice, back to back: without the parts' stopwatch, for the step's own
+    // cost (each clock read costs tens to hundreds of ns on this kind of machine, and the
+    // stopwatch reads it 9 times a step), then with it, for the parts. Interleaved, so that
+    // a change in the machine's speed falls on both alike.
+    let (mut steps, mut profiled_steps, mut parts, mut iters) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for p in &s.patients {
         let seed = patient_seed(s.seed, &p.id);
         let schedule = s.meals.schedule(&p.id, seed);
         let plan = arm.pramlintide.plan(p);
-        let mut inner = Mpc::new(
-            crate::closed_loop::controller::MpcSettings {
-                pramlintide: plan,
-                ..settings.clone()
-            },
-            p.physiology.weight_kg(),
-            p.therapy.basal_u_per_h,
-        );
-        inner.profile(true);
-        let mut timed = TimedMpc {
-            inner,
-            step_seconds: Vec::new(),
-            parts: Vec::new(),
-            qp_iterations: Vec::new(),
-        };
-        if run_patient(
-            p,
-            &schedule,
-            &s.settings,
-            arm.announce,
-            plan,
-            &mut timed,
-            seed,
-        )
-        .is_ok()
-        {
-            steps.extend(timed.step_seconds);
-            parts.extend(timed.parts);
-            iters.extend(timed.qp_iterations);
+        for profile in [false, true] {
+            let mut inner = Mpc::new(
+                crate::closed_loop::controller::MpcSettings {
+                    pramlintide: plan,
+                    ..settings.clone()
+                },
+                p.physiology.weight_kg(),
+                p.therapy.basal_u_per_h,
+            );
+            inner.profile(profile);
+            let mut timed = TimedMpc {
+                inner,
+                step_seconds: Vec::new(),
+                parts: Vec::new(),
+                qp_iterations: Vec::new(),
+            };
+            if run_patient(
+                p,
+                &schedule,
+                &s.settings,
+                arm.announce,
+                plan,
+                &mut timed,
+                seed,
+            )
+            .is_err()
+            {
+                break;
+            }
+            if profile {
+                profiled_steps.extend(timed.step_seconds);
+                parts.extend(timed.parts);
+            } else {
+                steps.extend(timed.step_seconds);
+                iters.extend(timed.qp_iterations);
+            }
         }
     }
     if steps.is_empty() {
         return;
     }
     let n = steps.len();
-    let total: f64 = steps.iter().sum();
     let (med, p99) = (median(steps.clone()) * 1e6, quantile(steps, 0.99) * 1e6);
+    let total: f64 = profiled_steps.iter().sum();
+    let profiled_med = median(profiled_steps) * 1e6;
+    let clock_ns = clock_read_ns();
     let (it_med, it_max) = (median(iters.clone()), quantile(iters, 1.0));
     for (k, v) in [
         ("mpc_step_median_us", med),
         ("mpc_step_p99_us", p99),
+        ("mpc_step_profiled_median_us", profiled_med),
+        ("clock_read_ns", clock_ns),
         ("mpc_qp_iterations_median", it_med),
         ("mpc_qp_iterations_max", it_max),
     ] {
@@ -208,12 +227,12 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     }
     if !json {
         println!(
-            "MPC step ({}, {n} steps, 1 thread): median {med:.2} us, p99 {p99:.2} us; QP {it_med} iterations (max {it_max}); by part (median, share of all step time):",
+            "MPC step ({}, {n} steps, 1 thread): median {med:.2} us, p99 {p99:.2} us (with the parts' stopwatch: median {profiled_med:.2} us; one clock read {clock_ns:.0} ns); QP {it_med} iterations (max {it_max}); by part (median, share of all step time):",
             arm.name,
         );
     }
-    // Each part: its median over steps, and its share of the total step time (what the
-    // clock reads between parts, about 25 ns each, falls outside every part).
+    // Each part: its median over steps, and its share of the total step time with the
+    // stopwatch on (each part includes one clock read).
     for (i, (name, _)) in StepParts::default().named().iter().enumerate() {
         let xs: Vec<f64> = parts.iter().map(|p| p.named()[i].1).collect();
         let share = xs.iter().sum::<f64>() / total;
@@ -224,6 +243,22 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
             println!("  {name:<11} {med:7.3} us  {:5.1}%", 100.0 * share);
         }
     }
+}
+
+/// The median cost of one `Instant::now()`, ns, over 101 batches of 1,000 back-to-back
+/// reads: what the step's figures include per read of the clock.
+fn clock_read_ns() -> f64 {
+    let batches = (0..101)
+        .map(|_| {
+            let t = Instant::now();
+            let mut last = t;
+            for _ in 0..1000 {
+                last = std::hint::black_box(Instant::now());
+            }
+            (last - t).as_secs_f64() * 1e6
+        })
+        .collect();
+    median(batches)
 }
 
 /// Seconds to run every patient's plant alone through its meal schedule on constant basal.

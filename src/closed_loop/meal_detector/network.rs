@@ -242,10 +242,14 @@ impl Inference {
                     let wi: &[f64; SIDE] = wi.try_into().expect("a group's weights");
                     sums = std::array::from_fn(|c| sums[c] + wi[c] * xi);
                 }
-                let z: [f64; SIDE] = std::array::from_fn(|c| biases[c] + sums[c]);
-                // (A closure, which the compiler inlines; `&tanh` it called.)
-                #[allow(clippy::redundant_closure)]
-                let sums = if li == last { z } else { z.map(|v| tanh(v)) };
+                let mut sums: [f64; SIDE] = std::array::from_fn(|c| biases[c] + sums[c]);
+                // (A plain loop: the compiler inlines the tanh in it and computes two at a
+                // time, where `array::map` it sometimes left as a call per entry.)
+                if li != last {
+                    for v in sums.iter_mut() {
+                        *v = tanh(*v);
+                    }
+                }
                 let o = o0 * SIDE;
                 let kept = SIDE.min(layer.outputs - o);
                 b[o..o + kept].copy_from_slice(&sums[..kept]);

@@ -29,6 +29,7 @@ pub struct Discrete {
 }
 
 /// Continuous-time (A, c) at `x`.
+#[inline]
 pub fn continuous(
     model: &ProcessModel,
     x: &[f64; N],
@@ -165,10 +166,13 @@ fn discretize_states<const M: usize>(
         mul(e, e, squared);
         std::mem::swap(&mut e, &mut squared);
     }
-    // Undo the balancing: exp(X) = D exp(X~) D^-1, and the same for G.
+    // Undo the balancing: exp(X) = D exp(X~) D^-1, and the same for G. (D's entries are
+    // powers of two, so their reciprocals, and every product below, are exact: the same
+    // bits as dividing, without 121 divisions.)
+    let inv_d = d.map(|v| 1.0 / v);
     for r in 0..M {
         for q in 0..M {
-            let f = d[r] / d[q];
+            let f = d[r] * inv_d[q];
             e[r][q] *= f;
             g[r][q] *= f;
         }
@@ -182,9 +186,11 @@ fn discretize_states<const M: usize>(
 /// to change) and into `d`.
 #[allow(clippy::needless_range_loop)] // row i and column i side by side read best indexed
 fn balance<const M: usize>(x: &mut [[f64; M]; M], d: &mut [f64; M]) {
+    // Powers of two: multiplying by a reciprocal is exact, and the same bits as dividing.
+    let inv_d = d.map(|v| 1.0 / v);
     for i in 0..M {
         for j in 0..M {
-            x[i][j] *= d[j] / d[i];
+            x[i][j] *= d[j] * inv_d[i];
         }
     }
     for _sweep in 0..10 {
@@ -216,8 +222,9 @@ fn balance<const M: usize>(x: &mut [[f64; M]; M], d: &mut [f64; M]) {
             if (c + r) < 0.95 * total {
                 changed = true;
                 d[i] *= f;
+                let inv_f = 1.0 / f;
                 for j in 0..M {
-                    x[i][j] /= f;
+                    x[i][j] *= inv_f;
                     x[j][i] *= f;
                 }
             }
@@ -283,9 +290,31 @@ pub fn discretize_from(
         for (r, &i) in idx.iter().enumerate() {
             for (q, &j) in idx.iter().enumerate() {
                 d.ad[(i, j)] = e[r][q];
-                d.bd[(i, 0)] += g[r][q] * b[j][0];
-                d.bd[(i, 1)] += g[r][q] * b[j][1];
-                d.cd[i] += g[r][q] * c[j];
+            }
+        }
+        // Bd = G B and cd = G c, each entry summed over q ascending from 0, leaving out the
+        // terms whose factor from B or c is an exact 0 (zero_skipping.rs: the same bits; B
+        // has one nonzero per input, c a few).
+        let columns: [[f64; M]; 3] = [
+            std::array::from_fn(|q| b[idx[q]][0]),
+            std::array::from_fn(|q| b[idx[q]][1]),
+            std::array::from_fn(|q| c[idx[q]]),
+        ];
+        for (col, w) in columns.iter().enumerate() {
+            let (mut terms, mut n) = ([0; M], 0);
+            for (q, &wq) in w.iter().enumerate() {
+                if wq != 0.0 {
+                    terms[n] = q;
+                    n += 1;
+                }
+            }
+            for (r, &i) in idx.iter().enumerate() {
+                let sum = terms[..n].iter().fold(0.0, |sum, &q| sum + g[r][q] * w[q]);
+                if col < 2 {
+                    d.bd[(i, col)] = sum;
+                } else {
+                    d.cd[i] = sum;
+                }
             }
         }
     }

@@ -390,13 +390,17 @@ impl Mpc {
     fn reference(&self, g0: f64, r: &mut Vec<f64>) {
         let (t, np) = (self.settings.target_mg_dl, self.settings.horizon_steps);
         r.clear();
-        r.extend((1..=np).map(|k| {
-            if g0 > t {
-                g0 + (t - g0) * k as f64 / np as f64
-            } else {
-                t - (t - g0) * self.approach[k - 1]
+        r.resize(np, 0.0);
+        // One loop per branch, which the compiler vectorises (the divisions two at a time).
+        if g0 > t {
+            for (k, rk) in r.iter_mut().enumerate() {
+                *rk = g0 + (t - g0) * (k + 1) as f64 / np as f64;
             }
-        }));
+        } else {
+            for (rk, a) in r.iter_mut().zip(&self.approach) {
+                *rk = t - (t - g0) * a;
+            }
+        }
     }
 
     /// The most pramlintide the MPC may choose this period (independent arm): the per-period
@@ -593,8 +597,8 @@ impl Mpc {
             .is_some_and(|v| structure::moves_within(&v, &structure::PRAMLINTIDE));
         let out = (&mut *free, &mut step_i[..], &mut step_p[..]);
         // The unaware pattern lies inside the aware one, so either fit allows the aware kernel.
-        let unaware = structure::fits(&d.ad, &structure::UNAWARE);
-        let aware = unaware || structure::fits(&d.ad, &structure::AWARE);
+        let unaware = structure::fits(&d.ad, &structure::UNAWARE_OFF);
+        let aware = unaware || structure::fits(&d.ad, &structure::AWARE_OFF);
         match (unaware, aware, insulin_states) {
             // (A pram-unaware model has no pramlintide step; the aware kernel serves any
             // other, and leaves the unaware one inlined once.)

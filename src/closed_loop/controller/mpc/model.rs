@@ -147,6 +147,7 @@ impl ProcessModel {
 
     /// The linear (input-free) part shared by both linearisations: every row but the
     /// nonlinear entries of Q1, M1 and M2.
+    #[inline]
     fn linear_part(&self) -> [[f64; N]; N] {
         let mut a = [[0.0; N]; N];
         a[ix::Q1][ix::Q2] = K12;
@@ -171,6 +172,7 @@ impl ProcessModel {
 
     /// The Jacobian DxF at `x` ("FOH", the paper's Eq 17-18): the frozen form below plus the
     /// derivatives it leaves out, of X Q1 in Q1 and of the pramlintide slowing in P.
+    #[inline]
     pub fn jacobian(&self, x: &[f64; N]) -> [[f64; N]; N] {
         let mut a = self.frozen(x);
         a[ix::Q1][ix::Q1] = -(x[ix::X] + P1 + K21);
@@ -191,6 +193,7 @@ impl ProcessModel {
     /// The frozen-coefficient matrix ("ZOH"): the gut rates frozen at the current pramlintide
     /// level, and the product X Q1 written as Q1* X, so that insulin still acts on predicted
     /// glucose through the frozen glucose level. F(x*) = A x* + p1 Q1b e_Q1 holds exactly.
+    #[inline]
     pub fn frozen(&self, x: &[f64; N]) -> [[f64; N]; N] {
         let mut a = self.linear_part();
         let (_, e1, e2) = self.pram_effect(x);

@@ -168,12 +168,41 @@ pub fn moves_within(x: &[f64; N], mask: &[[bool; N]; N]) -> bool {
     (0..N).all(|i| mask[i].contains(&true) || x[i] == 0.0)
 }
 
-/// Is every nonzero entry of `a` among the mask's? (Inlined, so that a constant mask's
-/// entries decide at compile time which of `a`'s are compared.)
+/// Is every nonzero entry of `a` among the mask's? `off` is the mask as [`off_bits`] writes
+/// it: every entry is tested, by integer operations without a branch, cheaper on 121
+/// entries than stopping at the first misfit.
 #[inline(always)]
-pub fn fits(a: &SMatrix<f64, N, N>, mask: &[[bool; N]; N]) -> bool {
-    (0..N).all(|k| (0..N).all(|i| mask[i][k] || a[(i, k)] == 0.0))
+pub fn fits(a: &SMatrix<f64, N, N>, off: &[u64; N * N]) -> bool {
+    let bits = a
+        .as_slice()
+        .iter()
+        .zip(off)
+        .fold(0, |acc, (v, m)| acc | (v.to_bits() & m));
+    bits == 0
 }
+
+/// A mask as `fits` applies it, in nalgebra's column-major order: for an entry off the mask
+/// every bit but the sign (so that ±0 passes, as `v == 0.0` does, and anything else,
+/// NaN included, does not), for one on it none.
+pub const fn off_bits(mask: &[[bool; N]; N]) -> [u64; N * N] {
+    let mut off = [0; N * N];
+    let mut k = 0;
+    while k < N {
+        let mut i = 0;
+        while i < N {
+            if !mask[i][k] {
+                off[k * N + i] = !(1 << 63);
+            }
+            i += 1;
+        }
+        k += 1;
+    }
+    off
+}
+
+/// [`UNAWARE`] and [`AWARE`] as `fits` applies them.
+pub const UNAWARE_OFF: [u64; N * N] = off_bits(&UNAWARE);
+pub const AWARE_OFF: [u64; N * N] = off_bits(&AWARE);
 
 /// `a`'s entries as the kernels read them.
 pub fn entries(a: &SMatrix<f64, N, N>) -> &[f64; N * N] {
@@ -232,7 +261,7 @@ pub(super) mod tests {
             let (mut nonzero, states) = (0, moved.len());
             for _ in 0..300 {
                 let a = on_mask(&mut rng, &mask);
-                assert!(fits(&a, &mask));
+                assert!(fits(&a, &off_bits(&mask)));
                 let x = SVector::<f64, N>::from_fn(|k, _| {
                     if moved.contains(&k) {
                         rng.normal() * 10f64.powf(6.0 * rng.uniform() - 3.0)
@@ -386,11 +415,17 @@ pub(super) mod tests {
     #[test]
     fn a_matrix_off_the_mask_does_not_fit() {
         let mut a = SMatrix::<f64, N, N>::identity();
-        assert!(fits(&a, &UNAWARE) && fits(&a, &AWARE));
+        assert!(fits(&a, &UNAWARE_OFF) && fits(&a, &AWARE_OFF));
+        // Off both masks, a zero of either sign fits, as `== 0.0` has it; NaN does not.
+        a[(2, 0)] = -0.0;
+        assert!(fits(&a, &UNAWARE_OFF) && fits(&a, &AWARE_OFF));
+        a[(2, 0)] = f64::NAN;
+        assert!(!fits(&a, &UNAWARE_OFF) && !fits(&a, &AWARE_OFF));
+        a[(2, 0)] = 0.0;
         a[(5, 8)] = 1e-30; // M1 slowed by QP2: aware only
-        assert!(fits(&a, &AWARE) && !fits(&a, &UNAWARE));
+        assert!(fits(&a, &AWARE_OFF) && !fits(&a, &UNAWARE_OFF));
         a[(2, 0)] = 1.0; // glucose feeding xI: neither
-        assert!(!fits(&a, &AWARE));
+        assert!(!fits(&a, &AWARE_OFF));
     }
 
     /// The model's own matrices fit: pram-aware with a meal and pramlintide on board (FOH
@@ -414,7 +449,7 @@ pub(super) mod tests {
             let (a, c) = continuous(&m, &x, kind);
             let d = discretize(&m, &a, &c, 5.0);
             let mask = if aware { &AWARE } else { &UNAWARE };
-            assert!(fits(&d.ad, mask), "aware {aware} {kind:?}");
+            assert!(fits(&d.ad, &off_bits(mask)), "aware {aware} {kind:?}");
             // The mask is not loose: with FOH, every entry on it is nonzero here (ZOH
             // freezes the pramlintide slowing, so its Ad has no pramlintide couplings).
             if kind == Linearization::Zoh {
