@@ -53,10 +53,10 @@ ci:
 # under every committed OHSU
 # calibrations: every cell's best-fit value and [min, max] over each protocol's ensemble.
 CALIBRATIONS := --calibration calibration/results/protocol_a --calibration calibration/results/protocol_b --calibration calibration/results/protocol_d --calibration calibration/results/protocol_d_ohsu_world
+# One command for both runs, so that their common insulin-only arm runs once (src/shared_results.rs).
 paper: build
-	$(TRIAL) run scenarios/table3.toml --quiet --restart
+	$(TRIAL) run scenarios/table3.toml scenarios/table4.toml --quiet --restart
 	$(TRIAL) paper runs/table3 --table table3 $(CALIBRATIONS) > /dev/null
-	$(TRIAL) run scenarios/table4.toml --quiet --restart
 	$(TRIAL) paper runs/table4 --table table4 $(CALIBRATIONS) > /dev/null
 	@echo "wrote runs/table3/table3.md and runs/table4/table4.md"
 

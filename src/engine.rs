@@ -8,10 +8,12 @@ use crate::closed_loop::{LoopError, LoopResult, Trace, run_patient};
 use crate::metrics::{self, Outcome};
 use crate::rng::patient_seed;
 use crate::scenario::{ControllerConfig, FaultKind, Scenario};
+use crate::shared_results::{self, SharedResults};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::io::IsTerminal;
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Arc;
 
 /// Run options that are not part of the scenario.
 #[derive(Clone, Debug, Default)]
@@ -20,6 +22,8 @@ pub struct RunOptions {
     pub keep_traces: bool,
     /// Show a progress bar (only drawn when stderr is a terminal).
     pub progress: bool,
+    /// Results shared with the other scenarios of the command (`shared_results.rs`).
+    pub shared: Option<Arc<SharedResults>>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -72,10 +76,27 @@ pub fn run_jobs(
         ProgressStyle::with_template("{bar:40} {pos}/{len} patient-arms  {elapsed} (eta {eta})")
             .expect("static template"),
     );
+    let keys = options
+        .shared
+        .as_ref()
+        .map(|_| shared_results::job_keys(scenario, options.keep_traces));
     let results: Vec<PatientResult> = jobs
         .par_iter()
         .map(|&(a, p)| {
-            let r = run_one(scenario, a, p, options.keep_traces);
+            let shared = options.shared.as_deref().zip(
+                keys.as_ref()
+                    .and_then(|k| k.get(&(a, scenario.patients[p].id.clone()))),
+            );
+            let r = match shared.and_then(|(s, k)| s.get(k, a, &scenario.arms[a].name)) {
+                Some(r) => r,
+                None => {
+                    let r = run_one(scenario, a, p, options.keep_traces);
+                    if let Some((s, k)) = shared {
+                        s.offer(k, &r);
+                    }
+                    r
+                }
+            };
             on_done(&r);
             bar.inc(1);
             r

@@ -35,6 +35,7 @@ pub mod safety;
 pub mod scenario;
 pub mod shard;
 pub mod shared_inputs;
+pub mod shared_results;
 pub mod stats;
 pub mod table;
 pub mod toml_input;

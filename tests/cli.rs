@@ -790,3 +790,103 @@ fn bench_reports_the_step_with_and_without_the_parts_stopwatch() {
         );
     }
 }
+
+/// Two scenarios in one `trial run` (each into runs/<its name>): the job they share (an arm
+/// equal in every setting, under another name) runs once, the tables are those of the two
+/// run alone, byte for byte, and an arm that differs in one setting is not shared.
+#[test]
+fn scenarios_of_one_run_share_equal_jobs_and_keep_their_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cohort = root().join("cohorts/smoke.csv");
+    let model = root().join("models/mdd_insulin_only.json");
+    let head = |name: &str| {
+        format!(
+            "name = \"{name}\"\nseed = 3\ncohort = {:?}\n[meals]\nsource = \"generate\"\n\
+             min_days = 1\nmax_days = 1\n[sensor]\nkind = \"dexcom_g6\"\n",
+            cohort.to_str().unwrap()
+        )
+    };
+    let mpc = |name: &str, extra: &str| {
+        format!(
+            "[[arms]]\nname = \"{name}\"\ncontroller = \"mpc\"\n{extra}[arms.announce]\n\
+             fraction = 0.0\n[arms.mdd]\nmodel = {:?}\n",
+            model.to_str().unwrap()
+        )
+    };
+    let a = format!(
+        "{}{}[[arms]]\nname = \"standard\"\ncontroller = \"standard_therapy\"\n",
+        head("shared_a"),
+        mpc("insulin_only", "")
+    );
+    let b = format!(
+        "{}{}{}",
+        head("shared_b"),
+        mpc("target_115", "[arms.mpc]\ntarget_mg_dl = 115.0\n"),
+        mpc("control", "")
+    );
+    std::fs::write(tmp.path().join("a.toml"), a).unwrap();
+    std::fs::write(tmp.path().join("b.toml"), b).unwrap();
+    let run = |dir: &Path, args: &[&str]| {
+        std::fs::create_dir_all(dir).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_trial"))
+            .arg("run")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let (pa, pb) = (tmp.path().join("a.toml"), tmp.path().join("b.toml"));
+    let (pa, pb) = (pa.to_str().unwrap(), pb.to_str().unwrap());
+    let together = tmp.path().join("together");
+    let stdout = run(&together, &[pa, pb]);
+    // The 6 patients of `control` take `insulin_only`'s results; `target_115` runs.
+    assert!(
+        stdout.contains("6 taken from an earlier scenario of this command"),
+        "{stdout}"
+    );
+    let alone = tmp.path().join("alone");
+    run(&alone, &[pa, "-q"]);
+    run(&alone, &[pb, "-q"]);
+    for name in ["shared_a", "shared_b"] {
+        let files: Vec<_> = std::fs::read_dir(alone.join("runs").join(name))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|f| f != "run.json")
+            .collect();
+        assert!(files.len() >= 5, "{files:?}");
+        for f in files {
+            let (x, y) = (
+                read(&together.join("runs").join(name).join(&f)),
+                read(&alone.join("runs").join(name).join(&f)),
+            );
+            assert!(
+                x == y,
+                "{name}/{f:?} differs between the shared and the separate runs"
+            );
+        }
+    }
+    // Several scenarios take no --out, two of one name would write one directory, and a bad
+    // scenario anywhere stops the command before the first runs.
+    std::fs::write(
+        tmp.path().join("bad.toml"),
+        "name = \"bad\"\nseed = \"x\"\n",
+    )
+    .unwrap();
+    let bad = tmp.path().join("bad.toml");
+    for args in [
+        vec![pa, pb, "--out", "x"],
+        vec![pa, pa],
+        vec![pa, bad.to_str().unwrap()],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_trial"))
+            .arg("run")
+            .args(&args)
+            .current_dir(tmp.path())
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(!tmp.path().join("runs").exists(), "{args:?} wrote output");
+    }
+}

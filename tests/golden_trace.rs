@@ -30,6 +30,7 @@ fn todays_rows() -> Vec<(String, String, u32, [f64; 5])> {
     let options = trial::engine::RunOptions {
         keep_traces: true,
         progress: false,
+        ..Default::default()
     };
     let mut rows = Vec::new();
     for r in trial::engine::run(&scenario, &options) {

@@ -71,6 +71,7 @@ fn pipeline_equals_hand_loop(cohort: Option<&std::path::Path>, tolerance: f64) {
     let options = trial::engine::RunOptions {
         keep_traces: true,
         progress: false,
+        ..Default::default()
     };
     let results = trial::engine::run(&scenario, &options);
     assert_eq!(results.len(), scenario.patients.len());

@@ -47,6 +47,7 @@ fn the_parity_scenario_drives_the_plant_as_a_hand_written_loop() {
     let options = trial::engine::RunOptions {
         keep_traces: true,
         progress: false,
+        ..Default::default()
     };
     let results = trial::engine::run(&scenario, &options);
     for (r, p) in results.iter().zip(&scenario.patients) {

@@ -104,6 +104,7 @@ fn run(
         restart: !resume,
         keep_parts: false,
         progress: false,
+        shared: None,
     };
     // Workers take the interpreter in turn for Python controllers; the rest runs in parallel.
     let report = py

@@ -301,6 +301,7 @@ impl Evaluator {
         let options = RunOptions {
             keep_traces: false,
             progress: self.progress,
+            ..Default::default()
         };
         let results = engine::run_jobs(&synthetic, &jobs, &options, &journal);
         if let Some(e) = journal_error.into_inner().expect("not poisoned") {

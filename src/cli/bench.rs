@@ -313,6 +313,7 @@ fn journal_costs(
         &RunOptions {
             keep_traces: true,
             progress: false,
+            ..Default::default()
         },
     );
     let per_result_us = |rs: &[engine::PatientResult]| -> anyhow::Result<(f64, f64)> {

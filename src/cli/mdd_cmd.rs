@@ -81,6 +81,7 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
                 &RunOptions {
                     keep_traces: true,
                     progress: true,
+                    ..Default::default()
                 },
             );
             let mut rows = Rows::default();
@@ -197,6 +198,7 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
                 &RunOptions {
                     keep_traces: false,
                     progress: true,
+                    ..Default::default()
                 },
             );
             let table = crate::table::schema::summary(&results);

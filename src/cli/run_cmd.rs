@@ -1,19 +1,26 @@
-//! `trial run SCENARIO.toml`: parse, call [`crate::run::execute`], print. Exit 1 when a
-//! patient failed (its row says why).
+//! `trial run SCENARIO.toml...`: parse every scenario, call [`crate::run::execute`] for each
+//! in turn (sharing equal jobs' results, `shared_results.rs`), print. Exit 1 when a patient
+//! failed (its row says why).
 
 use super::Failure;
 use crate::engine::{self, Status};
+use crate::error::InputError;
 use crate::run::{self, RunRequest};
 use crate::shard::ShardSpec;
+use crate::shared_results::{self, SharedResults};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
-    /// The scenario file (TOML).
-    pub scenario: PathBuf,
-    /// Output directory (default: runs/<scenario name>).
+    /// The scenario file (TOML); several run one after the other, each into
+    /// runs/<its name>, and a job equal to one of an earlier scenario in everything that
+    /// determines its result takes that result (e.g. Tables 3 and 4's insulin-only arm).
+    #[arg(required = true, num_args = 1..)]
+    pub scenarios: Vec<PathBuf>,
+    /// Output directory (default: runs/<scenario name>); only with one scenario.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Worker threads (default: all cores). Results do not depend on it.
@@ -58,33 +65,90 @@ pub struct RunArgs {
 pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
     let t0 = Instant::now();
     super::check_threads(args.threads)?;
-    let scenario = run::load_scenario(
-        &args.scenario,
-        run::Overrides {
-            settings: args.settings.as_deref(),
-            seed: args.seed,
-            patients: args.patients.as_deref(),
-            cohort: args.cohort.as_deref(),
-        },
-    )?;
-    for w in &scenario.warnings {
-        eprintln!("warning: {w}");
+    if args.scenarios.len() > 1 && args.out.is_some() {
+        return Err(InputError::arg(
+            "--out",
+            "takes one scenario; with several, each writes runs/<its name>",
+        )
+        .into());
     }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| Path::new("runs").join(&scenario.name));
+    // Every scenario is read and checked before any runs, so that a bad one leaves no
+    // output behind.
+    let mut scenarios = Vec::new();
+    for path in &args.scenarios {
+        let scenario = run::load_scenario(
+            path,
+            run::Overrides {
+                settings: args.settings.as_deref(),
+                seed: args.seed,
+                patients: args.patients.as_deref(),
+                cohort: args.cohort.as_deref(),
+            },
+        )?;
+        for w in &scenario.warnings {
+            eprintln!("warning: {w}");
+        }
+        scenarios.push(scenario);
+    }
+    let outs: Vec<PathBuf> = scenarios
+        .iter()
+        .map(|s| {
+            args.out
+                .clone()
+                .unwrap_or_else(|| Path::new("runs").join(&s.name))
+        })
+        .collect();
+    if let Some((i, _)) = outs
+        .iter()
+        .enumerate()
+        .find(|(i, o)| outs[..*i].contains(o))
+    {
+        return Err(InputError::new(
+            &args.scenarios[i],
+            "name",
+            format!(
+                "`{}` is the name of an earlier scenario of this command, whose \
+                 output directory it would overwrite",
+                scenarios[i].name
+            ),
+        )
+        .into());
+    }
+    let shared = (scenarios.len() > 1).then(|| {
+        let keys: Vec<_> = scenarios
+            .iter()
+            .map(|s| shared_results::job_keys(s, args.traces))
+            .collect();
+        Arc::new(SharedResults::across(&keys))
+    });
     let pool = super::thread_pool(args.threads)?;
-    let request = RunRequest {
-        out: out.clone(),
-        traces: args.traces,
-        shard: args.shard,
-        resume: args.resume,
-        restart: args.restart,
-        keep_parts: args.keep_parts,
-        progress: !args.quiet,
-    };
-    let r = run::execute(scenario, &request, &pool, t0)?;
+    let mut any_failed = false;
+    for (scenario, out) in scenarios.into_iter().zip(outs) {
+        let request = RunRequest {
+            out: out.clone(),
+            traces: args.traces,
+            shard: args.shard,
+            resume: args.resume,
+            restart: args.restart,
+            keep_parts: args.keep_parts,
+            progress: !args.quiet,
+            shared: shared.clone(),
+        };
+        let before = shared.as_ref().map_or(0, |s| s.reused());
+        let r = run::execute(scenario, &request, &pool, t0)?;
+        let reused = shared.as_ref().map_or(0, |s| s.reused()) - before;
+        report(&args, &out, &r, reused);
+        any_failed |= r.failed > 0 && r.manifest.is_none();
+    }
+    Ok(if any_failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// What one scenario's run did, on stdout (unless quiet) and its failures on stderr.
+fn report(args: &RunArgs, out: &Path, r: &run::RunReport, reused: usize) {
     for w in &r.recomputed {
         eprintln!("warning: {w}");
     }
@@ -93,9 +157,14 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
     }
     if !args.quiet {
         let (threads, simulate_s, resumed) = (r.threads, r.simulate_s, r.resumed);
+        let shared = if reused > 0 {
+            format!(", {reused} taken from an earlier scenario of this command")
+        } else {
+            String::new()
+        };
         match &r.manifest {
             Some(m) => println!(
-                "shard {}/{}: {} patients x {} arms ({resumed} kept from before) in \
+                "shard {}/{}: {} patients x {} arms ({resumed} kept from before{shared}) in \
                  {simulate_s:.2} s on {threads} threads; parts in {}; combine the shards with \
                  `trial merge`",
                 m.shard,
@@ -107,8 +176,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
             None => {
                 println!("{}", r.markdown);
                 println!(
-                    "{} patient-arms ({} patient-days, {resumed} kept from an interrupted run) \
-                     in {simulate_s:.2} s on {threads} threads; wrote {}",
+                    "{} patient-arms ({} patient-days, {resumed} kept from an interrupted run\
+                     {shared}) in {simulate_s:.2} s on {threads} threads; wrote {}",
                     r.results.len(),
                     r.patient_days,
                     out.display()
@@ -117,12 +186,6 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         }
     }
     report_failures(&r.results);
-    // A shard's failed patients are results like any other; `trial merge` reports them.
-    Ok(if r.failed > 0 && r.manifest.is_none() {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
 }
 
 /// Tells stderr which patients failed and why.

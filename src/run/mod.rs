@@ -78,6 +78,8 @@ pub struct RunRequest {
     pub restart: bool,
     pub keep_parts: bool,
     pub progress: bool,
+    /// Results shared with the command's other scenarios (`shared_results.rs`).
+    pub shared: Option<std::sync::Arc<crate::shared_results::SharedResults>>,
 }
 
 /// What a run did.
@@ -156,6 +158,7 @@ pub fn execute(
     let options = RunOptions {
         keep_traces: req.traces,
         progress: req.progress,
+        shared: req.shared.clone(),
     };
     if let Some(m) = &manifest {
         let json = serde_json::to_vec_pretty(m).context("encoding shard.json")?;
