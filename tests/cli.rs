@@ -875,10 +875,18 @@ fn scenarios_of_one_run_share_equal_jobs_and_keep_their_bytes() {
     )
     .unwrap();
     let bad = tmp.path().join("bad.toml");
+    // (An arm whose controller only the Python package supplies: refused by `trial run`.)
+    let python = format!(
+        "{}[[arms]]\nname = \"p\"\ncontroller = \"python\"\n",
+        head("hosted")
+    );
+    std::fs::write(tmp.path().join("python.toml"), python).unwrap();
+    let python = tmp.path().join("python.toml");
     for args in [
         vec![pa, pb, "--out", "x"],
         vec![pa, pa],
         vec![pa, bad.to_str().unwrap()],
+        vec![pa, python.to_str().unwrap()],
     ] {
         let o = Command::new(env!("CARGO_BIN_EXE_trial"))
             .arg("run")

@@ -85,6 +85,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
                 cohort: args.cohort.as_deref(),
             },
         )?;
+        run::check_runnable(&scenario)?;
         for w in &scenario.warnings {
             eprintln!("warning: {w}");
         }
@@ -123,7 +124,10 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
     });
     let pool = super::thread_pool(args.threads)?;
     let mut any_failed = false;
-    for (scenario, out) in scenarios.into_iter().zip(outs) {
+    for (i, (scenario, out)) in scenarios.into_iter().zip(outs).enumerate() {
+        // run.json's times: the first run's from the command's start (every scenario's
+        // loading included), each later one's from its own.
+        let started = if i == 0 { t0 } else { Instant::now() };
         let request = RunRequest {
             out: out.clone(),
             traces: args.traces,
@@ -135,7 +139,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
             shared: shared.clone(),
         };
         let before = shared.as_ref().map_or(0, |s| s.reused());
-        let r = run::execute(scenario, &request, &pool, t0)?;
+        let r = run::execute(scenario, &request, &pool, started)?;
         let reused = shared.as_ref().map_or(0, |s| s.reused()) - before;
         report(&args, &out, &r, reused);
         any_failed |= r.failed > 0 && r.manifest.is_none();

@@ -102,6 +102,25 @@ pub struct RunReport {
     pub recomputed: Vec<String>,
 }
 
+/// Refuses a scenario this program cannot run by itself: an arm whose controller the host
+/// program was to supply (`controller = "python"`) and did not.
+pub fn check_runnable(scenario: &Scenario) -> Result<(), InputError> {
+    match scenario.arms.iter().find(
+        |a| matches!(&a.controller, scenario::ControllerConfig::Hosted(h) if h.factory.is_none()),
+    ) {
+        Some(arm) => Err(InputError::new(
+            &scenario.path,
+            "arms.controller",
+            format!(
+                "arm `{}`: {}",
+                arm.name,
+                crate::closed_loop::controller::hosted::NOT_SUPPLIED
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Runs `scenario` into `req.out` on `pool`; `t0` is when the command started (run.json).
 pub fn execute(
     mut scenario: Scenario,
@@ -110,20 +129,7 @@ pub fn execute(
     t0: Instant,
 ) -> Result<RunReport, Failure> {
     let out = &req.out;
-    if let Some(arm) = scenario.arms.iter().find(
-        |a| matches!(&a.controller, scenario::ControllerConfig::Hosted(h) if h.factory.is_none()),
-    ) {
-        return Err(InputError::new(
-            &scenario.path,
-            "arms.controller",
-            format!(
-                "arm `{}`: {}",
-                arm.name,
-                crate::closed_loop::controller::hosted::NOT_SUPPLIED
-            ),
-        )
-        .into());
-    }
+    check_runnable(&scenario)?;
     let _lock = lock(out)?;
     let fingerprint = parts::fingerprint(&scenario);
     let parts_dir = out.join(shard::PARTS_DIR);
