@@ -8,7 +8,7 @@ use crate::closed_loop::{LoopError, LoopResult, Trace, run_patient};
 use crate::metrics::{self, Outcome};
 use crate::rng::patient_seed;
 use crate::scenario::{ControllerConfig, FaultKind, Scenario};
-use crate::shared_results::{self, SharedResults};
+use crate::shared_results::SharedResults;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::io::IsTerminal;
@@ -76,17 +76,13 @@ pub fn run_jobs(
         ProgressStyle::with_template("{bar:40} {pos}/{len} patient-arms  {elapsed} (eta {eta})")
             .expect("static template"),
     );
-    let keys = options
-        .shared
-        .as_ref()
-        .map(|_| shared_results::job_keys(scenario, options.keep_traces));
     let results: Vec<PatientResult> = jobs
         .par_iter()
         .map(|&(a, p)| {
-            let shared = options.shared.as_deref().zip(
-                keys.as_ref()
-                    .and_then(|k| k.get(&(a, scenario.patients[p].id.clone()))),
-            );
+            let shared = options.shared.as_deref().and_then(|s| {
+                let key = s.key(&scenario.name, a, &scenario.patients[p].id)?;
+                Some((s, key))
+            });
             let r = match shared.and_then(|(s, k)| s.get(k, a, &scenario.arms[a].name)) {
                 Some(r) => r,
                 None => {

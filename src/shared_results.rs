@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub type JobKey = [u8; 32];
 
 /// Every job's key, by (arm index, patient id); jobs without a key are absent.
-pub fn job_keys(scenario: &Scenario, keep_traces: bool) -> HashMap<(usize, String), JobKey> {
+fn job_keys(scenario: &Scenario, keep_traces: bool) -> HashMap<(usize, String), JobKey> {
     let common = format!(
         "seed {}\nmeals {:?}\ntraces {keep_traces}\n",
         scenario.seed, scenario.meals
@@ -70,6 +70,8 @@ pub fn job_keys(scenario: &Scenario, keep_traces: bool) -> HashMap<(usize, Strin
 /// The results one command's scenarios share, filled as they run.
 #[derive(Debug, Default)]
 pub struct SharedResults {
+    /// Each scenario's jobs' keys, by scenario name (unique within a command).
+    keys: HashMap<String, HashMap<(usize, String), JobKey>>,
     /// Keys that more than one job of the command has: only those results are kept.
     wanted: HashSet<JobKey>,
     done: Mutex<HashMap<JobKey, PatientResult>>,
@@ -77,19 +79,32 @@ pub struct SharedResults {
 }
 
 impl SharedResults {
-    /// For scenarios run in this order, each with its own jobs' keys.
-    pub fn across(keys: &[HashMap<(usize, String), JobKey>]) -> Self {
+    /// For the scenarios of one command (names distinct), traces kept or not.
+    pub fn across(scenarios: &[Scenario], keep_traces: bool) -> Self {
+        let keys: HashMap<_, _> = scenarios
+            .iter()
+            .map(|s| (s.name.clone(), job_keys(s, keep_traces)))
+            .collect();
         let mut seen = HashSet::new();
         let mut wanted = HashSet::new();
-        for k in keys.iter().flat_map(|k| k.values()) {
+        for k in keys.values().flat_map(|k| k.values()) {
             if !seen.insert(*k) {
                 wanted.insert(*k);
             }
         }
         SharedResults {
+            keys,
             wanted,
             ..Default::default()
         }
+    }
+
+    /// The key of scenario `scenario`'s job (arm `arm_index`, patient `patient_id`), if it
+    /// has one.
+    pub fn key(&self, scenario: &str, arm_index: usize, patient_id: &str) -> Option<&JobKey> {
+        self.keys
+            .get(scenario)?
+            .get(&(arm_index, patient_id.to_string()))
     }
 
     /// The result of an equal job already run, relabelled for arm `arm_index`, `arm`.

@@ -7,7 +7,7 @@ use crate::engine::{self, Status};
 use crate::error::InputError;
 use crate::run::{self, RunRequest};
 use crate::shard::ShardSpec;
-use crate::shared_results::{self, SharedResults};
+use crate::shared_results::SharedResults;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -115,13 +115,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, Failure> {
         )
         .into());
     }
-    let shared = (scenarios.len() > 1).then(|| {
-        let keys: Vec<_> = scenarios
-            .iter()
-            .map(|s| shared_results::job_keys(s, args.traces))
-            .collect();
-        Arc::new(SharedResults::across(&keys))
-    });
+    let shared =
+        (scenarios.len() > 1).then(|| Arc::new(SharedResults::across(&scenarios, args.traces)));
     let pool = super::thread_pool(args.threads)?;
     let mut any_failed = false;
     for (i, (scenario, out)) in scenarios.into_iter().zip(outs).enumerate() {

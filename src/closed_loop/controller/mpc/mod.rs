@@ -847,10 +847,13 @@ fn condense(
             .for_each(|(&v, ij)| put(v, ij));
         return;
     }
-    // Every sum H and g need, as (i, j), in the same order as `FIVE_PAIRS`.
-    pairs.clear();
-    for i in 0..nv {
-        pairs.extend((i..=nv).map(|j| (i, j)));
+    // Every sum H and g need, as (i, j), in the same order as `FIVE_PAIRS`: a list that
+    // depends on nv alone (its length nv (nv + 3) / 2 tells nv), kept from the last step.
+    if pairs.len() != nv * (nv + 3) / 2 {
+        pairs.clear();
+        for i in 0..nv {
+            pairs.extend((i..=nv).map(|j| (i, j)));
+        }
     }
     for group in pairs.chunks(4) {
         // A short last group repeats its first sum.
