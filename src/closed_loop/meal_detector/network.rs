@@ -1,7 +1,7 @@
 //! The meal-detection network: fully connected layers (tanh) with two linear outputs, a meal
 //! logit and a carbohydrate estimate (in units of `carb_scale_g`), as Mosquera-Lopez et al.
 //! 2023 describe. Inference is written by hand from exported weights, laid out for it
-//! ([`Inference`]: about a microsecond per call, `trial bench`); training is in `crate::mdd`.
+//! ([`Inference`]: about half a microsecond per call, `trial bench`); training is in `crate::mdd`.
 //!
 //! The weights file is JSON (format `trial-mdd-v1`): the feature names it was trained on,
 //! the layers, and a `training` record (command, data hash, seed, figures).
@@ -117,6 +117,7 @@ impl Network {
             })
             .collect();
         Inference {
+            widest: self.layers.iter().map(|l| l.b.len()).max().unwrap_or(0),
             layers,
             carb_scale_g: self.carb_scale_g,
         }
@@ -213,6 +214,8 @@ struct Packed {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Inference {
     layers: Vec<Packed>,
+    /// The widest layer's number of outputs.
+    widest: usize,
     carb_scale_g: f64,
 }
 
@@ -220,48 +223,98 @@ impl Inference {
     /// One forward pass with the detector's own tanh (`super::tanh`: the same bits on every
     /// machine, within a few units in the last place of libm's, which training keeps).
     pub fn forward(&self, x: &[f64; N_FEATURES]) -> Output {
-        self.forward_with(x, super::tanh::tanh)
+        self.forward_with(x, |v| super::tanh::tanh_each(v))
     }
 
-    /// [`Inference::forward`] with a given activation: with libm's tanh, the bits of
-    /// [`Network::activations`].
+    /// [`Inference::forward`] with a given activation of sixteen values at once: with libm's
+    /// tanh on each, the bits of [`Network::activations`].
     #[inline(always)]
-    pub fn forward_with(&self, x: &[f64; N_FEATURES], tanh: impl Fn(f64) -> f64) -> Output {
-        let (mut input, mut output) = ([0.0f64; MAX_WIDTH], [0.0f64; MAX_WIDTH]);
-        input[..N_FEATURES].copy_from_slice(x);
-        // Each layer reads one buffer and writes the other; the references swap, not the
-        // buffers.
-        let (mut a, mut b) = (&mut input, &mut output);
+    pub fn forward_with(
+        &self,
+        x: &[f64; N_FEATURES],
+        tanh: impl Fn(&mut [f64; TANH_SIDE]),
+    ) -> Output {
+        // The layers' outputs on the stack, as wide as the widest layer needs (rounded up
+        // to a width compiled for), so that a pass does not zero more than it uses.
+        if self.widest <= NARROW {
+            self.pass::<NARROW>(x, tanh)
+        } else {
+            self.pass::<MAX_WIDTH>(x, tanh)
+        }
+    }
+
+    /// The forward pass with output buffers of W entries (at least the widest layer's).
+    #[inline(always)]
+    fn pass<const W: usize>(
+        &self,
+        x: &[f64; N_FEATURES],
+        tanh: impl Fn(&mut [f64; TANH_SIDE]),
+    ) -> Output {
+        // The first layer reads the features; each after it the buffer the one before wrote.
+        let mut buffers = [[0.0f64; W]; 2];
         let last = self.layers.len() - 1;
         for (li, layer) in self.layers.iter().enumerate() {
-            let x = &a[..layer.width];
-            let groups = layer.w.chunks_exact(layer.width * SIDE);
-            for (o0, (w, biases)) in groups.zip(layer.b.chunks_exact(SIDE)).enumerate() {
-                let mut sums = [-0.0f64; SIDE];
-                for (wi, xi) in w.chunks_exact(SIDE).zip(x) {
-                    let wi: &[f64; SIDE] = wi.try_into().expect("a group's weights");
-                    sums = std::array::from_fn(|c| sums[c] + wi[c] * xi);
-                }
-                let mut sums: [f64; SIDE] = std::array::from_fn(|c| biases[c] + sums[c]);
-                // (A plain loop: the compiler inlines the tanh in it and computes two at a
-                // time, where `array::map` it sometimes left as a call per entry.)
-                if li != last {
-                    for v in sums.iter_mut() {
-                        *v = tanh(*v);
-                    }
-                }
-                let o = o0 * SIDE;
-                let kept = SIDE.min(layer.outputs - o);
-                b[o..o + kept].copy_from_slice(&sums[..kept]);
-            }
-            std::mem::swap(&mut a, &mut b);
+            let [even, odd] = &mut buffers;
+            let (input, output): (&[f64], &mut [f64; W]) = match li {
+                0 => (x, even),
+                _ if li % 2 == 1 => (&even[..layer.width], odd),
+                _ => (&odd[..layer.width], even),
+            };
+            layer.apply(input, output, li != last, &tanh);
         }
+        let out = &buffers[last % 2];
         Output {
-            logit: a[0],
-            carbs_g: a[1] * self.carb_scale_g,
+            logit: out[0],
+            carbs_g: out[1] * self.carb_scale_g,
         }
     }
 }
+
+impl Packed {
+    /// This layer's outputs from `input` into `output`, through `tanh` if `activate`.
+    #[inline(always)]
+    fn apply(
+        &self,
+        input: &[f64],
+        output: &mut [f64],
+        activate: bool,
+        tanh: &impl Fn(&mut [f64; TANH_SIDE]),
+    ) {
+        let groups = self.w.chunks_exact(self.width * SIDE);
+        for (o0, (w, biases)) in groups.zip(self.b.chunks_exact(SIDE)).enumerate() {
+            let mut sums = [-0.0f64; SIDE];
+            for (wi, xi) in w.chunks_exact(SIDE).zip(input) {
+                let wi: &[f64; SIDE] = wi.try_into().expect("a group's weights");
+                sums = std::array::from_fn(|c| sums[c] + wi[c] * xi);
+            }
+            let sums: [f64; SIDE] = std::array::from_fn(|c| biases[c] + sums[c]);
+            let o = o0 * SIDE;
+            let kept = SIDE.min(self.outputs - o);
+            // (A whole group by a copy of fixed length, which the compiler writes as moves,
+            // not as a call to memcpy.)
+            if kept == SIDE {
+                output[o..o + SIDE].copy_from_slice(&sums);
+            } else {
+                output[o..o + kept].copy_from_slice(&sums[..kept]);
+            }
+        }
+        // The activation over TANH_SIDE outputs at a time: tanh is a chain of some thirty
+        // dependent operations, and that many side by side keep the processor busy while
+        // each waits on its last result.
+        if activate {
+            let used = self.outputs.div_ceil(TANH_SIDE) * TANH_SIDE;
+            for chunk in output[..used].chunks_exact_mut(TANH_SIDE) {
+                tanh(chunk.try_into().expect("a chunk of TANH_SIDE"));
+            }
+        }
+    }
+}
+
+/// Outputs activated side by side (the output buffers' widths are multiples of it).
+const TANH_SIDE: usize = 16;
+
+/// The output buffers' width for networks no wider than it (the committed ones are 32 wide).
+const NARROW: usize = 32;
 
 #[cfg(test)]
 mod tests {
@@ -283,8 +336,8 @@ mod tests {
 
     /// The in-loop pass (outputs summed eight side by side, from packed weights) gives the training path's bits on
     /// random inputs with libm's tanh, and within 1e-14 of them with the detector's own,
-    /// with the committed weights (layers of 32, 16 and 2: whole groups and a short one) and
-    /// with layers of 13 and 5.
+    /// with the committed weights (layers of 32, 16 and 2: whole groups and a short one),
+    /// with layers of 13 and 5, and with one wider than the narrow buffers.
     #[test]
     fn the_in_loop_pass_is_the_training_pass() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/mdd_insulin_only.json");
@@ -294,13 +347,18 @@ mod tests {
             k += 0.37;
             (k * 3.1f64).sin()
         });
+        // Wider than the narrow buffers (`NARROW`): the pass with the widest.
+        let wide = Network::new(&[N_FEATURES, NARROW + 6, 2], 50.0, |_, _| {
+            k += 0.29;
+            (k * 1.7f64).sin() / 4.0
+        });
         let mut rng = crate::rng::Rng::from_seed(5);
         let mut worst = 0.0f64;
-        for net in [&committed, &odd] {
+        for net in [&committed, &odd, &wide] {
             let inference = net.inference();
             for _ in 0..500 {
                 let x: [f64; N_FEATURES] = std::array::from_fn(|_| 2.0 * rng.normal());
-                let out = inference.forward_with(&x, f64::tanh);
+                let out = inference.forward_with(&x, |v| v.iter_mut().for_each(|v| *v = v.tanh()));
                 let acts = net.activations(&x).pop().unwrap();
                 assert_eq!(out.logit.to_bits(), acts[0].to_bits());
                 assert_eq!(

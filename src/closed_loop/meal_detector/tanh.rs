@@ -27,34 +27,62 @@ const SATURATED: f64 = 19.1;
 /// tanh(x), within a few units in the last place; NaN for NaN.
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    let a = x.abs();
-    // (A comparison, not `min`: NaN stays NaN.)
-    let a = if a > SATURATED { SATURATED } else { a };
-    let y = 2.0 * a;
-    // t = 1.5 2^52 + n exactly, so t's low bits are n's.
-    let t = y * INV_LN2 + ROUND;
-    let n = t - ROUND;
-    let r = (y - n * LN2_HI) - n * LN2_LO;
+    let mut v = [x];
+    tanh_each(&mut v);
+    v[0]
+}
+
+/// 1/13, 1/12, ..., 1/3, 1/2: the Taylor series' factors, innermost first.
+const INV: [f64; 12] = [
+    1.0 / 13.0,
+    1.0 / 12.0,
+    1.0 / 11.0,
+    1.0 / 10.0,
+    1.0 / 9.0,
+    1.0 / 8.0,
+    1.0 / 7.0,
+    1.0 / 6.0,
+    1.0 / 5.0,
+    1.0 / 4.0,
+    1.0 / 3.0,
+    0.5,
+];
+
+/// [`tanh`] of each entry of `v`, in place. Each operation is written once across all the
+/// entries, so that the entries' chains of dependent arithmetic (the series is twelve in a
+/// row) run side by side instead of one after another; each entry sees the same operations
+/// in the same order, so its bits do not depend on K or on its neighbours.
+#[inline(always)]
+pub fn tanh_each<const K: usize>(v: &mut [f64; K]) {
+    let (mut t, mut r, mut p) = ([0.0; K], [0.0; K], [0.0; K]);
+    for i in 0..K {
+        let a = v[i].abs();
+        // (A comparison, not `min`: NaN stays NaN.)
+        let a = if a > SATURATED { SATURATED } else { a };
+        let y = 2.0 * a;
+        // t = 1.5 2^52 + n exactly, so t's low bits are n's.
+        t[i] = y * INV_LN2 + ROUND;
+        let n = t[i] - ROUND;
+        r[i] = (y - n * LN2_HI) - n * LN2_LO;
+    }
     // exp(r) - 1 = r (1 + r/2 (1 + r/3 (1 + ... (1 + r/13)))).
-    let mut p = 1.0 + r * (1.0 / 13.0);
-    p = 1.0 + r * (1.0 / 12.0) * p;
-    p = 1.0 + r * (1.0 / 11.0) * p;
-    p = 1.0 + r * (1.0 / 10.0) * p;
-    p = 1.0 + r * (1.0 / 9.0) * p;
-    p = 1.0 + r * (1.0 / 8.0) * p;
-    p = 1.0 + r * (1.0 / 7.0) * p;
-    p = 1.0 + r * (1.0 / 6.0) * p;
-    p = 1.0 + r * (1.0 / 5.0) * p;
-    p = 1.0 + r * (1.0 / 4.0) * p;
-    p = 1.0 + r * (1.0 / 3.0) * p;
-    p = 1.0 + r * 0.5 * p;
-    p *= r;
-    // 2^n, n in 0..=55, from n's bits in t: (t's bits + 1023) << 52 keeps the low 12 bits,
-    // 1023 + n, as the exponent (no conversion to an integer, so that the compiler can do
-    // two at once). A NaN carries through p.
-    let two_n = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
-    let m = two_n * p + (two_n - 1.0);
-    (m / (m + 2.0)).copysign(x)
+    for i in 0..K {
+        p[i] = 1.0 + r[i] * INV[0];
+    }
+    for f in &INV[1..] {
+        for i in 0..K {
+            p[i] = 1.0 + r[i] * f * p[i];
+        }
+    }
+    for i in 0..K {
+        let p = p[i] * r[i];
+        // 2^n, n in 0..=55, from n's bits in t: (t's bits + 1023) << 52 keeps the low 12
+        // bits, 1023 + n, as the exponent (no conversion to an integer, so that the
+        // compiler can do two at once). A NaN carries through p.
+        let two_n = f64::from_bits(t[i].to_bits().wrapping_add(1023) << 52);
+        let m = two_n * p + (two_n - 1.0);
+        v[i] = (m / (m + 2.0)).copysign(v[i]);
+    }
 }
 
 #[cfg(test)]
@@ -86,6 +114,25 @@ mod tests {
             }
         }
         assert!(worst <= 4, "{worst} ulps at {at}");
+    }
+
+    /// Side by side, each entry has the bits it has alone, whatever its neighbours.
+    #[test]
+    fn many_at_once_give_each_ones_bits() {
+        let mut rng = crate::rng::Rng::from_seed(12);
+        for _ in 0..2000 {
+            let xs: [f64; 16] = std::array::from_fn(|_| 4.0 * rng.normal());
+            let mut each = xs;
+            tanh_each(&mut each);
+            for (x, t) in xs.iter().zip(each) {
+                assert_eq!(tanh(*x).to_bits(), t.to_bits(), "{x}");
+            }
+        }
+        let mut odd = [f64::NAN, -0.0, 40.0, 1e-310, f64::NEG_INFINITY];
+        tanh_each(&mut odd);
+        assert!(odd[0].is_nan());
+        assert_eq!(odd[1].to_bits(), (-0.0f64).to_bits());
+        assert_eq!(odd[2..], [1.0, 1e-310, -1.0]);
     }
 
     #[test]

@@ -5,9 +5,10 @@
 //! (Cholesky of the free block); a step that would leave the box stops at the first bound it
 //! meets and adds it; at a point that solves its working set, the bound whose multiplier has
 //! the wrong sign leaves. It ends at the exact KKT point in a finite number of iterations,
-//! which for the MPC's 5 or 10 variables is a few microseconds and no allocation beyond its
-//! vectors. `qp::solve_box` (clarabel) remains the general solver and the reference a test
-//! checks this one against on every step of a committed scenario.
+//! which for the MPC's 5 or 10 variables is under a microsecond, in buffers the caller keeps
+//! ([`BoxWork`]) so that a step allocates nothing. `qp::solve_box` (clarabel) remains the
+//! general solver and the reference a test checks this one against on every step of a
+//! committed scenario.
 
 use super::cholesky;
 use nalgebra::{DMatrix, DVector};
@@ -44,6 +45,36 @@ pub fn solve(
     lo: &[f64],
     hi: &[f64],
 ) -> Result<BoxSolution, BoxFailure> {
+    let mut work = BoxWork::default();
+    let iterations = solve_in(h, g, lo, hi, &mut work)?;
+    Ok(BoxSolution {
+        u: work.u,
+        active: work.active,
+        iterations,
+    })
+}
+
+/// The solver's buffers: a caller that solves one problem after another (the MPC, every
+/// step) keeps one, so that a solve allocates nothing once they have grown to its size.
+#[derive(Clone, Debug, Default)]
+pub struct BoxWork {
+    /// After [`solve_in`]: the solution and where each variable sits.
+    pub u: Vec<f64>,
+    pub active: Vec<Bound>,
+    target: Vec<f64>,
+    grad: Vec<f64>,
+    free: FreeSystem,
+}
+
+/// [`solve`] into `work` (`work.u`, `work.active`), returning the number of iterations: the
+/// same operations, so the same bits.
+pub fn solve_in(
+    h: &DMatrix<f64>,
+    g: &DVector<f64>,
+    lo: &[f64],
+    hi: &[f64],
+    work: &mut BoxWork,
+) -> Result<u32, BoxFailure> {
     let n = g.len();
     if lo
         .iter()
@@ -52,11 +83,22 @@ pub fn solve(
     {
         return Err(BoxFailure::Infeasible);
     }
+    let BoxWork {
+        u,
+        active,
+        target,
+        grad,
+        free: system,
+    } = work;
+    for v in [&mut *u, &mut *target, &mut *grad] {
+        v.clear();
+        v.resize(n, 0.0);
+    }
+    active.clear();
+    active.resize(n, Bound::Free);
     // Start at the box's projection of the unconstrained minimiser, with the bounds it
     // touches as the working set.
-    let mut active = vec![Bound::Free; n];
-    let mut u = vec![0.0; n];
-    if free_solve(h, g, &active, &mut u).is_none() {
+    if system.solve(h, g, active, u).is_none() {
         return Err(BoxFailure::NotPositiveDefinite);
     }
     for i in 0..n {
@@ -72,10 +114,9 @@ pub fn solve(
     // (the same system from the same numbers), so it is not solved again.
     let mut known = active.iter().all(|&b| b == Bound::Free);
     let limit = 10 * (n as u32 + 1) + 20;
-    let (mut target, mut grad) = (vec![0.0; n], vec![0.0; n]);
     for iteration in 1..=limit {
-        target.copy_from_slice(&u);
-        if !std::mem::take(&mut known) && free_solve(h, g, &active, &mut target).is_none() {
+        target.copy_from_slice(u);
+        if !std::mem::take(&mut known) && system.solve(h, g, active, target).is_none() {
             return Err(BoxFailure::NotPositiveDefinite);
         }
         // The largest step in [0, 1] towards the working set's solution that stays feasible.
@@ -111,7 +152,7 @@ pub fn solve(
             continue;
         }
         // u solves the working set: check the multipliers of its bounds.
-        gradient(h, g, &u, &mut grad);
+        gradient(h, g, u, grad);
         let mut worst: Option<(usize, f64)> = None;
         for i in 0..n {
             if lo[i] == hi[i] {
@@ -130,13 +171,7 @@ pub fn solve(
         }
         match worst {
             Some((i, _)) => active[i] = Bound::Free,
-            None => {
-                return Ok(BoxSolution {
-                    u,
-                    active,
-                    iterations: iteration,
-                });
-            }
+            None => return Ok(iteration),
         }
     }
     Err(BoxFailure::IterationLimit)
@@ -161,7 +196,7 @@ pub fn polish(
         })
         .collect();
     let mut u = at;
-    free_solve(h, g, active, &mut u)?;
+    FreeSystem::default().solve(h, g, active, &mut u)?;
     let mut grad = vec![0.0; n];
     gradient(h, g, &u, &mut grad);
     for i in 0..n {
@@ -186,54 +221,59 @@ fn gradient(h: &DMatrix<f64>, g: &DVector<f64>, u: &[f64], grad: &mut [f64]) {
     }
 }
 
-/// The minimiser over the free variables with the others fixed at `x` (their bounds), into
-/// `x`'s free entries: H_FF x_F = -(g_F + H_FB x_B). `None` if H_FF is not positive
-/// definite. The system is formed on the stack for up to 16 variables (the MPC has 5 or
-/// 10) and solved by `cholesky.rs`, with the bits of nalgebra's factorisation.
-fn free_solve(h: &DMatrix<f64>, g: &DVector<f64>, active: &[Bound], x: &mut [f64]) -> Option<()> {
-    const STACK: usize = 16;
-    let n = g.len();
-    let (mut free_store, mut free_heap) = ([0usize; STACK], Vec::new());
-    let free: &mut [usize] = if n <= STACK {
-        &mut free_store[..n]
-    } else {
-        free_heap.resize(n, 0);
-        &mut free_heap
-    };
-    let mut m = 0;
-    for i in (0..n).filter(|&i| active[i] == Bound::Free) {
-        free[m] = i;
-        m += 1;
-    }
-    let free = &free[..m];
-    if free.is_empty() {
-        return Some(());
-    }
-    let (mut a_store, mut b_store, mut heap) = ([0.0; STACK * STACK], [0.0; STACK], Vec::new());
-    let (a, b): (&mut [f64], &mut [f64]) = if m <= STACK {
-        (&mut a_store[..m * m], &mut b_store[..m])
-    } else {
-        heap.resize(m * m + m, 0.0);
-        heap.split_at_mut(m * m)
-    };
-    // Column-major, as nalgebra's matrices.
-    for (c, &j) in free.iter().enumerate() {
-        for (r, &i) in free.iter().enumerate() {
-            a[c * m + r] = h[(i, j)];
+/// The system of the free variables, in buffers kept from one solve to the next.
+#[derive(Clone, Debug, Default)]
+struct FreeSystem {
+    /// The free variables' indices.
+    free: Vec<usize>,
+    /// H_FF (column-major, m x m), then the right-hand side (m).
+    system: Vec<f64>,
+}
+
+impl FreeSystem {
+    /// The minimiser over the free variables with the others fixed at `x` (their bounds),
+    /// into `x`'s free entries: H_FF x_F = -(g_F + H_FB x_B). `None` if H_FF is not positive
+    /// definite. Solved by `cholesky.rs`, with the bits of nalgebra's factorisation.
+    fn solve(
+        &mut self,
+        h: &DMatrix<f64>,
+        g: &DVector<f64>,
+        active: &[Bound],
+        x: &mut [f64],
+    ) -> Option<()> {
+        let n = g.len();
+        self.free.clear();
+        self.free
+            .extend((0..n).filter(|&i| active[i] == Bound::Free));
+        let free = &self.free[..];
+        let m = free.len();
+        if m == 0 {
+            return Some(());
         }
+        // Every entry used is written below, so the buffer only grows.
+        if self.system.len() < m * m + m {
+            self.system.resize(m * m + m, 0.0);
+        }
+        let (a, b) = self.system[..m * m + m].split_at_mut(m * m);
+        // Column-major, as nalgebra's matrices.
+        for (c, &j) in free.iter().enumerate() {
+            for (r, &i) in free.iter().enumerate() {
+                a[c * m + r] = h[(i, j)];
+            }
+        }
+        for (r, &i) in free.iter().enumerate() {
+            b[r] = -g[i]
+                - (0..n)
+                    .filter(|&j| active[j] != Bound::Free)
+                    .map(|j| h[(i, j)] * x[j])
+                    .sum::<f64>();
+        }
+        cholesky::solve(a, m, b)?;
+        for (r, &i) in free.iter().enumerate() {
+            x[i] = b[r];
+        }
+        Some(())
     }
-    for (r, &i) in free.iter().enumerate() {
-        b[r] = -g[i]
-            - (0..n)
-                .filter(|&j| active[j] != Bound::Free)
-                .map(|j| h[(i, j)] * x[j])
-                .sum::<f64>();
-    }
-    cholesky::solve(a, m, b)?;
-    for (r, &i) in free.iter().enumerate() {
-        x[i] = b[r];
-    }
-    Some(())
 }
 
 #[cfg(test)]

@@ -571,11 +571,16 @@ impl Mpc {
             hi,
             h: qp_h,
             g: qp_g,
+            qp: qp_work,
         } = &mut work;
         free.clear();
+        // (Of the step responses, `run` writes every entry but the first, 0, which stays;
+        // the pramlintide step's only where it is used.)
         for v in [&mut *step_i, &mut *step_p] {
-            v.clear();
-            v.resize(np + 1, 0.0);
+            if v.len() != np + 1 {
+                v.clear();
+                v.resize(np + 1, 0.0);
+            }
         }
         let h = Horizon {
             x0: *x0,
@@ -655,7 +660,7 @@ impl Mpc {
         let nv = if independent { 2 * nb } else { nb };
         // Gamma (np x nv, row k - 1 the glucose at step k per unit of each block's move),
         // column by column.
-        gamma.clear();
+        // (`move_column` writes every entry.)
         gamma.resize(np * nv, 0.0);
         let mut start = 0;
         for (j, &len) in s.blocks.iter().enumerate() {
@@ -697,23 +702,27 @@ impl Mpc {
         }
         let condense = laps.lap();
         let solution = match s.qp_solver {
-            QpSolver::ActiveSet => box_qp::solve(h, g, lo, hi)
-                .map(|b| (b.u, b.iterations))
+            QpSolver::ActiveSet => box_qp::solve_in(h, g, lo, hi, qp_work)
+                .map(|iterations| (&qp_work.u[..], iterations))
                 .ok(),
             QpSolver::Clarabel => qp::solve_box(h, g, lo, hi)
-                .map(|q| (q.u, q.iterations))
+                .map(|q| {
+                    qp_work.u = q.u;
+                    (&qp_work.u[..], q.iterations)
+                })
                 .ok(),
         };
         let qp = laps.lap();
         let qp_check =
             (s.check_qp && solution.is_some()).then(|| compare_with_clarabel(h, g, lo, hi));
-        self.work = work;
         self.last_step.qp_iterations = solution.as_ref().map_or(0, |x| x.1);
         self.last_step.solved = solution.is_some();
         self.last_step.qp_check = qp_check;
         let parts = &mut self.last_step.parts;
         (parts.predict, parts.condense, parts.qp) = (predict, condense, qp);
-        solution.map(|(u, _)| (u[0], if independent { u[nb] } else { 0.0 }))
+        let moves = solution.map(|(u, _)| (u[0], if independent { u[nb] } else { 0.0 }));
+        self.work = work;
+        moves
     }
 }
 
@@ -775,12 +784,13 @@ impl Horizon {
     }
 }
 
-/// Into `column` (zero on entry), Gamma's column of a move held over periods start..end:
-/// the glucose at step k (row k - 1) is `step[k - start] - step[k - min(k, end)]`, `step`
-/// being the unit step response summed from step 0 (`step[0]` is 0).
+/// Into `column`, Gamma's column of a move held over periods start..end: the glucose at
+/// step k (row k - 1) is `step[k - start] - step[k - min(k, end)]`, `step` being the unit
+/// step response summed from step 0 (`step[0]` is 0), and 0 before the move starts.
 fn move_column(column: &mut [f64], step: &[f64], start: usize, end: usize) {
     let np = column.len();
     let start = start.min(np);
+    column[..start].fill(0.0);
     let held = end.clamp(start, np);
     for (g, s) in column[start..held].iter_mut().zip(&step[1..]) {
         *g = s - step[0];
@@ -882,6 +892,8 @@ struct Workspace {
     /// The QP's H and g.
     h: DMatrix<f64>,
     g: DVector<f64>,
+    /// The QP solver's buffers, and its solution.
+    qp: box_qp::BoxWork,
 }
 
 /// The 20 sums H and g need for five decisions, as (i, j) pairs of columns: (0, 0), (0, 1),
