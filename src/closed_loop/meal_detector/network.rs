@@ -223,7 +223,7 @@ impl Inference {
     /// One forward pass with the detector's own tanh (`super::tanh`: the same bits on every
     /// machine, within a few units in the last place of libm's, which training keeps).
     pub fn forward(&self, x: &[f64; N_FEATURES]) -> Output {
-        self.forward_with(x, |v| super::tanh::tanh_each(v))
+        self.forward_with(x, super::tanh::tanh_each)
     }
 
     /// [`Inference::forward`] with a given activation of sixteen values at once: with libm's

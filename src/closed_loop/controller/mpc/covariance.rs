@@ -46,12 +46,17 @@ fn block(a: &SMatrix<f64, N, N>) -> Block {
     std::array::from_fn(|r| std::array::from_fn(|q| a[(STATES[r], STATES[q])]))
 }
 
-/// c = a b, each c(r, q) summed over the block's states ascending.
+/// c = a b, each c(r, q) summed over the block's states ascending, leaving out the terms
+/// whose a(r, k) is an exact zero (about half of them in a transition matrix's block, five
+/// of six in I - k h'): the same bits (module documentation).
 #[inline(always)]
 fn mul(a: &Block, b: &Block) -> Block {
     let mut c = [[0.0; M]; M];
     for (cr, ar) in c.iter_mut().zip(a) {
         for (ark, bk) in ar.iter().zip(b) {
+            if *ark == 0.0 {
+                continue;
+            }
             for (c, bkq) in cr.iter_mut().zip(bk) {
                 *c += ark * bkq;
             }

@@ -53,6 +53,7 @@ use linearize::{Balancing, Discrete, Linearization, continuous, discretize_from}
 use model::{N, ProcessModel, u_per_h_to_model};
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
+use structure::Lanes;
 
 /// Meal detection and dosing: the detector, and how the MPC doses what it detects.
 #[derive(Clone, Debug, PartialEq)]
@@ -88,9 +89,8 @@ impl IobCurve {
             IobCurve::Linear4h => history
                 .iter()
                 .rev()
-                .take(IOB_PERIODS)
-                .enumerate()
-                .map(|(age, u)| (u - basal_step_u) * (1.0 - age as f64 / IOB_PERIODS as f64))
+                .zip(linear_4h_weights())
+                .map(|(u, w)| (u - basal_step_u) * w)
                 .sum(),
             // The detector's weights by age in periods, over its 8 h.
             IobCurve::Ohsu2022 => history
@@ -324,6 +324,16 @@ pub struct Mpc {
 const PERIOD: f64 = CONTROL_PERIOD_MIN as f64;
 /// Insulin-on-board window, periods (4 h).
 const IOB_PERIODS: usize = 48;
+
+/// The `linear_4h` weight of a dose by its age in periods, 1 - age / 48 (the period just
+/// delivered 1), each computed once by that expression, so with its bits: the MPC weighs
+/// the history every step.
+fn linear_4h_weights() -> &'static [f64; IOB_PERIODS] {
+    static WEIGHTS: std::sync::LazyLock<[f64; IOB_PERIODS]> = std::sync::LazyLock::new(|| {
+        std::array::from_fn(|age| 1.0 - age as f64 / IOB_PERIODS as f64)
+    });
+    &WEIGHTS
+}
 /// Periods in 24 h: the window of the independent arm's daily pramlintide budget.
 const PERIODS_PER_DAY: usize = 288;
 
@@ -573,7 +583,6 @@ impl Mpc {
             g: qp_g,
             qp: qp_work,
         } = &mut work;
-        free.clear();
         // (Of the step responses, `run` writes every entry but the first, 0, which stays;
         // the pramlintide step's only where it is used.)
         for v in [&mut *step_i, &mut *step_p] {
@@ -591,61 +600,56 @@ impl Mpc {
             b_pram: independent.then(|| b_pram.into()),
             c_row,
         };
-        // By the model's structure where Ad fits it (straight-line products,
-        // structure/), else by Ad's nonzeros (zero_skipping.rs): the same bits either way.
-        // A unit step of insulin alone moves 5 of the 11 states; one of pramlintide,
-        // glucose, the gut and the pramlintide chain.
-        let a = structure::entries(&d.ad);
-        let insulin_states = structure::moves_within(&h.b_ins, &structure::INSULIN);
-        let pram_states = h
-            .b_pram
-            .is_some_and(|v| structure::moves_within(&v, &structure::PRAMLINTIDE));
+        // By the model's structure where Ad fits it (straight-line products, structure/),
+        // the free response and the insulin step side by side, else by Ad's nonzeros
+        // (zero_skipping.rs). Either way each glucose is the sum of the same nonzero terms
+        // in the same order (ORDER): a zero term that one way adds and the other does not
+        // changes no nonzero sum. A unit step of pramlintide moves only glucose, the gut
+        // and the pramlintide chain.
         let out = (&mut *free, &mut step_i[..], &mut step_p[..]);
         // The unaware pattern lies inside the aware one, so either fit allows the aware kernel.
         let unaware = structure::fits(&d.ad, &structure::UNAWARE_OFF);
         let aware = unaware || structure::fits(&d.ad, &structure::AWARE_OFF);
-        match (unaware, aware, insulin_states) {
-            // (A pram-unaware model has no pramlintide step; the aware kernel serves any
-            // other, and leaves the unaware one inlined once.)
-            (true, _, true) => h.run(
-                np,
-                |x| structure::unaware(a, x),
-                |v| structure::insulin(a, v),
-                |v| structure::aware(a, v),
-                out,
-            ),
-            (false, true, true) if pram_states => h.run(
-                np,
-                |x| structure::aware(a, x),
-                |v| structure::insulin(a, v),
-                |v| structure::pramlintide(a, v),
-                out,
-            ),
-            (false, true, true) => h.run(
-                np,
-                |x| structure::aware(a, x),
-                |v| structure::insulin(a, v),
-                |v| structure::aware(a, v),
-                out,
-            ),
-            (_, true, false) => h.run(
-                np,
-                |x| structure::aware(a, x),
-                |v| structure::aware(a, v),
-                |v| structure::aware(a, v),
-                out,
-            ),
-            (_, false, _) => {
-                let ad = zero_skipping::SparseRows::of(&d.ad);
-                let ad_i = zero_skipping::SparseRows::reaching(&d.ad, &b_ins);
-                h.run(
+        if aware {
+            let a = structure::entries(&d.ad);
+            let spread = structure::Spread::of(&d.ad);
+            let pram_states = h
+                .b_pram
+                .is_some_and(|v| structure::moves_within(&v, &structure::PRAMLINTIDE));
+            match (unaware, pram_states) {
+                // (A pram-unaware model has no pramlintide step.)
+                (true, _) => h.run(
                     np,
-                    |x| ad.mat_vec(&(*x).into()).into(),
-                    |v| ad_i.mat_vec(&(*v).into()).into(),
-                    |v| ad.mat_vec(&(*v).into()).into(),
+                    |xv| structure::unaware_paired(&spread, xv),
+                    |v| structure::aware(a, v),
                     out,
-                )
+                ),
+                (false, true) => h.run(
+                    np,
+                    |xv| structure::aware_paired(&spread, xv),
+                    |v| structure::pramlintide(a, v),
+                    out,
+                ),
+                (false, false) => h.run(
+                    np,
+                    |xv| structure::aware_paired(&spread, xv),
+                    |v| structure::aware(a, v),
+                    out,
+                ),
             }
+        } else {
+            let ad = zero_skipping::SparseRows::of(&d.ad);
+            let ad_i = zero_skipping::SparseRows::reaching(&d.ad, &b_ins);
+            h.run(
+                np,
+                |xv| {
+                    let x = ad.mat_vec(&std::array::from_fn(|i| xv[i].lo()).into());
+                    let v = ad_i.mat_vec(&std::array::from_fn(|i| xv[i].hi()).into());
+                    std::array::from_fn(|i| Lanes::new(x[i], v[i]))
+                },
+                |v| ad.mat_vec(&(*v).into()).into(),
+                out,
+            )
         }
         // Pramlintide acts on predicted glucose only through a meal in the model's gut: with
         // none there, its decisions have no effect and their optimum is exactly 0.
@@ -743,39 +747,49 @@ struct Horizon {
 impl Horizon {
     /// Into `free`, the free response's glucose at steps 1..=np; into `step_i` and `step_p`,
     /// each unit step's glucose summed from step 0 (index k + 1 after k steps). `ad` is the
-    /// product with Ad for the free response, `ad_i` for the insulin step, `ad_p` for the
-    /// pramlintide step.
-    /// Each state's update is that product's entry plus cd (plus the known input, plus the
-    /// bolus at the first step), added in that order.
+    /// product with Ad of the free response and the insulin step side by side (lanes lo
+    /// and hi of each state), `ad_p` that of the pramlintide step.
+    /// Each state's update of the free response is that product's entry plus cd (plus the
+    /// known input, plus the bolus at the first step), added in that order; the insulin
+    /// step's lane adds zeros there, which change no nonzero value.
     #[inline(always)]
     fn run(
         &self,
         np: usize,
-        ad: impl Fn(&[f64; N]) -> [f64; N],
-        ad_i: impl Fn(&[f64; N]) -> [f64; N],
+        ad: impl Fn(&[Lanes; N]) -> [Lanes; N],
         ad_p: impl Fn(&[f64; N]) -> [f64; N],
         (free, step_i, step_p): (&mut Vec<f64>, &mut [f64], &mut [f64]),
     ) {
-        let (mut x, mut vi, mut vp) = (self.x0, self.b_ins, self.b_pram);
-        for k in 0..np {
-            x = ad(&x);
-            for (xi, c) in x.iter_mut().zip(&self.cd) {
-                *xi += c;
+        let on_free =
+            |v: &[f64; N]| -> [Lanes; N] { std::array::from_fn(|i| Lanes::new(v[i], 0.0)) };
+        let (cd, known, bolus) = (
+            on_free(&self.cd),
+            self.known.as_ref().map(on_free),
+            on_free(&self.bolus),
+        );
+        let c = Lanes::splat(self.c_row);
+        let mut xv: [Lanes; N] = std::array::from_fn(|i| Lanes::new(self.x0[i], self.b_ins[i]));
+        let mut vp = self.b_pram;
+        free.clear();
+        free.resize(np, 0.0);
+        for (k, free_k) in free.iter_mut().enumerate() {
+            step_i[k + 1] = step_i[k] + (xv[0] * c).hi();
+            xv = ad(&xv);
+            for (xi, c) in xv.iter_mut().zip(&cd) {
+                *xi = *xi + *c;
             }
             // Adding a known input of zero would change no bit but a zero's sign.
-            if let Some(known) = &self.known {
-                for (xi, c) in x.iter_mut().zip(known) {
-                    *xi += c;
+            if let Some(known) = &known {
+                for (xi, c) in xv.iter_mut().zip(known) {
+                    *xi = *xi + *c;
                 }
             }
             if k == 0 {
-                for (xi, c) in x.iter_mut().zip(&self.bolus) {
-                    *xi += c;
+                for (xi, c) in xv.iter_mut().zip(&bolus) {
+                    *xi = *xi + *c;
                 }
             }
-            free.push(x[0] * self.c_row);
-            step_i[k + 1] = step_i[k] + vi[0] * self.c_row;
-            vi = ad_i(&vi);
+            *free_k = (xv[0] * c).lo();
             if let Some(v) = &mut vp {
                 step_p[k + 1] = step_p[k] + v[0] * self.c_row;
                 *v = ad_p(v);
@@ -914,28 +928,59 @@ const FIVE_PAIRS: [(usize, usize); 20] = {
 };
 
 /// The sums of `FIVE_PAIRS`, in that order, each summed from its first term in order, as
-/// `dots4` sums them: every column's entry is read once per period for the ten sums of
-/// each half, which keep their values in registers.
+/// `dots4` sums them, two to an instruction ([`Lanes`]): per period, column i's entry
+/// (spread over both lanes) times the pairs of columns (0, 1), (2, 3) and (4, 5) that hold
+/// its sums, 11 products for the 20 sums (two lanes, of (1, 0) and (3, 2), are not used).
 fn sums_of_five(columns: [&[f64]; 6]) -> [f64; 20] {
-    #[inline(always)]
-    #[allow(clippy::needless_range_loop)] // k picks one entry of each of six columns
-    fn half<const FROM: usize>(columns: &[&[f64]; 6], acc: &mut [f64; 20]) {
-        let n = columns[0].len();
-        assert!(columns.iter().all(|c| c.len() == n));
-        let mut sums = [0.0; 10];
-        for k in 0..n {
-            let v: [f64; 6] = std::array::from_fn(|c| columns[c][k]);
-            for (p, sum) in sums.iter_mut().enumerate() {
-                let (i, j) = FIVE_PAIRS[FROM + p];
-                *sum += v[i] * v[j];
-            }
-        }
-        acc[FROM..FROM + 10].copy_from_slice(&sums);
+    let n = columns[0].len();
+    let [c0, c1, c2, c3, c4, c5] = columns;
+    let (c1, c2, c3, c4, c5) = (&c1[..n], &c2[..n], &c3[..n], &c4[..n], &c5[..n]);
+    // a_ij: the sums of column i with columns j and j + 1. (Named, not in an array, so
+    // that they stay in registers.)
+    let z = Lanes::splat(0.0);
+    let (mut a00, mut a02, mut a04, mut a10, mut a12, mut a14) = (z, z, z, z, z, z);
+    let (mut a22, mut a24, mut a32, mut a34, mut a44) = (z, z, z, z, z);
+    for k in 0..n {
+        let (p0, p2, p4) = (
+            Lanes::new(c0[k], c1[k]),
+            Lanes::new(c2[k], c3[k]),
+            Lanes::new(c4[k], c5[k]),
+        );
+        let [e0, e1, e2, e3, e4] = [c0[k], c1[k], c2[k], c3[k], c4[k]].map(Lanes::splat);
+        a00 = a00 + e0 * p0;
+        a02 = a02 + e0 * p2;
+        a04 = a04 + e0 * p4;
+        a10 = a10 + e1 * p0;
+        a12 = a12 + e1 * p2;
+        a14 = a14 + e1 * p4;
+        a22 = a22 + e2 * p2;
+        a24 = a24 + e2 * p4;
+        a32 = a32 + e3 * p2;
+        a34 = a34 + e3 * p4;
+        a44 = a44 + e4 * p4;
     }
-    let mut acc = [0.0; 20];
-    half::<0>(&columns, &mut acc);
-    half::<10>(&columns, &mut acc);
-    acc
+    [
+        a00.lo(),
+        a00.hi(),
+        a02.lo(),
+        a02.hi(),
+        a04.lo(),
+        a04.hi(),
+        a10.hi(),
+        a12.lo(),
+        a12.hi(),
+        a14.lo(),
+        a14.hi(),
+        a22.lo(),
+        a22.hi(),
+        a24.lo(),
+        a24.hi(),
+        a32.hi(),
+        a34.lo(),
+        a34.hi(),
+        a44.lo(),
+        a44.hi(),
+    ]
 }
 
 /// Four dot products side by side, each summed from its first term in order (so none waits

@@ -19,6 +19,12 @@
 //! otherwise (`zero_skipping::SparseRows`, which sums in the same order), so the shortcut
 //! can never change a result.
 //!
+//! The prediction runs the free response and the insulin unit step side by side, as the
+//! two lanes of one instruction ([`Lanes`], the `_paired` kernels, on Ad's entries spread
+//! over both lanes once per step: [`Spread`]). The step's lane sums over the free
+//! response's columns; the terms that adds are exact zeros there (insulin moves only
+//! glucose and the insulin chain), so its values are those of a kernel of its own.
+//!
 //! The same pattern serves the discretisation (`linearize.rs`): it is closed under products
 //! (a state reachable from one reachable from j is reachable from j), so every matrix that
 //! the Taylor series and the squarings form from A Ts lies on it, and [`products`] multiplies
@@ -30,6 +36,9 @@
 
 use super::model::N;
 use nalgebra::SMatrix;
+
+mod lanes;
+pub use lanes::Lanes;
 
 /// The order in which the prediction sums the terms of each row of Ad x: the states
 /// upstream of glucose, then Q1 and Q2 (`model::ix`).
@@ -97,18 +106,6 @@ kernel! {
 }
 
 kernel! {
-    /// Ad x for an x that moves only glucose and the insulin chain (an insulin unit step):
-    /// 16 entries. It equals `aware` and `unaware` on such an x, as no other state is
-    /// reachable from those.
-    insulin, INSULIN:
-    [0; 2, 3, 4, 0, 1],
-    [1; 2, 3, 4, 0, 1],
-    [2; 2],
-    [3; 2, 3],
-    [4; 2, 3, 4],
-}
-
-kernel! {
     /// Ad x for an x that moves only glucose, the gut and the pramlintide chain (a
     /// pramlintide unit step): 29 entries. It equals `aware` on such an x ([`moves_within`]),
     /// as no other state is reachable from those.
@@ -120,6 +117,59 @@ kernel! {
     [7; 7],
     [8; 7, 8],
     [9; 7, 8, 9],
+}
+
+/// Defines a kernel of the prediction's two lanes, the free response and the insulin step
+/// side by side ([`Lanes`]): each lane's y = a x over the listed rows, each row summed over
+/// its listed columns in [`ORDER`] from -0.0, with `a`'s entries spread over both lanes
+/// ([`Spread`]). A row left out is left 0.
+macro_rules! paired {
+    ($(#[$doc:meta])* $name:ident: $([$i:expr; $($k:expr),+]),+ $(,)?) => {
+        $(#[$doc])*
+        #[inline(always)]
+        pub fn $name(a: &Spread, x: &[Lanes; N]) -> [Lanes; N] {
+            let a = &a.0;
+            let mut y = [Lanes::splat(0.0); N];
+            $(
+                y[$i] = {
+                    let mut sum = Lanes::splat(-0.0);
+                    $( sum = sum + a[$k * N + $i] * x[$k]; )+
+                    sum
+                };
+            )+
+            y
+        }
+    };
+}
+
+paired! {
+    /// [`aware`] on both lanes.
+    aware_paired:
+    [0; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
+    [1; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
+    [2; 2],
+    [3; 2, 3],
+    [4; 2, 3, 4],
+    [5; 5, 7, 8, 9],
+    [6; 5, 6, 7, 8, 9],
+    [7; 7],
+    [8; 7, 8],
+    [9; 7, 8, 9],
+    [10; 10],
+}
+
+paired! {
+    /// [`unaware`] on both lanes, but for the pramlintide states' identity rows: no other
+    /// row reads those states, so the prediction's glucose does not depend on them.
+    unaware_paired:
+    [0; 2, 3, 4, 5, 6, 10, 0, 1],
+    [1; 2, 3, 4, 5, 6, 10, 0, 1],
+    [2; 2],
+    [3; 2, 3],
+    [4; 2, 3, 4],
+    [5; 5],
+    [6; 5, 6],
+    [10; 10],
 }
 
 /// Defines `c = a b` for M x M row-major matrices on a pattern, from the list of each
@@ -162,7 +212,7 @@ pub const UNAWARE_COMPACT: [[bool; 8]; 8] = {
 
 /// Is `x` zero on every state whose row the kernel of `mask` leaves out? Then the kernel
 /// equals the full product on x and on every Ad^k x (the rows it writes are closed under
-/// Ad's couplings): the check that lets a unit step use `insulin` or `pramlintide`.
+/// Ad's couplings): the check that lets the pramlintide step use `pramlintide`.
 #[inline(always)]
 pub fn moves_within(x: &[f64; N], mask: &[[bool; N]; N]) -> bool {
     (0..N).all(|i| mask[i].contains(&true) || x[i] == 0.0)
@@ -203,6 +253,16 @@ pub const fn off_bits(mask: &[[bool; N]; N]) -> [u64; N * N] {
 /// [`UNAWARE`] and [`AWARE`] as `fits` applies them.
 pub const UNAWARE_OFF: [u64; N * N] = off_bits(&UNAWARE);
 pub const AWARE_OFF: [u64; N * N] = off_bits(&AWARE);
+
+/// A matrix's entries as the paired kernels read them, each in both lanes, in nalgebra's
+/// order: spread once per step, read at each of the prediction's steps.
+pub struct Spread([Lanes; N * N]);
+
+impl Spread {
+    pub fn of(a: &SMatrix<f64, N, N>) -> Self {
+        Spread(std::array::from_fn(|k| Lanes::splat(a.as_slice()[k])))
+    }
+}
 
 /// `a`'s entries as the kernels read them.
 pub fn entries(a: &SMatrix<f64, N, N>) -> &[f64; N * N] {
@@ -250,10 +310,9 @@ pub(super) mod tests {
         type Kernel = fn(&[f64; N * N], &[f64; N]) -> [f64; N];
         // Each kernel on matrices on its model's mask (the unit steps' on the aware one,
         // which holds the unaware), for an x on the states its own mask writes.
-        let kernels: [(Kernel, _, _); 4] = [
+        let kernels: [(Kernel, _, _); 3] = [
             (aware, AWARE, AWARE),
             (unaware, UNAWARE, UNAWARE),
-            (insulin, AWARE, INSULIN),
             (pramlintide, AWARE, PRAMLINTIDE),
         ];
         for (kernel, mask, own) in kernels {
@@ -279,6 +338,44 @@ pub(super) mod tests {
             }
             assert!(nonzero > 300 * states / 2, "{nonzero}");
         }
+    }
+
+    /// The paired kernels give each lane the in-order product's values (a zero's sign
+    /// aside): the free response's lane on any x, the insulin step's on an x that moves only
+    /// glucose and the insulin chain. The unaware one leaves out only the pramlintide
+    /// states' rows, which no row it keeps reads.
+    #[test]
+    fn paired_kernels_give_each_lane_the_product_in_order() {
+        use super::super::model::ix;
+        // (Glucose, then the insulin chain: states 0 to 4.)
+        assert_eq!([ix::Q1, ix::Q2, ix::XI, ix::I, ix::X], [0, 1, 2, 3, 4]);
+        let mut rng = Rng::from_seed(8);
+        type Kernel = fn(&Spread, &[Lanes; N]) -> [Lanes; N];
+        let kernels: [(Kernel, _, &[usize]); 2] = [
+            (aware_paired, AWARE, &[]),
+            (unaware_paired, UNAWARE, &[7, 8, 9]),
+        ];
+        let mut nonzero = 0;
+        for (kernel, mask, left_out) in kernels {
+            for &i in left_out {
+                assert!((0..N).all(|r| left_out.contains(&r) || !mask[r][i]));
+            }
+            for _ in 0..300 {
+                let a = on_mask(&mut rng, &mask);
+                let mut value = || rng.normal() * 10f64.powf(6.0 * rng.uniform() - 3.0);
+                let x: [f64; N] = std::array::from_fn(|_| value());
+                let v: [f64; N] = std::array::from_fn(|k| if k <= ix::X { value() } else { 0.0 });
+                let lanes = std::array::from_fn(|i| Lanes::new(x[i], v[i]));
+                let y = kernel(&Spread::of(&a), &lanes);
+                let (yx, yv) = (in_order(&a, &x), in_order(&a, &v));
+                for i in (0..N).filter(|i| !left_out.contains(i)) {
+                    assert!(same(yx[i], y[i].lo()), "row {i}: {} {}", yx[i], y[i].lo());
+                    assert!(same(yv[i], y[i].hi()), "row {i}: {} {}", yv[i], y[i].hi());
+                    nonzero += usize::from(yv[i] != 0.0);
+                }
+            }
+        }
+        assert!(nonzero > 2 * 300 * 5 / 2, "{nonzero}");
     }
 
     /// The terms of every entry of a product on `mask`: (i, j, the k ascending).
