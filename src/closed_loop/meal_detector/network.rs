@@ -312,6 +312,7 @@ impl Packed {
 
 /// Outputs activated side by side (the output buffers' widths are multiples of it).
 const TANH_SIDE: usize = 16;
+const _: () = assert!(NARROW % TANH_SIDE == 0 && MAX_WIDTH % TANH_SIDE == 0);
 
 /// The output buffers' width for networks no wider than it (the committed ones are 32 wide).
 const NARROW: usize = 32;

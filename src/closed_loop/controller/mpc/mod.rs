@@ -770,7 +770,7 @@ impl Horizon {
         let c = Lanes::splat(self.c_row);
         let mut xv: [Lanes; N] = std::array::from_fn(|i| Lanes::new(self.x0[i], self.b_ins[i]));
         let mut vp = self.b_pram;
-        free.clear();
+        // (Every entry is written below.)
         free.resize(np, 0.0);
         for (k, free_k) in free.iter_mut().enumerate() {
             step_i[k + 1] = step_i[k] + (xv[0] * c).hi();

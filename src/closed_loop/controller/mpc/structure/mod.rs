@@ -72,38 +72,57 @@ macro_rules! kernel {
     };
 }
 
-kernel! {
-    /// Ad x for a pram-aware model: 44 entries.
-    aware, AWARE:
-    [0; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
-    [1; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
-    [2; 2],
-    [3; 2, 3],
-    [4; 2, 3, 4],
-    [5; 5, 7, 8, 9],
-    [6; 5, 6, 7, 8, 9],
-    [7; 7],
-    [8; 7, 8],
-    [9; 7, 8, 9],
-    [10; 10],
+/// The rows of Ad x on the pram-aware pattern, handed to a kernel's macro after its head.
+macro_rules! aware_rows {
+    ($then:ident! { $($head:tt)* }) => {
+        $then! {
+            $($head)*
+            [0; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
+            [1; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
+            [2; 2],
+            [3; 2, 3],
+            [4; 2, 3, 4],
+            [5; 5, 7, 8, 9],
+            [6; 5, 6, 7, 8, 9],
+            [7; 7],
+            [8; 7, 8],
+            [9; 7, 8, 9],
+            [10; 10],
+        }
+    };
 }
 
-kernel! {
+/// The rows of Ad x on the pram-unaware pattern that other rows read: all but the
+/// pramlintide states' identity rows.
+macro_rules! unaware_rows {
+    ($then:ident! { $($head:tt)* }) => {
+        $then! {
+            $($head)*
+            [0; 2, 3, 4, 5, 6, 10, 0, 1],
+            [1; 2, 3, 4, 5, 6, 10, 0, 1],
+            [2; 2],
+            [3; 2, 3],
+            [4; 2, 3, 4],
+            [5; 5],
+            [6; 5, 6],
+            [10; 10],
+        }
+    };
+}
+
+aware_rows!(kernel! {
+    /// Ad x for a pram-aware model: 44 entries.
+    aware, AWARE:
+});
+
+unaware_rows!(kernel! {
     /// Ad x for a pram-unaware model: 29 entries (the pramlintide states' identity
     /// included).
     unaware, UNAWARE:
-    [0; 2, 3, 4, 5, 6, 10, 0, 1],
-    [1; 2, 3, 4, 5, 6, 10, 0, 1],
-    [2; 2],
-    [3; 2, 3],
-    [4; 2, 3, 4],
-    [5; 5],
-    [6; 5, 6],
     [7; 7],
     [8; 8],
     [9; 9],
-    [10; 10],
-}
+});
 
 kernel! {
     /// Ad x for an x that moves only glucose, the gut and the pramlintide chain (a
@@ -142,35 +161,16 @@ macro_rules! paired {
     };
 }
 
-paired! {
+aware_rows!(paired! {
     /// [`aware`] on both lanes.
     aware_paired:
-    [0; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
-    [1; 2, 3, 4, 5, 6, 7, 8, 9, 10, 0, 1],
-    [2; 2],
-    [3; 2, 3],
-    [4; 2, 3, 4],
-    [5; 5, 7, 8, 9],
-    [6; 5, 6, 7, 8, 9],
-    [7; 7],
-    [8; 7, 8],
-    [9; 7, 8, 9],
-    [10; 10],
-}
+});
 
-paired! {
+unaware_rows!(paired! {
     /// [`unaware`] on both lanes, but for the pramlintide states' identity rows: no other
     /// row reads those states, so the prediction's glucose does not depend on them.
     unaware_paired:
-    [0; 2, 3, 4, 5, 6, 10, 0, 1],
-    [1; 2, 3, 4, 5, 6, 10, 0, 1],
-    [2; 2],
-    [3; 2, 3],
-    [4; 2, 3, 4],
-    [5; 5],
-    [6; 5, 6],
-    [10; 10],
-}
+});
 
 /// Defines `c = a b` for M x M row-major matrices on a pattern, from the list of each
 /// entry's terms (`[i, j; k...]`, k ascending): every listed entry of c the sum of its
