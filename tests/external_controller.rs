@@ -57,7 +57,10 @@ fn the_python_standard_therapy_reproduces_the_built_in_arm_exactly() {
 #[test]
 fn a_failing_external_controller_fails_its_patients_with_the_reason() {
     let tmp = tempfile::tempdir().unwrap();
-    // (arm name, program in Python, timeout, what the failure says)
+    // (arm name, program in Python, timeout, what the failure says). The programs that do
+    // answer get a minute: the first answer includes Python's start, and 30 of them start
+    // at once here (5 arms x 6 patients), beside the other tests, on as few as 2 cores; 5 s
+    // was once too little under CI's load.
     let cases = [
         (
             "hangs",
@@ -68,25 +71,25 @@ fn a_failing_external_controller_fails_its_patients_with_the_reason() {
         (
             "garbage",
             "import sys\nfor l in sys.stdin: print('hello', flush=True)",
-            "5",
+            "60",
             "at minute 0 is not {",
         ),
         (
             "nan",
             "import sys\nfor l in sys.stdin:\n    if 'step' in l: print('{\"insulin_u\": NaN}', flush=True)",
-            "5",
+            "60",
             "at minute 0 is not {",
         ),
         (
             "negative",
             "import sys\nfor l in sys.stdin:\n    if 'step' in l: print('{\"insulin_u\": -1}', flush=True)",
-            "5",
+            "60",
             "insulin_u = -1: doses are finite and >= 0",
         ),
         (
             "raises",
             "raise ValueError('my controller is broken')",
-            "5",
+            "60",
             "ValueError: my controller is broken",
         ),
     ];
