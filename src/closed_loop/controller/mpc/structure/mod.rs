@@ -177,14 +177,29 @@ unaware_rows!(paired! {
 /// terms in that order (from -0.0, which adds nothing to any sum). The entries off the list
 /// are left as they are: the caller's buffers hold zeros there (the discretisation's
 /// matrices all lie on the pattern), so no product clears or copies a whole matrix.
+///
+/// Two adjacent entries of a row, `[i, j, j + 1; k...]`, are summed side by side ([`Lanes`]):
+/// a(i, k) in both lanes times b(k, j) and b(k, j + 1), over the union of the two entries'
+/// terms, ascending. A term one entry does not list multiplies an exact zero of b (off the
+/// pattern), which changes no nonzero sum (zero_skipping.rs).
 macro_rules! product {
-    ($(#[$doc:meta])* $name:ident, $m:literal: $([$i:literal, $j:literal; $($k:literal),+]),+ $(,)?) => {
+    ($(#[$doc:meta])* $name:ident, $m:literal:
+     $([$i:literal, $j:literal $(, $j1:literal)?; $($k:literal),+]),+ $(,)?) => {
         $(#[$doc])*
         #[inline(always)]
         pub fn $name(a: &[[f64; $m]; $m], b: &[[f64; $m]; $m], c: &mut [[f64; $m]; $m]) {
-            $( c[$i][$j] = -0.0 $( + a[$i][$k] * b[$k][$j] )+; )+
+            $( product!(@entry a, b, c, $i, $j $(, $j1)?; $($k),+); )+
         }
     };
+    (@entry $a:ident, $b:ident, $c:ident, $i:literal, $j:literal; $($k:literal),+) => {
+        $c[$i][$j] = -0.0 $( + $a[$i][$k] * $b[$k][$j] )+
+    };
+    (@entry $a:ident, $b:ident, $c:ident, $i:literal, $j:literal, $j1:literal; $($k:literal),+) => {{
+        use $crate::closed_loop::controller::mpc::structure::Lanes;
+        let mut sum = Lanes::splat(-0.0);
+        $( sum = sum + Lanes::splat($a[$i][$k]) * Lanes::new($b[$k][$j], $b[$k][$j1]); )+
+        [$c[$i][$j], $c[$i][$j1]] = [sum.lo(), sum.hi()];
+    }};
 }
 
 pub mod products;
@@ -398,7 +413,8 @@ pub(super) mod tests {
             "//! Generated from the masks in structure/mod.rs by its test \
              `products_rs_is_generated_from_the_masks`\n//! (`UPDATE_GENERATED=1 cargo test \
              --release --lib products_rs` rewrites it): do not edit.\n//! Each entry of c = a b \
-             lists its terms `[i, j; k...]`, k ascending.\n\n",
+             lists its terms `[i, j; k...]`, k ascending; `[i, j, j + 1; k...]` two adjacent \
+             entries\n//! side by side, over the union of their terms.\n\n",
         );
         let aware = terms(&AWARE);
         let unaware = terms(&UNAWARE_COMPACT);
@@ -415,9 +431,25 @@ pub(super) mod tests {
             s += &format!(
                 "#[rustfmt::skip]\nproduct! {{\n    /// c = a b for a and b on {doc}: {count} terms.\n    {name}, {m}:\n"
             );
-            for (i, j, ks) in list {
+            // Adjacent entries of a row in pairs, over the union of their terms.
+            let mut at = 0;
+            while at < list.len() {
+                let (i, j, ks) = &list[at];
+                let pair = list
+                    .get(at + 1)
+                    .filter(|(i1, j1, _)| i1 == i && *j1 == j + 1);
+                let (head, mut ks) = match pair {
+                    Some((_, j1, ks1)) => (
+                        format!("{i}, {j}, {j1}"),
+                        [ks.clone(), ks1.clone()].concat(),
+                    ),
+                    None => (format!("{i}, {j}"), ks.clone()),
+                };
+                ks.sort();
+                ks.dedup();
                 let ks: Vec<String> = ks.iter().map(usize::to_string).collect();
-                s += &format!("    [{i}, {j}; {}],\n", ks.join(", "));
+                s += &format!("    [{head}; {}],\n", ks.join(", "));
+                at += if pair.is_some() { 2 } else { 1 };
             }
             s += "}\n\n";
         }
