@@ -37,6 +37,7 @@ mod cholesky;
 mod covariance;
 pub mod dosing;
 pub mod estimator;
+pub mod lanes;
 pub mod linearize;
 pub mod model;
 pub mod qp;
@@ -49,11 +50,11 @@ use crate::closed_loop::meal_detector::{Detection, DetectorSettings, MealDetecto
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
 use dosing::{DetectionDose, DosingSettings, Twin, TwinModel, TwinStart};
 use estimator::{Estimator, EstimatorSettings};
+use lanes::Lanes;
 use linearize::{Balancing, Discrete, Linearization, continuous, discretize_from};
 use model::{N, ProcessModel, u_per_h_to_model};
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
-use structure::Lanes;
 
 /// Meal detection and dosing: the detector, and how the MPC doses what it detects.
 #[derive(Clone, Debug, PartialEq)]

@@ -34,11 +34,9 @@
 //! 7-9, D 10. Matrices are nalgebra's, column-major: a(i, k) is `a[k * N + i]`; the
 //! discretisation's are row-major arrays, `a[i][k]`.
 
+use super::lanes::Lanes;
 use super::model::N;
 use nalgebra::SMatrix;
-
-mod lanes;
-pub use lanes::Lanes;
 
 /// The order in which the prediction sums the terms of each row of Ad x: the states
 /// upstream of glucose, then Q1 and Q2 (`model::ix`).
@@ -63,7 +61,17 @@ macro_rules! kernel {
             y
         }
 
-        /// The entries the kernel of the same name reads.
+        mask! {
+            /// The entries the kernel of the same name reads.
+            $mask: $([$i; $($k),+]),+
+        }
+    };
+}
+
+/// Defines the mask of the listed entries.
+macro_rules! mask {
+    ($(#[$doc:meta])* $mask:ident: $([$i:expr; $($k:expr),+]),+ $(,)?) => {
+        $(#[$doc])*
         pub const $mask: [[bool; N]; N] = {
             let mut m = [[false; N]; N];
             $( $( m[$i][$k] = true; )+ )+
@@ -115,10 +123,10 @@ aware_rows!(kernel! {
     aware, AWARE:
 });
 
-unaware_rows!(kernel! {
-    /// Ad x for a pram-unaware model: 29 entries (the pramlintide states' identity
-    /// included).
-    unaware, UNAWARE:
+unaware_rows!(mask! {
+    /// The entries of Ad a pram-unaware model can make nonzero: 29 (the pramlintide states'
+    /// identity included), read by [`unaware_paired`] but for that identity.
+    UNAWARE:
     [7; 7],
     [8; 8],
     [9; 9],
@@ -167,8 +175,9 @@ aware_rows!(paired! {
 });
 
 unaware_rows!(paired! {
-    /// [`unaware`] on both lanes, but for the pramlintide states' identity rows: no other
-    /// row reads those states, so the prediction's glucose does not depend on them.
+    /// Ad x for a pram-unaware model on both lanes ([`UNAWARE`]), but for the pramlintide
+    /// states' identity rows: no other row reads those states, so the prediction's glucose
+    /// does not depend on them.
     unaware_paired:
 });
 
@@ -195,7 +204,7 @@ macro_rules! product {
         $c[$i][$j] = -0.0 $( + $a[$i][$k] * $b[$k][$j] )+
     };
     (@entry $a:ident, $b:ident, $c:ident, $i:literal, $j:literal, $j1:literal; $($k:literal),+) => {{
-        use $crate::closed_loop::controller::mpc::structure::Lanes;
+        use $crate::closed_loop::controller::mpc::lanes::Lanes;
         let mut sum = Lanes::splat(-0.0);
         $( sum = sum + Lanes::splat($a[$i][$k]) * Lanes::new($b[$k][$j], $b[$k][$j1]); )+
         [$c[$i][$j], $c[$i][$j1]] = [sum.lo(), sum.hi()];
@@ -323,13 +332,10 @@ pub(super) mod tests {
     fn kernels_equal_the_product_in_order_bit_for_bit() {
         let mut rng = Rng::from_seed(5);
         type Kernel = fn(&[f64; N * N], &[f64; N]) -> [f64; N];
-        // Each kernel on matrices on its model's mask (the unit steps' on the aware one,
-        // which holds the unaware), for an x on the states its own mask writes.
-        let kernels: [(Kernel, _, _); 3] = [
-            (aware, AWARE, AWARE),
-            (unaware, UNAWARE, UNAWARE),
-            (pramlintide, AWARE, PRAMLINTIDE),
-        ];
+        // Each kernel on matrices on the aware mask, for an x on the states its own mask
+        // writes (the unaware model's kernel: `paired_kernels_give_each_lane_...`).
+        let kernels: [(Kernel, _, _); 2] =
+            [(aware, AWARE, AWARE), (pramlintide, AWARE, PRAMLINTIDE)];
         for (kernel, mask, own) in kernels {
             let moved: Vec<usize> = (0..N).filter(|&k| own[k].contains(&true)).collect();
             let (mut nonzero, states) = (0, moved.len());

@@ -1,5 +1,6 @@
-//! Two f64 side by side, for the prediction's paired kernels (mod.rs): one instruction for
-//! both where the processor has one (SSE2, which every x86_64 has), two elsewhere. Each lane
+//! Two f64 side by side, for the MPC's paired sums (the prediction's kernels and the
+//! discretisation's products in `structure/`, the condensing's `sums_of_five`): one
+//! instruction for both where the processor has one (SSE2, which every x86_64 has), two elsewhere. Each lane
 //! is computed by the same IEEE multiplication or addition either way, so the bits are the
 //! same on every machine and equal those of the scalar code.
 
