@@ -90,7 +90,7 @@ impl IobCurve {
             IobCurve::Linear4h => history
                 .iter()
                 .rev()
-                .zip(linear_4h_weights())
+                .zip(&LINEAR_4H_WEIGHTS)
                 .map(|(u, w)| (u - basal_step_u) * w)
                 .sum(),
             // The detector's weights by age in periods, over its 8 h.
@@ -327,14 +327,17 @@ const PERIOD: f64 = CONTROL_PERIOD_MIN as f64;
 const IOB_PERIODS: usize = 48;
 
 /// The `linear_4h` weight of a dose by its age in periods, 1 - age / 48 (the period just
-/// delivered 1), each computed once by that expression, so with its bits: the MPC weighs
-/// the history every step.
-fn linear_4h_weights() -> &'static [f64; IOB_PERIODS] {
-    static WEIGHTS: std::sync::LazyLock<[f64; IOB_PERIODS]> = std::sync::LazyLock::new(|| {
-        std::array::from_fn(|age| 1.0 - age as f64 / IOB_PERIODS as f64)
-    });
-    &WEIGHTS
-}
+/// delivered 1), each computed once, when compiling, by that expression (IEEE arithmetic
+/// there too, so with its bits): the MPC weighs the history every step.
+const LINEAR_4H_WEIGHTS: [f64; IOB_PERIODS] = {
+    let mut weights = [0.0; IOB_PERIODS];
+    let mut age = 0;
+    while age < IOB_PERIODS {
+        weights[age] = 1.0 - age as f64 / IOB_PERIODS as f64;
+        age += 1;
+    }
+    weights
+};
 /// Periods in 24 h: the window of the independent arm's daily pramlintide budget.
 const PERIODS_PER_DAY: usize = 288;
 
@@ -1182,6 +1185,11 @@ mod tests {
         // Nothing above basal: nothing on board, under either curve.
         for c in [IobCurve::Linear4h, IobCurve::Ohsu2022] {
             assert_eq!(c.on_board_u(&vec![basal; 100], basal), 0.0);
+        }
+        // The linear curve's table, computed when compiling, has the expression's bits.
+        for (age, w) in LINEAR_4H_WEIGHTS.iter().enumerate() {
+            let at_run_time = 1.0 - std::hint::black_box(age as f64) / IOB_PERIODS as f64;
+            assert_eq!(w.to_bits(), at_run_time.to_bits(), "age {age}");
         }
     }
 }
