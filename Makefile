@@ -42,8 +42,8 @@ uva-padova: build
 
 # Accept a deliberate change of the smoke scenario's results.
 golden:
-	UPDATE_GOLDEN=1 cargo test --release --test cli golden
-	UPDATE_GOLDEN=1 cargo test --release --test golden_trace
+	UPDATE_GOLDEN=1 cargo test --release --test suite cli::golden
+	UPDATE_GOLDEN=1 cargo test --release --test suite golden_trace::
 
 ci:
 	bash .ci/run
@@ -53,7 +53,7 @@ ci:
 # under every committed OHSU
 # calibrations: every cell's best-fit value and [min, max] over each protocol's ensemble.
 CALIBRATIONS := --calibration calibration/results/protocol_a --calibration calibration/results/protocol_b --calibration calibration/results/protocol_d --calibration calibration/results/protocol_d_ohsu_world --calibration calibration/results/protocol_d_free_living
-# One command for both runs, so that their common insulin-only arm runs once (src/shared_results.rs).
+# One command for both runs, so that their common insulin-only arm runs once (src/run/shared_results.rs).
 paper: build
 	$(TRIAL) run scenarios/table3.toml scenarios/table4.toml --quiet --restart
 	$(TRIAL) paper runs/table3 --table table3 $(CALIBRATIONS) > /dev/null
@@ -154,7 +154,7 @@ slurm-smoke: build
 
 # The mutation fuzzers of every reader, 20 000 cases each (CI runs 300).
 fuzz-quick:
-	FUZZ_CASES=20000 cargo test --release --test fuzz_inputs -- --nocapture
+	FUZZ_CASES=20000 cargo test --release --test suite fuzz_inputs:: -- --nocapture
 
 # Coverage-guided fuzzing with cargo-fuzz, 60 s per target (see fuzz/README.md).
 FUZZ_SECONDS ?= 60

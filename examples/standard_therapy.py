@@ -4,7 +4,7 @@ docs/external_controllers.md): the programmed basal rate, plus carbohydrate / IC
 announced meal and, with --correction, a correction (CGM - 120) / CF at meal time.
 
 It does what the built-in `controller = "standard_therapy"` arm does, operation for
-operation, so the two give the same tables (tests/external_controller.rs checks it). Use it as
+operation, so the two give the same tables (tests/suite/external_controller.rs checks it). Use it as
 the skeleton of your own controller: read a line, answer a line, flush.
 """
 

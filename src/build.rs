@@ -4,11 +4,11 @@
 //! (`--allow-other-build`).
 
 /// SHA-256 of the source tree, lock file, compiler version and profile: compared.
-pub const SOURCE_SHA256: &str = env!("TRIAL_SOURCE_SHA256");
+pub(crate) const SOURCE_SHA256: &str = env!("TRIAL_SOURCE_SHA256");
 
 /// The git commit built (`-modified` when the source differs from it; `unknown` outside a
 /// checkout): shown, never compared.
-pub const GIT_COMMIT: &str = env!("TRIAL_GIT_COMMIT");
+pub(crate) const GIT_COMMIT: &str = env!("TRIAL_GIT_COMMIT");
 
 /// The identity as people read it: version, commit and the source hash's first 16 digits.
 pub fn describe() -> String {

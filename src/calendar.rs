@@ -3,7 +3,7 @@
 
 /// Days from 1970-01-01 to the date `y-m-d` (negative before it), by the era arithmetic of
 /// the civil calendar: 400-year eras of 146 097 days, years counted from March.
-pub fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+pub(crate) fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     let y = if m <= 2 { y - 1 } else { y };
     let era = y.div_euclid(400);
     let yoe = y - era * 400;

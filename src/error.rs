@@ -106,7 +106,7 @@ impl fmt::Display for InputError {
 }
 
 /// 1-based (line, column) of a byte offset in `text`.
-pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
+pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let offset = offset.min(text.len());
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
@@ -116,7 +116,7 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
 
 /// Where and why JSON did not parse: the dotted path of the field at fault, serde_json's
 /// message without its position, and the 1-based line and column.
-pub struct JsonError {
+pub(crate) struct JsonError {
     pub field: String,
     pub message: String,
     pub line: usize,
@@ -125,7 +125,7 @@ pub struct JsonError {
 
 /// Parses JSON into `T`. The field is the deserialiser's path, or the field a "missing
 /// field" message names, or `fallback` when neither names one.
-pub fn parse_json<T: serde::de::DeserializeOwned>(
+pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(
     bytes: &[u8],
     fallback: &str,
 ) -> Result<T, JsonError> {
@@ -159,19 +159,6 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(
     Ok(value)
 }
 
-/// Reads a whole input file as text, refusing what is not a regular file or is too large
-/// ([`crate::input_file`]), on `field`.
-pub fn read_to_string(path: &Path, field: &str) -> Result<String, InputError> {
-    crate::input_file::read_to_string(path, field)
-}
-
-/// Why `path` cannot be read as an input file (`is a directory, not a file`, `does not
-/// exist`, `is a named pipe (FIFO), not a regular file`), or `None` when it is a regular
-/// file: one wording for every input a file names ([`crate::input_file`]).
-pub fn not_a_file(path: &Path) -> Option<String> {
-    crate::input_file::why_not_readable(path, crate::input_file::Accept::RegularFile)
-}
-
 /// Foreign text (a line of a file, a child's reply) as a message quotes it: at most
 /// [`QUOTE_CHARS`] characters, control characters shown as escapes, "..." when cut. A
 /// message about a file never carries the file's contents (`cohort = "/proc/self/environ"`
@@ -193,11 +180,11 @@ pub fn quoted(text: &str) -> String {
 }
 
 /// The most characters of foreign text a message quotes.
-pub const QUOTE_CHARS: usize = 40;
+pub(crate) const QUOTE_CHARS: usize = 40;
 
 /// Foreign text made safe to print whole: control characters (terminal escapes, NUL) and
 /// the bidirectional overrides that reorder what a terminal shows, as escapes.
-pub fn printable(text: &str) -> String {
+pub(crate) fn printable(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         if is_unprintable(c) {
@@ -215,7 +202,7 @@ fn is_unprintable(c: char) -> bool {
 
 /// A parser's message with every `quoted` value in it (a key, a variant, a value taken from
 /// the file) cut as [`quoted`] cuts foreign text.
-pub fn with_short_quotes(message: &str) -> String {
+pub(crate) fn with_short_quotes(message: &str) -> String {
     let mut out = String::new();
     for (i, part) in message.split('`').enumerate() {
         if i > 0 {
@@ -248,14 +235,6 @@ pub fn number(v: f64) -> String {
     let text = format!("{rounded:e}");
     let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
     format!("{mantissa}e{exponent}")
-}
-
-/// Why a file could not be read, in the user's terms (a directory is not "missing").
-pub fn cannot_read(path: &Path, e: &std::io::Error) -> String {
-    match not_a_file(path) {
-        Some(why) => why,
-        None => format!("cannot read file: {e}"),
-    }
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ use std::path::Path;
 
 /// The largest input file read into memory, bytes (1 GiB): far above any cohort, meal log,
 /// CGM record or scenario, far below this machine's memory.
-pub const MAX_INPUT_BYTES: u64 = 1 << 30;
+pub(crate) const MAX_INPUT_BYTES: u64 = 1 << 30;
 
 /// What a command accepts besides a regular file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,7 +26,7 @@ pub enum Accept {
 
 /// Why `path` is not an input a command can read (`does not exist`, `is a directory, not a
 /// file`, `is a named pipe (FIFO), not a regular file`, ...), or `None` when it is.
-pub fn why_not_readable(path: &Path, accept: Accept) -> Option<String> {
+pub(crate) fn why_not_readable(path: &Path, accept: Accept) -> Option<String> {
     use std::os::unix::fs::FileTypeExt;
     let meta = match std::fs::metadata(path) {
         Ok(m) => m,
@@ -63,6 +63,12 @@ pub fn why_not_readable(path: &Path, accept: Accept) -> Option<String> {
         return Some("is a socket, not a regular file".into());
     }
     Some("is not a regular file".into())
+}
+
+/// Why `path` cannot be read as a regular input file, or `None` when it can: one wording
+/// for every input a file names.
+pub(crate) fn not_a_file(path: &Path) -> Option<String> {
+    why_not_readable(path, Accept::RegularFile)
 }
 
 /// A pipe that a shell's process substitution or redirection hands over (`/dev/fd/N`,

@@ -9,7 +9,7 @@ use crate::error::InputError;
 use std::path::{Path, PathBuf};
 
 /// The files `trial run` (and `trial merge`) write in a run directory.
-pub const RUN_OUTPUTS: &[&str] = &[
+pub(crate) const RUN_OUTPUTS: &[&str] = &[
     "patients.csv",
     "patients.parquet",
     "summary.csv",
@@ -22,7 +22,7 @@ pub const RUN_OUTPUTS: &[&str] = &[
 ];
 
 /// The files `trial calibrate` writes in its output directory.
-pub const CALIBRATION_OUTPUTS: &[&str] = &[
+pub(crate) const CALIBRATION_OUTPUTS: &[&str] = &[
     "evaluations.csv",
     "evaluations.parquet",
     "predictions.csv",
@@ -39,7 +39,7 @@ pub const CALIBRATION_OUTPUTS: &[&str] = &[
 ];
 
 /// `dir` joined with each of `names`.
-pub fn files_in(dir: &Path, names: &[&str]) -> Vec<PathBuf> {
+pub(crate) fn files_in(dir: &Path, names: &[&str]) -> Vec<PathBuf> {
     names.iter().map(|n| dir.join(n)).collect()
 }
 
@@ -58,13 +58,13 @@ fn resolved(path: &Path) -> Option<PathBuf> {
 }
 
 /// Do two output paths lead to one file (after resolving links and `..`)?
-pub fn same_destination(a: &Path, b: &Path) -> bool {
+pub(crate) fn same_destination(a: &Path, b: &Path) -> bool {
     matches!((resolved(a), resolved(b)), (Some(x), Some(y)) if x == y)
 }
 
 /// Refuses (on `flag`, the option that named the outputs) when one of `outputs` is one of
 /// `inputs`.
-pub fn refuse_overwriting_inputs<'a>(
+pub(crate) fn refuse_overwriting_inputs<'a>(
     flag: &str,
     inputs: impl IntoIterator<Item = &'a Path>,
     outputs: &[PathBuf],
@@ -95,7 +95,7 @@ pub fn refuse_overwriting_inputs<'a>(
 /// As [`refuse_overwriting_inputs`], for commands that read run or calibration directories
 /// (or a file given in their place, as `trial plot` takes a CGM record): the inputs are each
 /// of `read` and the files trial writes in it.
-pub fn refuse_overwriting_dir_files(
+pub(crate) fn refuse_overwriting_dir_files(
     flag: &str,
     read: &[&Path],
     outputs: &[PathBuf],

@@ -32,9 +32,9 @@ impl Published {
 /// Reads a published-cells file. It is read table by table rather than in one serde pass
 /// (whose flattened map loses every position), so that each error names the line and the
 /// dotted key of the value at fault.
-pub fn load_published(path: &Path) -> Result<Published, InputError> {
+pub(crate) fn load_published(path: &Path) -> Result<Published, InputError> {
     use crate::toml_input::{TomlSource, key_offset};
-    let text = crate::error::read_to_string(path, "(file)")?;
+    let text = crate::input_file::read_to_string(path, "(file)")?;
     let src = TomlSource::new(path, &text);
     let doc: toml::Table = src.parse()?;
     let refuse = |table: &str, key: &str, m: String| {
@@ -184,10 +184,14 @@ pub fn report(run: &Path, published: &Published, table: &str) -> Result<String, 
         }
         rows.push(r);
     }
-    let tir = |a: &str| ours[a].get("pct_70_180").map_or(f64::NAN, |v| v.0);
+    let tir = |a: &str| {
+        ours[a]
+            .get(crate::metrics::columns::TIR)
+            .map_or(f64::NAN, |v| v.0)
+    };
     let paper_tir: Vec<f64> = t
         .cells
-        .get("pct_70_180")
+        .get(crate::metrics::columns::TIR)
         .map(|v| arms.iter().map(|&(i, _)| v[i][0]).collect())
         .unwrap_or_default();
     let rank = |xs: &[f64], i: usize| 1 + xs.iter().filter(|x| **x > xs[i]).count();
@@ -259,7 +263,7 @@ fn paper_order(t: &PublishedTable) -> impl Iterator<Item = (&'static str, &Vec<[
 /// The table under a calibration (its `predictions.csv`), as a Markdown section: per cell and
 /// arm, the best setting's value and [min, max] over the ensemble, and whether the published
 /// value falls inside; the protocol's anchors marked as such.
-pub fn bands_section(
+pub(crate) fn bands_section(
     calibration: &Path,
     published: &Published,
     table: &str,

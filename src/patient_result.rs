@@ -22,7 +22,7 @@ pub struct PatientResult {
     pub outcome: Option<Outcome>,
     pub trace: Option<Trace>,
     /// A kept trace that is not in memory but in its part file (a run with traces keeps no
-    /// trace in memory once its part is written: `table::traces_file` reads it back).
+    /// trace in memory once its part is written: `run::traces_file` reads it back).
     pub spilled_trace: Option<SpilledTrace>,
     /// The lowest and highest plasma glucose of the simulation, mg/dL (None for a failed
     /// one): kept with or without the trace, for the physiological-range warning
@@ -31,7 +31,7 @@ pub struct PatientResult {
 }
 
 /// Where a kept trace went when it left memory: its part file (`parts.rs`), with what the
-/// traces table needs to know before reading it back.
+/// traces table needs to know before reading it back (`parts::read_trace`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpilledTrace {
     pub part: std::path::PathBuf,
@@ -39,15 +39,6 @@ pub struct SpilledTrace {
     pub steps: usize,
     /// Does the trace carry hazards (traces.parquet then has a `hazard` column)?
     pub hazards: bool,
-}
-
-impl SpilledTrace {
-    /// The trace, read back from its part file (checked as any part is).
-    pub fn load(&self) -> Result<Trace, crate::error::InputError> {
-        crate::parts::read(&self.part)?.result.trace.ok_or_else(|| {
-            crate::error::InputError::new(&self.part, "trace_steps", "the part has no trace")
-        })
-    }
 }
 
 impl PatientResult {

@@ -18,7 +18,7 @@ use crate::patient_result::PatientResult;
 /// reported only from intensive care). The plants were identified on data between about 40
 /// and 400 mg/dL, so a simulated value outside [10, 1000] is the model extrapolating, not
 /// evidence about a person.
-pub const PHYSIOLOGICAL_MG_DL: (f64, f64) = (10.0, 1000.0);
+pub(crate) const PHYSIOLOGICAL_MG_DL: (f64, f64) = (10.0, 1000.0);
 
 /// Columns that are a share of time, %.
 fn is_percentage(column: &str) -> bool {
@@ -31,7 +31,7 @@ fn is_non_negative(column: &str) -> bool {
 }
 
 /// Why an outcome row cannot have been computed, or `Ok`.
-pub fn check_outcome(outcome: &Outcome) -> Result<(), String> {
+pub(crate) fn check_outcome(outcome: &Outcome) -> Result<(), String> {
     for (column, value) in COLUMNS.iter().zip(outcome.values) {
         let Some(v) = value else { continue };
         let bad = if !v.is_finite() {
@@ -60,19 +60,23 @@ pub fn check_outcome(outcome: &Outcome) -> Result<(), String> {
 /// in the three main ranges adds to 100 %, a narrower range holds no more time than the
 /// wider one it lies in, one trace step per control period, the recorded plasma range is
 /// the trace's).
-pub fn check_result(r: &PatientResult) -> Result<(), String> {
+pub(crate) fn check_result(r: &PatientResult) -> Result<(), String> {
     if r.days == 0 {
         return Err("days = 0: every simulation lasts a day or more".into());
     }
     if let Some(o) = &r.outcome {
         check_outcome(o)?;
         let get = |c: &str| o.get(c);
-        if r.status == crate::patient_result::Status::Ok && get("pct_70_180").is_none() {
+        if r.status == crate::patient_result::Status::Ok
+            && get(crate::metrics::columns::TIR).is_none()
+        {
             return Err("an ok result without its time in range".into());
         }
-        if let (Some(low), Some(mid), Some(high)) =
-            (get("pct_below_70"), get("pct_70_180"), get("pct_above_180"))
-            && (low + mid + high - 100.0).abs() > 1e-6
+        if let (Some(low), Some(mid), Some(high)) = (
+            get(crate::metrics::columns::BELOW_70),
+            get(crate::metrics::columns::TIR),
+            get(crate::metrics::columns::ABOVE_180),
+        ) && (low + mid + high - 100.0).abs() > 1e-6
         {
             return Err(format!(
                 "the times below 70, in 70-180 and above 180 mg/dL add to {} %, not 100",
@@ -118,7 +122,7 @@ pub fn check_result(r: &PatientResult) -> Result<(), String> {
 }
 
 /// The lowest and highest plasma glucose of a series, mg/dL (None when empty).
-pub fn range_mg_dl(plasma_mg_dl: &[f64]) -> Option<(f64, f64)> {
+pub(crate) fn range_mg_dl(plasma_mg_dl: &[f64]) -> Option<(f64, f64)> {
     let mut it = plasma_mg_dl.iter().copied();
     let first = it.next()?;
     Some(it.fold((first, first), |(lo, hi), v| (lo.min(v), hi.max(v))))
@@ -126,7 +130,7 @@ pub fn range_mg_dl(plasma_mg_dl: &[f64]) -> Option<(f64, f64)> {
 
 /// The warning a run's summary.md and run.json carry when some patient's plasma glucose
 /// left [`PHYSIOLOGICAL_MG_DL`], or `None`.
-pub fn glucose_warning(results: &[PatientResult]) -> Option<String> {
+pub(crate) fn glucose_warning(results: &[PatientResult]) -> Option<String> {
     let (lo, hi) = PHYSIOLOGICAL_MG_DL;
     let outside: Vec<&PatientResult> = results
         .iter()

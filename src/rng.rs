@@ -29,7 +29,7 @@ pub enum Stream {
 }
 
 /// SplitMix64 step: the standard 64-bit finaliser, used to expand and mix seeds.
-pub fn splitmix64(state: &mut u64) -> u64 {
+pub(crate) fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -39,7 +39,7 @@ pub fn splitmix64(state: &mut u64) -> u64 {
 
 /// FNV-1a, 64 bit: a fixed, documented hash of a patient id (never `DefaultHasher`, whose
 /// output may change between Rust releases).
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
+pub(crate) fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xCBF2_9CE4_8422_2325;
     for &b in bytes {
         h ^= u64::from(b);
@@ -49,7 +49,7 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 }
 
 /// Mixes two 64-bit values into one seed.
-pub fn mix(a: u64, b: u64) -> u64 {
+pub(crate) fn mix(a: u64, b: u64) -> u64 {
     let mut s = a ^ b.rotate_left(32) ^ 0x6A09_E667_F3BC_C909;
     splitmix64(&mut s);
     let x = splitmix64(&mut s);

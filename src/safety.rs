@@ -18,17 +18,19 @@
 
 use crate::compare::paired;
 use crate::error::InputError;
+use crate::metrics::columns::{BELOW_54, BELOW_70, OUTCOME_COLUMNS};
+use crate::run::trace_reader::{ArmTrace, TraceFile};
 use crate::scenario::hazards::ALL_HAZARDS;
 use crate::table::{ColumnData, Table, markdown};
-use crate::trace_reader::{ArmTrace, TraceFile};
 use crate::units::CONTROL_PERIOD_MIN;
 use std::fmt::Write;
 use std::path::Path;
 
-/// The measures, in table order, with their labels.
-pub const MEASURES: [(&str, &str); 6] = [
-    ("pct_below_54", "% < 54"),
-    ("pct_below_70", "% < 70"),
+/// The measures, in table order, with their labels (the two outcome columns' are their short
+/// labels, [`crate::metrics::columns`]).
+pub(crate) const MEASURES: [(&str, &str); 6] = [
+    (BELOW_54, OUTCOME_COLUMNS[0].short),
+    (BELOW_70, OUTCOME_COLUMNS[1].short),
     ("severe_events", "severe events (< 54 for 15 min)"),
     ("lowest_mg_dl", "lowest, mg/dL"),
     ("recovery_min", "recovery into 70-180, min"),
@@ -99,7 +101,7 @@ struct Row {
 /// The safety table of the run in `run`, and its Markdown.
 pub fn table(run: &Path) -> Result<(Table, String), InputError> {
     let record = crate::run::record::RunRecord::load(run)?;
-    if !crate::trace_reader::has_traces(run) {
+    if !crate::run::trace_reader::has_traces(run) {
         return Err(InputError::new(
             &run.join("traces.parquet"),
             "(file)",

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 /// The environment variable that turns a skip into a failure.
-pub const REQUIRE: &str = "TRIAL_REQUIRE_SHARED";
+pub(crate) const REQUIRE: &str = "TRIAL_REQUIRE_SHARED";
 
 /// `../shared/<relative>` if it exists; otherwise `None` after saying that `test` is
 /// skipped (or a panic when skips are refused).

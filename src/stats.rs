@@ -27,7 +27,7 @@ pub fn sd(xs: &[f64]) -> f64 {
 /// The `q`-quantile of ascending `sorted` values by linear interpolation between order
 /// statistics (numpy's default, Hyndman and Fan's type 7); NaN for no values. The one
 /// quantile of the crate (figures, benchmarks, tests).
-pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+pub(crate) fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }

@@ -12,7 +12,7 @@ use toml::Spanned;
 
 /// The dotted key at a byte offset of a TOML text: the key on that line, under the nearest
 /// table header above it.
-pub fn key_at(text: &str, offset: usize) -> String {
+pub(crate) fn key_at(text: &str, offset: usize) -> String {
     let (line_no, _) = line_column(text, offset);
     let lines: Vec<&str> = text.lines().collect();
     let line = lines.get(line_no - 1).copied().unwrap_or("").trim();
@@ -82,7 +82,7 @@ fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> InputError {
 
 /// A TOML file being read: where its errors point. Copy, so a loader passes it by value.
 #[derive(Clone, Copy, Debug)]
-pub struct TomlSource<'a> {
+pub(crate) struct TomlSource<'a> {
     pub path: &'a Path,
     pub text: &'a str,
     /// A table every field named is inside (`hazards`: `kind` is reported as
@@ -174,7 +174,7 @@ fn error_at(
 /// The byte offset of `key = ...` in table `[table]` of a TOML text, or of the header
 /// `[table.key]` when the key holds a table (for errors found after deserialising into
 /// types without spans).
-pub fn key_offset(text: &str, table: &str, key: &str) -> Option<usize> {
+pub(crate) fn key_offset(text: &str, table: &str, key: &str) -> Option<usize> {
     let header = format!("[{table}]");
     let own_header = match table {
         "" => format!("[{key}]"),

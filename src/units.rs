@@ -2,14 +2,14 @@
 //! numbers can be compared with the authors'.
 
 /// mg/dL per mmol/L of glucose (the OHSU code uses 18, not 18.016).
-pub const MG_DL_PER_MMOL_L: f64 = 18.0;
+pub(crate) const MG_DL_PER_MMOL_L: f64 = 18.0;
 /// Grams of carbohydrate per mmol of glucose (OHSU: 0.18 g/mmol).
-pub const G_PER_MMOL_GLUCOSE: f64 = 0.18;
+pub(crate) const G_PER_MMOL_GLUCOSE: f64 = 0.18;
 /// mU per U of insulin.
-pub const MU_PER_U: f64 = 1000.0;
+pub(crate) const MU_PER_U: f64 = 1000.0;
 /// pg per mcg of pramlintide (forgetting it makes the drug do nothing).
-pub const PG_PER_MCG: f64 = 1.0e6;
+pub(crate) const PG_PER_MCG: f64 = 1.0e6;
 /// Minutes per control period: the CGM sample and pump command interval.
 pub const CONTROL_PERIOD_MIN: u32 = 5;
 /// Minutes per day.
-pub const MIN_PER_DAY: u32 = 1440;
+pub(crate) const MIN_PER_DAY: u32 = 1440;

@@ -91,7 +91,7 @@ pub struct Effect {
 
 /// Reads and checks the trials file: every arm an effect names is one of its trial's arms.
 pub fn load(path: &Path) -> Result<TrialsFile, InputError> {
-    let text = crate::error::read_to_string(path, "(file)")?;
+    let text = crate::input_file::read_to_string(path, "(file)")?;
     let src = TomlSource::new(path, &text);
     let file: TrialsFile = src.parse()?;
     for t in &file.trials {
@@ -134,7 +134,7 @@ pub fn scenarios(path: &Path, file: &TrialsFile) -> Vec<PathBuf> {
 }
 
 /// The run directory of a trial: RUNS/<the scenario's stem>.
-pub fn run_dir(runs: &Path, trial: &Trial) -> PathBuf {
+pub(crate) fn run_dir(runs: &Path, trial: &Trial) -> PathBuf {
     let stem = trial
         .scenario
         .get_ref()
@@ -171,7 +171,7 @@ pub fn ours(xs: &[f64]) -> Ours {
 }
 
 /// The published 95% interval of a mean from its SD and n (normal approximation).
-pub fn published_interval(mean: f64, sd: f64, n: u32) -> (f64, f64) {
+pub(crate) fn published_interval(mean: f64, sd: f64, n: u32) -> (f64, f64) {
     let half = 1.96 * sd / f64::from(n).sqrt();
     (mean - half, mean + half)
 }
@@ -194,7 +194,11 @@ struct Row {
     verdict: String,
 }
 
-const METRICS: [&str; 3] = ["pct_70_180", "pct_below_70", "rescues_per_day"];
+const METRICS: [&str; 3] = [
+    crate::metrics::columns::TIR,
+    crate::metrics::columns::BELOW_70,
+    "rescues_per_day",
+];
 
 /// Builds the table and its Markdown from the runs in `runs`.
 pub fn validate(trials: &TrialsFile, runs: &Path) -> Result<(Table, String), InputError> {
@@ -215,7 +219,7 @@ pub fn validate(trials: &TrialsFile, runs: &Path) -> Result<(Table, String), Inp
                     ),
                 ));
             }
-            let tir = ours(&values(&run, "pct_70_180", arm));
+            let tir = ours(&values(&run, crate::metrics::columns::TIR, arm));
             let (lo, hi) = published_interval(a.tir[0], a.tir[1], a.n);
             let inside = (lo..=hi).contains(&tir.mean);
             rows.push(Row {
@@ -230,7 +234,11 @@ pub fn validate(trials: &TrialsFile, runs: &Path) -> Result<(Table, String), Inp
                 published_hi: Some(hi),
                 ours: tir,
                 published_below_70: a.below_70,
-                ours_below_70: Some(crate::stats::mean(&values(&run, "pct_below_70", arm))),
+                ours_below_70: Some(crate::stats::mean(&values(
+                    &run,
+                    crate::metrics::columns::BELOW_70,
+                    arm,
+                ))),
                 ours_rescues_per_day: Some(crate::stats::mean(&values(
                     &run,
                     "rescues_per_day",
@@ -241,7 +249,7 @@ pub fn validate(trials: &TrialsFile, runs: &Path) -> Result<(Table, String), Inp
         }
         for e in &t.effects {
             let (b, a) = (e.arm.get_ref(), e.versus.get_ref());
-            let diffs = paired_diffs(&run, "pct_70_180", a, b);
+            let diffs = paired_diffs(&run, crate::metrics::columns::TIR, a, b);
             let p = paired(&diffs);
             let effect = Ours {
                 n: p.n,

@@ -19,6 +19,7 @@ use trial::closed_loop::controller::{Command, Controller, Observation, Pramlinti
 use trial::closed_loop::simulation::Simulation;
 use trial::cohort::VirtualPatient;
 use trial::error::{Failure, InputError};
+use trial::run::job::Job;
 use trial::run::{Overrides, RunRequest};
 use trial::scenario::ControllerConfig;
 use trial::units::CONTROL_PERIOD_MIN;
@@ -382,16 +383,13 @@ fn metrics<'py>(
 #[pyclass(unsendable)]
 struct Env {
     sim: Option<Simulation>,
-    patient: VirtualPatient,
-    schedule: trial::meals::MealSchedule,
-    world: trial::closed_loop::LoopSettings,
-    announce: trial::closed_loop::AnnounceSettings,
-    /// Where the patient's meals come from, for a schedule drawn anew by `reset(seed=)`.
-    meals: trial::scenario::Meals,
-    seed: u64,
-    /// How the arm delivers pramlintide (a fixed ratio co-delivers it with the insulin given).
-    plan: PramlintidePlan,
-    /// The insulin-on-board curve `info` reports: the arm's MPC's, else `linear_4h`.
+    scenario: trial::scenario::Scenario,
+    arm_index: usize,
+    patient_index: usize,
+    /// The trial seed the patient's random streams come from (the scenario's, or the last
+    /// given to `reset(seed=)`).
+    trial_seed: u64,
+    /// The insulin-on-board curve `info` reports: the arm's ([`Job::iob_curve`]).
     iob_curve: IobCurve,
 }
 
@@ -415,34 +413,32 @@ impl Env {
             },
         )
         .map_err(input_error)?;
-        let p = s.patients.iter().find(|p| p.id == patient).ok_or_else(|| {
-            TrialError::new_err(format!("patient: `{patient}` is not in the cohort"))
-        })?;
-        let a = match &arm {
-            Some(name) => s.arms.iter().find(|a| &a.name == name).ok_or_else(|| {
+        let patient_index = s
+            .patients
+            .iter()
+            .position(|p| p.id == patient)
+            .ok_or_else(|| {
+                TrialError::new_err(format!("patient: `{patient}` is not in the cohort"))
+            })?;
+        let arm_index = match &arm {
+            Some(name) => s.arms.iter().position(|a| &a.name == name).ok_or_else(|| {
                 TrialError::new_err(format!(
                     "arm: `{name}` is not an arm of {}",
                     scenario.display()
                 ))
             })?,
-            None => &s.arms[0],
+            None => 0,
         };
-        let seed = trial::rng::patient_seed(s.seed, &p.id);
-        let iob_curve = match &a.controller {
-            ControllerConfig::Mpc(m) => m.iob_curve,
-            _ => IobCurve::Linear4h,
-        };
-        Ok(Env {
-            plan: a.pramlintide.plan(p),
-            iob_curve,
+        let mut env = Env {
             sim: None,
-            schedule: s.meals.schedule(&p.id, seed),
-            meals: s.meals.clone(),
-            patient: p.clone(),
-            world: s.settings_of(a).into_owned(),
-            announce: a.announce,
-            seed,
-        })
+            trial_seed: s.seed,
+            scenario: s,
+            arm_index,
+            patient_index,
+            iob_curve: IobCurve::Linear4h,
+        };
+        env.iob_curve = env.job().iob_curve();
+        Ok(env)
     }
 
     /// Starts the patient afresh; returns the first observation. With `seed`, the patient's
@@ -451,18 +447,12 @@ impl Env {
     #[pyo3(signature = (seed=None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
         if let Some(seed) = seed {
-            self.seed = trial::rng::patient_seed(seed, &self.patient.id);
-            self.schedule = self.meals.schedule(&self.patient.id, self.seed);
+            self.trial_seed = seed;
         }
-        let sim = Simulation::new(
-            &self.patient,
-            &self.schedule,
-            &self.world,
-            self.announce,
-            self.plan,
-            self.seed,
-        )
-        .map_err(|e| TrialError::new_err(e.to_string()))?;
+        let sim = self
+            .job()
+            .simulation()
+            .map_err(|e| TrialError::new_err(e.to_string()))?;
         self.sim = Some(sim);
         self.observe(py)
     }
@@ -498,8 +488,11 @@ impl Env {
         info.set_item("pramlintide_mcg", delivered.pramlintide_mcg)?;
         // Insulin on board above the patient's basal, as the arm's MPC counts it (its
         // `iob_curve`; `linear_4h` for other controllers).
-        let basal_step_u =
-            self.patient.therapy.basal_u_per_h * f64::from(CONTROL_PERIOD_MIN) / 60.0;
+        let basal_step_u = self.scenario.patients[self.patient_index]
+            .therapy
+            .basal_u_per_h
+            * f64::from(CONTROL_PERIOD_MIN)
+            / 60.0;
         info.set_item(
             "insulin_on_board_u",
             self.iob_curve
@@ -517,11 +510,21 @@ impl Env {
     /// Control periods in the whole simulation.
     #[getter]
     fn periods(&self) -> usize {
-        (self.schedule.duration_min() / CONTROL_PERIOD_MIN) as usize
+        (self.job().schedule.duration_min() / CONTROL_PERIOD_MIN) as usize
     }
 }
 
 impl Env {
+    /// The patient's job under the current trial seed: the one set-up the engine uses.
+    fn job(&self) -> Job<'_> {
+        Job::with_trial_seed(
+            &self.scenario,
+            &self.scenario.arms[self.arm_index],
+            &self.scenario.patients[self.patient_index],
+            self.trial_seed,
+        )
+    }
+
     fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let sim = self.sim.as_mut().expect("reset");
         sim.begin();

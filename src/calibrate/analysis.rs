@@ -8,14 +8,14 @@
 use super::{Outcome, Prediction};
 
 /// The cell a gain is measured on.
-pub const GAIN_CELL: &str = "pct_70_180";
+pub(crate) const GAIN_CELL: &str = crate::metrics::columns::TIR;
 /// The arm whose gain splits the members into "helps" and "does not" (the paper's headline:
 /// the 6:1 co-formulation with a pramlintide-aware MPC).
-pub const SPLIT_ARM: (&str, &str) = ("table3", "fixed_ratio_6_aware");
+pub(crate) const SPLIT_ARM: (&str, &str) = ("table3", "fixed_ratio_6_aware");
 
 /// One arm's time-in-range gain over insulin-only, percentage points.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Gain {
+pub(crate) struct Gain {
     pub table: String,
     pub arm: String,
     pub best: Option<f64>,
@@ -54,7 +54,7 @@ fn member_gains(o: &Outcome, table: &str, arm: &str) -> Option<(Vec<Option<f64>>
 }
 
 /// The gain of every predicted arm but insulin-only, in table order.
-pub fn gains(o: &Outcome) -> Vec<Gain> {
+pub(crate) fn gains(o: &Outcome) -> Vec<Gain> {
     // The best setting's position among the members run.
     let best_member = o
         .best
@@ -82,7 +82,7 @@ pub fn gains(o: &Outcome) -> Vec<Gain> {
 }
 
 /// The sign every member's gain agrees on: "+", "-", "0", or "mixed" (also with no member).
-pub fn agreed_sign(g: &Gain) -> &'static str {
+pub(crate) fn agreed_sign(g: &Gain) -> &'static str {
     match (g.min, g.max) {
         (Some(lo), _) if lo > 0.0 => "+",
         (_, Some(hi)) if hi < 0.0 => "-",
@@ -94,7 +94,7 @@ pub fn agreed_sign(g: &Gain) -> &'static str {
 /// One insulin-only cell's mean over the members where pramlintide helps and where it does
 /// not.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Discriminant {
+pub(crate) struct Discriminant {
     pub cell: String,
     pub anchor: bool,
     pub helps: Option<f64>,
@@ -104,7 +104,7 @@ pub struct Discriminant {
 
 /// Members split by the sign of [`SPLIT_ARM`]'s gain: (members where it helps, where it does
 /// not), and each insulin-only cell of that table in both groups.
-pub fn discriminants(o: &Outcome) -> Option<((usize, usize), Vec<Discriminant>)> {
+pub(crate) fn discriminants(o: &Outcome) -> Option<((usize, usize), Vec<Discriminant>)> {
     let (gains, _) = member_gains(o, SPLIT_ARM.0, SPLIT_ARM.1)?;
     let helps: Vec<bool> = gains.iter().map(|g| g.is_some_and(|g| g > 0.0)).collect();
     let n_helps = helps.iter().filter(|h| **h).count();

@@ -11,12 +11,12 @@
 
 use super::search::Setting;
 use crate::closed_loop::LoopSettings;
-use crate::engine::{self, RunOptions};
 use crate::error::InputError;
-use crate::parts;
 use crate::patient_result::{PatientResult, Status};
+use crate::run::engine::{self, RunOptions};
+use crate::run::parts;
+use crate::scenario::settings::world_settings::WorldError;
 use crate::scenario::settings::{self, Value};
-use crate::scenario::world_settings::WorldError;
 use crate::scenario::{Arm, ArmSettingError, Scenario, sha256_hex};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -42,7 +42,7 @@ pub fn apply(arm: &Arm, keys: &[String], setting: &Setting) -> Result<Arm, Strin
 
 /// The scenario's world with every scenario-wide parameter of `setting` applied, checked as
 /// a whole (`world_settings::check_world`) as a scenario's own tables are.
-pub fn apply_world(
+pub(crate) fn apply_world(
     scenario: &Scenario,
     keys: &[String],
     setting: &Setting,
@@ -73,7 +73,7 @@ pub fn apply_world(
 }
 
 /// The setting as text: one `key = value` per line (what its hash is taken of).
-pub fn canonical(keys: &[String], setting: &Setting) -> String {
+pub(crate) fn canonical(keys: &[String], setting: &Setting) -> String {
     keys.iter()
         .zip(setting)
         .map(|(k, v)| format!("{k} = {}\n", v.toml()))
@@ -91,7 +91,7 @@ struct JobGroup {
 }
 
 /// Results of one (scenario, setting, arm) over the requested patients, in id order.
-pub type ArmResults = Vec<PatientResult>;
+pub(crate) type ArmResults = Vec<PatientResult>;
 
 /// Simulates settings and remembers every result.
 pub struct Evaluator {
@@ -327,7 +327,7 @@ impl Evaluator {
 
 /// The cohort mean of an outcome column over one arm's results; `None` when a patient failed
 /// or the column is empty.
-pub fn cell_mean(results: &[PatientResult], column: &str) -> Option<f64> {
+pub(crate) fn cell_mean(results: &[PatientResult], column: &str) -> Option<f64> {
     let mut values = Vec::with_capacity(results.len());
     for r in results {
         if r.status != Status::Ok {
@@ -345,7 +345,7 @@ pub fn failures(results: &[PatientResult]) -> usize {
 
 /// The screening subset: `n` patients spread evenly over the id-sorted cohort (positions
 /// floor(i N / n)), as indices into the scenario's patients.
-pub fn screen_patients(scenario: &Scenario, n: usize) -> Vec<usize> {
+pub(crate) fn screen_patients(scenario: &Scenario, n: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..scenario.patients.len()).collect();
     order.sort_by(|&a, &b| scenario.patients[a].id.cmp(&scenario.patients[b].id));
     let total = order.len();

@@ -24,19 +24,21 @@
 
 pub mod analysis;
 pub mod evaluate;
+mod phases;
 pub mod protocol;
 pub mod report;
 pub mod search;
 pub mod sensitivity;
 
-use evaluate::{Evaluator, cell_mean, failures, screen_patients};
+use evaluate::{Evaluator, screen_patients};
+use phases::Calibration;
 use protocol::Protocol;
 use search::Setting;
 
 /// Loss per unit by which a limit of an objective is exceeded (in the limit cell's unit,
 /// e.g. 1 percentage point of time below 70 mg/dL costs 100 points of TIR): large enough
 /// that no TIR gain pays for breaking a limit, finite so Nelder-Mead can walk back.
-pub const LIMIT_PENALTY: f64 = 100.0;
+pub(crate) const LIMIT_PENALTY: f64 = 100.0;
 
 /// Which phase produced an evaluation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -209,73 +211,8 @@ pub fn run(
             .map_or(Vec::new(), |(n, _)| screen_patients(&protocol.scenario, n)),
         anchor_arms: protocol.anchor_arms(),
     };
-    let s = &protocol.search;
-    let (grid, random) = batch_settings(protocol);
-    progress.phase(&format!(
-        "grid: {} settings on {} patients",
-        grid.len(),
-        c.screen.len()
-    ));
-    c.screen_batch(&grid, Phase::Grid)?;
-    if !random.is_empty() {
-        progress.phase(&format!(
-            "random: {} Latin-hypercube settings (seed {})",
-            random.len(),
-            s.seed
-        ));
-        c.screen_batch(&random, Phase::Random)?;
-    }
-    if s.nelder_mead_evaluations > 0 {
-        progress.phase(&format!(
-            "Nelder-Mead: {} evaluations from the {} best settings",
-            s.nelder_mead_evaluations, s.nelder_mead_starts
-        ));
-        c.nelder_mead()?;
-    }
-    let chosen = c.to_confirm();
-    progress.phase(&format!(
-        "confirm: {} settings on all {} patients",
-        chosen.len(),
-        protocol.scenario.patients.len()
-    ));
-    c.confirm(&chosen)?;
-    let confirmed: Vec<&Evaluation> = c
-        .evaluations
-        .iter()
-        .filter(|e| e.phase == Phase::Confirm)
-        .collect();
-    let by_loss = |v: &mut Vec<&Evaluation>| {
-        v.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
-    };
-    // With an objective: the best feasible value, which the ensemble must come within.
-    let best_value = confirmed
-        .iter()
-        .filter(|e| e.loss.is_finite() && e.feasible(protocol))
-        .filter_map(|e| e.objective_value())
-        .reduce(f64::max);
-    let mut ensemble: Vec<&Evaluation> = confirmed
-        .iter()
-        .copied()
-        .filter(|e| {
-            e.loss.is_finite()
-                && e.within(protocol, protocol.search.ensemble_slack) == protocol.anchors.len()
-                && e.feasible(protocol)
-                && match (&protocol.objective, best_value, e.objective_value()) {
-                    (None, _, _) => true,
-                    (Some(o), Some(best), Some(v)) => v >= best - o.within,
-                    _ => false,
-                }
-        })
-        .collect();
-    by_loss(&mut ensemble);
-    let mut all = confirmed.clone();
-    by_loss(&mut all);
-    let best = ensemble
-        .first()
-        .or(all.first())
-        .filter(|e| e.loss.is_finite())
-        .map(|e| e.id);
-    let ensemble: Vec<usize> = ensemble.iter().map(|e| e.id).collect();
+    c.search(progress)?;
+    let (ensemble, best) = ensemble_and_best(protocol, &c.evaluations);
 
     let (predicted_members, predictions) = match (&protocol.predict, best) {
         (Some(pr), Some(best)) => {
@@ -322,6 +259,89 @@ pub fn run(
     })
 }
 
+/// A setting's loss: the sum over anchors of ((cell - published) / tolerance)^2, and with an
+/// objective minus the maximised cell plus [`LIMIT_PENALTY`] x each limit's excess; infinite
+/// when a patient failed or a cell is unknown.
+fn loss(
+    p: &Protocol,
+    cells: &[Option<f64>],
+    objective_cells: &[Option<f64>],
+    failed: usize,
+) -> f64 {
+    let unknown = cells.iter().chain(objective_cells).any(Option::is_none);
+    if failed > 0 || unknown {
+        f64::INFINITY
+    } else {
+        let fit: f64 = p
+            .anchors
+            .iter()
+            .zip(cells)
+            .map(|(a, c)| ((c.expect("checked") - a.published) / a.tolerance).powi(2))
+            .sum();
+        let clinical = p.objective.as_ref().map_or(0.0, |o| {
+            let v: Vec<f64> = objective_cells
+                .iter()
+                .map(|c| c.expect("checked"))
+                .collect();
+            let excess: f64 = o
+                .limits
+                .iter()
+                .zip(&v[1..])
+                .map(|((_, below), x)| (x - below).max(0.0))
+                .sum();
+            -v[0] + LIMIT_PENALTY * excess
+        });
+        fit + clinical
+    }
+}
+
+/// The ensemble and the best setting, from the confirmations: the ensemble is every
+/// confirmed setting within `ensemble_slack` tolerances of every anchor, feasible, and (with
+/// an objective) within the objective's `within` of the best feasible value, by loss; the
+/// best is the ensemble's first, else the confirmed setting of least finite loss. Ids.
+fn ensemble_and_best(
+    protocol: &Protocol,
+    evaluations: &[Evaluation],
+) -> (Vec<usize>, Option<usize>) {
+    let confirmed: Vec<&Evaluation> = evaluations
+        .iter()
+        .filter(|e| e.phase == Phase::Confirm)
+        .collect();
+    let by_loss = |v: &mut Vec<&Evaluation>| {
+        v.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
+    };
+    // With an objective: the best feasible value, which the ensemble must come within.
+    let best_value = confirmed
+        .iter()
+        .filter(|e| e.loss.is_finite() && e.feasible(protocol))
+        .filter_map(|e| e.objective_value())
+        .reduce(f64::max);
+    let mut ensemble: Vec<&Evaluation> = confirmed
+        .iter()
+        .copied()
+        .filter(|e| {
+            e.loss.is_finite()
+                && e.within(protocol, protocol.search.ensemble_slack) == protocol.anchors.len()
+                && e.feasible(protocol)
+                && match (&protocol.objective, best_value, e.objective_value()) {
+                    (None, _, _) => true,
+                    (Some(o), Some(best), Some(v)) => v >= best - o.within,
+                    _ => false,
+                }
+        })
+        .collect();
+    by_loss(&mut ensemble);
+    let mut all = confirmed.clone();
+    by_loss(&mut all);
+    let best = ensemble
+        .first()
+        .or(all.first())
+        .filter(|e| e.loss.is_finite())
+        .map(|e| e.id);
+    let ensemble: Vec<usize> = ensemble.iter().map(|e| e.id).collect();
+    (ensemble, best)
+}
+
 /// The grid's settings (none with `[search] grid = false`) and the Latin hypercube's.
 fn batch_settings(protocol: &Protocol) -> (Vec<Setting>, Vec<Setting>) {
     let s = &protocol.search;
@@ -348,10 +368,10 @@ pub fn batch(protocol: &Protocol) -> (Vec<Setting>, Vec<usize>) {
 /// simulated into the journal. Merging every shard's journal into one directory and running
 /// the protocol there with `--resume` reads them back instead of simulating them, so the
 /// result is byte for byte the unsharded one. Returns (settings, results computed).
-pub fn run_shard(
+pub(crate) fn run_shard(
     protocol: &Protocol,
     evaluator: &mut Evaluator,
-    shard: &crate::shard::ShardSpec,
+    shard: &crate::run::shard::ShardSpec,
 ) -> anyhow::Result<(usize, usize)> {
     let (settings, patients) = batch(protocol);
     let ids: Vec<String> = patients
@@ -395,388 +415,133 @@ fn members_to_run(ensemble: &[usize], best: usize, max: Option<usize>) -> Vec<us
     }
 }
 
-struct Calibration<'a> {
-    p: &'a Protocol,
-    ev: &'a mut Evaluator,
-    evaluations: Vec<Evaluation>,
-    screen: Vec<usize>,
-    /// The successive-halving prescreen's patients (a subset of `screen`'s spread).
-    prescreen: Vec<usize>,
-    anchor_arms: Vec<usize>,
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-impl Calibration<'_> {
-    fn record(
-        &mut self,
-        phase: Phase,
-        setting: &Setting,
-        results: &[evaluate::ArmResults],
-        confirms: Option<usize>,
-    ) -> usize {
-        let p = self.p;
-        let cells: Vec<Option<f64>> = p
-            .anchors
+    fn protocol(name: &str) -> Protocol {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        protocol::load(&root.join("calibration").join(name)).unwrap()
+    }
+
+    /// Cells `k` tolerances from each anchor's published value.
+    fn cells_off_by(p: &Protocol, k: f64) -> Vec<Option<f64>> {
+        p.anchors
             .iter()
-            .map(|a| {
-                let k = self
-                    .anchor_arms
-                    .iter()
-                    .position(|&i| p.scenario.arms[i].name == a.arm)
-                    .expect("anchor arms are in the scenario");
-                cell_mean(&results[k], &a.cell)
-            })
-            .collect();
-        let objective_cells: Vec<Option<f64>> = match &p.objective {
-            None => Vec::new(),
-            Some(o) => {
-                let k = self
-                    .anchor_arms
-                    .iter()
-                    .position(|&i| p.scenario.arms[i].name == o.arm)
-                    .expect("the objective's arm is in the scenario");
-                o.cells()
-                    .iter()
-                    .map(|c| cell_mean(&results[k], c))
-                    .collect()
-            }
-        };
-        let failed = results.iter().map(|r| failures(r)).sum();
-        let unknown = cells.iter().chain(&objective_cells).any(Option::is_none);
-        let loss = if failed > 0 || unknown {
-            f64::INFINITY
-        } else {
-            let fit: f64 = p
-                .anchors
-                .iter()
-                .zip(&cells)
-                .map(|(a, c)| ((c.expect("checked") - a.published) / a.tolerance).powi(2))
-                .sum();
-            let clinical = p.objective.as_ref().map_or(0.0, |o| {
-                let v: Vec<f64> = objective_cells
-                    .iter()
-                    .map(|c| c.expect("checked"))
-                    .collect();
-                let excess: f64 = o
-                    .limits
-                    .iter()
-                    .zip(&v[1..])
-                    .map(|((_, below), x)| (x - below).max(0.0))
-                    .sum();
-                -v[0] + LIMIT_PENALTY * excess
-            });
-            fit + clinical
-        };
-        let id = self.evaluations.len() + 1;
-        self.evaluations.push(Evaluation {
-            id,
-            phase,
-            setting: setting.clone(),
-            patients: results.first().map_or(0, Vec::len),
-            failed,
-            cells,
-            objective_cells,
-            loss,
-            confirms,
-        });
-        id
-    }
-
-    /// The screening evaluation of `setting`, if there is one.
-    fn screened(&self, setting: &Setting) -> Option<&Evaluation> {
-        self.evaluations.iter().find(|e| {
-            !matches!(e.phase, Phase::Confirm | Phase::Prescreen) && &e.setting == setting
-        })
-    }
-
-    fn screen_batch(&mut self, settings: &[Setting], phase: Phase) -> anyhow::Result<()> {
-        let mut new: Vec<Setting> = settings
-            .iter()
-            .filter(|s| self.screened(s).is_none())
-            .cloned()
-            .collect();
-        if let (Some((_, keep)), Phase::Grid | Phase::Random) = (self.p.search.prescreen, phase) {
-            new = self.prescreen(new, keep)?;
-        }
-        let results = self
-            .ev
-            .run(0, &self.p.scenario, &new, &self.anchor_arms, &self.screen)?;
-        for (s, r) in new.iter().zip(&results) {
-            self.record(phase, s, r, None);
-        }
-        Ok(())
-    }
-
-    /// Successive halving: every setting on the prescreen patients, and the best `keep` of
-    /// them (at least one; ties by order) returned for the screen.
-    fn prescreen(&mut self, settings: Vec<Setting>, keep: f64) -> anyhow::Result<Vec<Setting>> {
-        if settings.is_empty() {
-            return Ok(settings);
-        }
-        let results = self.ev.run(
-            0,
-            &self.p.scenario,
-            &settings,
-            &self.anchor_arms,
-            &self.prescreen,
-        )?;
-        let ids: Vec<usize> = settings
-            .iter()
-            .zip(&results)
-            .map(|(s, r)| self.record(Phase::Prescreen, s, r, None))
-            .collect();
-        let mut order: Vec<usize> = (0..settings.len()).collect();
-        let loss = |k: usize| self.evaluations[ids[k] - 1].loss;
-        order.sort_by(|&a, &b| loss(a).total_cmp(&loss(b)).then(a.cmp(&b)));
-        let n = ((keep * settings.len() as f64).ceil() as usize).clamp(1, settings.len());
-        let mut kept: Vec<usize> = order[..n].to_vec();
-        kept.sort();
-        Ok(kept.into_iter().map(|k| settings[k].clone()).collect())
-    }
-
-    /// The screening loss of one setting (evaluating it when new).
-    fn screen_one(&mut self, setting: &Setting) -> anyhow::Result<f64> {
-        if let Some(e) = self.screened(setting) {
-            return Ok(e.loss);
-        }
-        self.screen_batch(std::slice::from_ref(setting), Phase::NelderMead)?;
-        Ok(self.evaluations.last().expect("just recorded").loss)
-    }
-
-    fn nelder_mead(&mut self) -> anyhow::Result<()> {
-        let s = &self.p.search;
-        let params = &self.p.parameters;
-        // Starts: the best screened settings, distinct.
-        let starts: Vec<Setting> = self
-            .ranked()
-            .iter()
-            .take(s.nelder_mead_starts)
-            .map(|e| e.setting.clone())
-            .collect();
-        if starts.is_empty() {
-            return Ok(());
-        }
-        let per_start = s.nelder_mead_evaluations / starts.len();
-        let mut extra = s.nelder_mead_evaluations % starts.len();
-        for start in starts {
-            let budget = per_start + usize::from(extra > 0);
-            extra = extra.saturating_sub(1);
-            let x0 = search::coordinates(params, &start);
-            let mut failure: Option<anyhow::Error> = None;
-            let mut f = |x: &[f64]| -> f64 {
-                if failure.is_some() {
-                    return f64::INFINITY;
-                }
-                let setting = search::at_coordinates(params, &start, x);
-                match self.screen_one(&setting) {
-                    Ok(l) => l,
-                    Err(e) => {
-                        failure = Some(e);
-                        f64::INFINITY
-                    }
-                }
-            };
-            search::nelder_mead(&x0, 0.15, budget, &mut f);
-            if let Some(e) = failure {
-                return Err(e);
-            }
-        }
-        Ok(())
-    }
-
-    /// The evaluations so far without a failure, best loss first (ties: the earlier).
-    fn ranked(&self) -> Vec<&Evaluation> {
-        let mut ranked: Vec<&Evaluation> = self
-            .evaluations
-            .iter()
-            .filter(|e| e.loss.is_finite() && e.phase != Phase::Prescreen)
-            .collect();
-        ranked.sort_by(|a, b| a.loss.total_cmp(&b.loss).then(a.id.cmp(&b.id)));
-        ranked
-    }
-
-    /// Screening evaluations to confirm, best loss first.
-    fn to_confirm(&self) -> Vec<usize> {
-        let s = &self.p.search;
-        let n = self.p.anchors.len();
-        self.ranked()
-            .iter()
-            .enumerate()
-            .filter(|(i, e)| {
-                *i < s.confirm_min || (e.within(self.p, s.confirm_slack) == n && e.feasible(self.p))
-            })
-            .take(s.confirm_max)
-            .map(|(_, e)| e.id)
+            .map(|a| Some(a.published + k * a.tolerance))
             .collect()
     }
 
-    fn confirm(&mut self, ids: &[usize]) -> anyhow::Result<()> {
-        let settings: Vec<Setting> = ids
-            .iter()
-            .map(|&id| self.evaluations[id - 1].setting.clone())
-            .collect();
-        let everyone: Vec<usize> = (0..self.p.scenario.patients.len()).collect();
-        let results = self
-            .ev
-            .run(0, &self.p.scenario, &settings, &self.anchor_arms, &everyone)?;
-        for ((s, r), &id) in settings.iter().zip(&results).zip(ids) {
-            self.record(Phase::Confirm, s, r, Some(id));
+    fn confirmed(
+        id: usize,
+        p: &Protocol,
+        cells: Vec<Option<f64>>,
+        objective: Vec<f64>,
+    ) -> Evaluation {
+        let objective_cells: Vec<Option<f64>> = objective.into_iter().map(Some).collect();
+        Evaluation {
+            id,
+            phase: Phase::Confirm,
+            setting: Vec::new(),
+            patients: 99,
+            failed: 0,
+            loss: loss(p, &cells, &objective_cells, 0),
+            cells,
+            objective_cells,
+            confirms: None,
         }
-        Ok(())
     }
 
-    /// Results of `settings` on every arm of the prediction tables, by arm name, from the
-    /// first prediction scenario that has it; on each scenario's whole cohort, or on
-    /// `subset` patients spread evenly over it.
-    fn run_prediction_arms(
-        &mut self,
-        settings: &[Setting],
-        subset: Option<usize>,
-    ) -> anyhow::Result<std::collections::BTreeMap<String, Vec<evaluate::ArmResults>>> {
-        let p = self.p;
-        let pr = p.predict.as_ref().expect("called with predictions");
-        let mut by_arm: std::collections::BTreeMap<String, Vec<evaluate::ArmResults>> =
-            Default::default();
-        for (si, sc) in pr.scenarios.iter().enumerate() {
-            let arms: Vec<usize> = (0..sc.arms.len())
-                .filter(|&a| {
-                    let name = &sc.arms[a].name;
-                    !by_arm.contains_key(name)
-                        && pr
-                            .tables
-                            .iter()
-                            .any(|t| p.published.tables[t].arms.iter().any(|x| x == name))
-                })
-                .collect();
-            if arms.is_empty() {
-                continue;
-            }
-            let patients: Vec<usize> = match subset {
-                Some(n) => screen_patients(sc, n),
-                None => (0..sc.patients.len()).collect(),
-            };
-            // Scenario index 1 + si: the base scenario is 0 in the journal.
-            let index = if sc.path == p.scenario.path {
-                0
-            } else {
-                1 + si
-            };
-            let results = self.ev.run(index, sc, settings, &arms, &patients)?;
-            for (k, &a) in arms.iter().enumerate() {
-                by_arm.insert(
-                    sc.arms[a].name.clone(),
-                    results
-                        .iter()
-                        .map(|per_setting| per_setting[k].clone())
-                        .collect(),
-                );
-            }
-        }
-        Ok(by_arm)
+    #[test]
+    fn the_loss_is_squared_tolerances_and_infinite_for_a_failure_or_an_unknown_cell() {
+        let p = protocol("smoke.toml");
+        let n = p.anchors.len() as f64;
+        assert_eq!(loss(&p, &cells_off_by(&p, 0.0), &[], 0), 0.0);
+        assert!((loss(&p, &cells_off_by(&p, 1.0), &[], 0) - n).abs() < 1e-9);
+        assert!((loss(&p, &cells_off_by(&p, -2.0), &[], 0) - 4.0 * n).abs() < 1e-9);
+        assert_eq!(loss(&p, &cells_off_by(&p, 0.0), &[], 1), f64::INFINITY);
+        let mut unknown = cells_off_by(&p, 0.0);
+        unknown[0] = None;
+        assert_eq!(loss(&p, &unknown, &[], 0), f64::INFINITY);
     }
 
-    /// The Morris screening: every design point on every prediction arm (on a patient
-    /// subset), then the effects on each arm's TIR and each arm's gain over its table's
-    /// first arm.
-    fn sensitivity(
-        &mut self,
-        sp: &protocol::Sensitivity,
-    ) -> anyhow::Result<Vec<sensitivity::Effect>> {
-        let params = &self.p.parameters;
-        let design = sensitivity::design(params, sp.trajectories, sp.levels, sp.seed);
-        let settings: Vec<Setting> = design
-            .iter()
-            .flat_map(|t| t.points.iter().map(|x| sensitivity::setting_at(params, x)))
-            .collect();
-        let by_arm = self.run_prediction_arms(&settings, Some(sp.patients))?;
-        let tir = |arm: &str, k: usize| {
-            by_arm
-                .get(arm)
-                .and_then(|r| cell_mean(&r[k], analysis::GAIN_CELL))
-        };
-        let mut outputs = Vec::new();
-        let mut y: Vec<Vec<Vec<Option<f64>>>> = Vec::new();
-        let per_point = |f: &dyn Fn(usize) -> Option<f64>| -> Vec<Vec<Option<f64>>> {
-            let mut k = 0;
-            design
-                .iter()
-                .map(|t| {
-                    t.points
-                        .iter()
-                        .map(|_| {
-                            k += 1;
-                            f(k - 1)
-                        })
-                        .collect()
-                })
-                .collect()
-        };
-        for arm in by_arm.keys() {
-            outputs.push(format!("{arm} TIR"));
-            y.push(per_point(&|k| tir(arm, k)));
-        }
-        // Each arm's gain over the first arm of the table that predicts it.
-        let pr = self.p.predict.as_ref().expect("called with predictions");
-        let base_of: std::collections::BTreeMap<&str, &str> = pr
-            .tables
-            .iter()
-            .flat_map(|t| {
-                let arms = &self.p.published.tables[t].arms;
-                arms.iter().skip(1).map(|a| (a.as_str(), arms[0].as_str()))
-            })
-            .collect();
-        for (arm, base) in by_arm
-            .keys()
-            .filter_map(|a| base_of.get(a.as_str()).map(|b| (a, *b)))
-        {
-            outputs.push(format!("{arm} gain"));
-            y.push(per_point(&|k| Some(tir(arm, k)? - tir(base, k)?)));
-        }
-        Ok(sensitivity::effects(
-            params, &design, sp.levels, &outputs, &y,
-        ))
+    #[test]
+    fn an_objective_is_maximised_and_a_limit_above_its_bound_costs_its_penalty() {
+        let p = protocol("smoke_objective.toml");
+        let o = p.objective.as_ref().unwrap();
+        let bound = o.limits[0].1;
+        assert_eq!(loss(&p, &[], &[Some(80.0), Some(bound)], 0), -80.0);
+        let over = loss(&p, &[], &[Some(80.0), Some(bound + 0.5)], 0);
+        assert!(
+            (over - (-80.0 + 0.5 * LIMIT_PENALTY)).abs() < 1e-9,
+            "{over}"
+        );
     }
 
-    fn predict(&mut self, members: &[usize], best: usize) -> anyhow::Result<Vec<Prediction>> {
-        let p = self.p;
-        let pr = p.predict.as_ref().expect("called with predictions");
-        let settings: Vec<Setting> = members
-            .iter()
-            .map(|&id| self.evaluations[id - 1].setting.clone())
-            .collect();
-        let best_setting = self.evaluations[best - 1].setting.clone();
-        let by_arm = self.run_prediction_arms(&settings, None)?;
-        let best_k = settings
-            .iter()
-            .position(|s| *s == best_setting)
-            .expect("the best setting is always run");
-        let mut out = Vec::new();
-        for t in &pr.tables {
-            let table = &p.published.tables[t];
-            for (ai, arm) in table.arms.iter().enumerate() {
-                // In the order of our outcome columns (the paper's row order).
-                let cells = crate::metrics::COLUMNS
-                    .iter()
-                    .filter_map(|c| table.cells.get_key_value(*c));
-                for (cell, values) in cells {
-                    let anchor = p.anchors.iter().any(|a| &a.arm == arm && &a.cell == cell);
-                    let per_member: Vec<Option<f64>> =
-                        by_arm[arm].iter().map(|r| cell_mean(r, cell)).collect();
-                    let known: Vec<f64> = per_member.iter().flatten().copied().collect();
-                    out.push(Prediction {
-                        table: t.clone(),
-                        arm: arm.clone(),
-                        cell: cell.clone(),
-                        published: values[ai][0],
-                        best: per_member[best_k],
-                        min: known.iter().copied().reduce(f64::min),
-                        max: known.iter().copied().reduce(f64::max),
-                        members: known.len(),
-                        anchor,
-                        per_member: per_member.clone(),
-                    });
-                }
-            }
-        }
-        Ok(out)
+    #[test]
+    fn the_ensemble_holds_the_confirmed_settings_within_the_slack_and_the_best_leads_it() {
+        let p = protocol("smoke.toml");
+        let slack = p.search.ensemble_slack;
+        let mut screened = confirmed(1, &p, cells_off_by(&p, 0.0), vec![]);
+        screened.phase = Phase::Grid; // not a confirmation: never in the ensemble
+        let evaluations = vec![
+            screened,
+            confirmed(2, &p, cells_off_by(&p, 0.5 * slack), vec![]),
+            confirmed(3, &p, cells_off_by(&p, 0.1 * slack), vec![]),
+            confirmed(4, &p, cells_off_by(&p, 1.5 * slack), vec![]),
+        ];
+        assert_eq!(ensemble_and_best(&p, &evaluations), (vec![3, 2], Some(3)));
+        // None within the slack: no ensemble, and the best is the least loss confirmed.
+        let outside = vec![
+            confirmed(1, &p, cells_off_by(&p, 3.0 * slack), vec![]),
+            confirmed(2, &p, cells_off_by(&p, 2.0 * slack), vec![]),
+        ];
+        assert_eq!(ensemble_and_best(&p, &outside), (vec![], Some(2)));
+        // Only failures: no best.
+        let mut failed = confirmed(1, &p, cells_off_by(&p, 0.0), vec![]);
+        failed.loss = f64::INFINITY;
+        assert_eq!(ensemble_and_best(&p, &[failed]), (vec![], None));
+    }
+
+    #[test]
+    fn with_an_objective_the_ensemble_is_feasible_and_near_the_best_value() {
+        let p = protocol("smoke_objective.toml");
+        let o = p.objective.as_ref().unwrap();
+        let (bound, within) = (o.limits[0].1, o.within);
+        let evaluations = vec![
+            confirmed(1, &p, vec![], vec![80.0, bound - 0.5]),
+            // At the bound: a limit is `below`, so not feasible.
+            confirmed(5, &p, vec![], vec![81.0, bound]),
+            confirmed(2, &p, vec![], vec![80.0 - 0.5 * within, bound - 1.0]),
+            confirmed(3, &p, vec![], vec![80.0 - 2.0 * within, bound - 1.0]),
+            // The highest value, but over its limit: infeasible, so not the best value.
+            confirmed(4, &p, vec![], vec![95.0, bound + 1.0]),
+        ];
+        assert_eq!(ensemble_and_best(&p, &evaluations), (vec![1, 2], Some(1)));
+    }
+
+    #[test]
+    fn predictions_run_the_ensemble_spread_over_its_loss_order() {
+        let ensemble: Vec<usize> = (10..20).collect();
+        assert_eq!(members_to_run(&ensemble, 10, None), ensemble);
+        assert_eq!(members_to_run(&ensemble, 10, Some(20)), ensemble);
+        assert_eq!(members_to_run(&ensemble, 10, Some(3)), vec![10, 14, 19]);
+        assert_eq!(members_to_run(&ensemble, 10, Some(1)), vec![10]);
+        assert_eq!(members_to_run(&[], 7, Some(3)), vec![7]);
+    }
+
+    #[test]
+    fn the_batch_is_the_grid_then_the_random_draws_on_the_prescreen_or_screen() {
+        let p = protocol("smoke.toml");
+        let (grid, random) = batch_settings(&p);
+        assert_eq!(random.len(), p.search.random);
+        let (all, patients) = batch(&p);
+        assert_eq!(all.len(), grid.len() + random.len());
+        assert_eq!(&all[..grid.len()], &grid[..]);
+        let n = p
+            .search
+            .prescreen
+            .map_or(p.search.screen_patients, |(n, _)| n);
+        assert_eq!(patients.len(), n);
     }
 }

@@ -44,7 +44,7 @@ pub fn grid(parameters: &[Parameter]) -> Vec<Setting> {
 
 /// `n` points of a Latin hypercube over the ranges (one point per stratum of every range, in
 /// a seeded random order), lists drawn uniformly; from `seed` alone.
-pub fn latin_hypercube(parameters: &[Parameter], n: usize, seed: u64) -> Vec<Setting> {
+pub(crate) fn latin_hypercube(parameters: &[Parameter], n: usize, seed: u64) -> Vec<Setting> {
     if n == 0 {
         return Vec::new();
     }
@@ -92,7 +92,7 @@ fn dedup(settings: Vec<Setting>) -> Vec<Setting> {
 
 /// The setting at unit coordinates `x` for the range parameters, the other parameters as in
 /// `fixed`.
-pub fn at_coordinates(parameters: &[Parameter], fixed: &Setting, x: &[f64]) -> Setting {
+pub(crate) fn at_coordinates(parameters: &[Parameter], fixed: &Setting, x: &[f64]) -> Setting {
     let mut k = 0;
     parameters
         .iter()
@@ -109,7 +109,7 @@ pub fn at_coordinates(parameters: &[Parameter], fixed: &Setting, x: &[f64]) -> S
 }
 
 /// The unit coordinates of a setting's range parameters.
-pub fn coordinates(parameters: &[Parameter], s: &Setting) -> Vec<f64> {
+pub(crate) fn coordinates(parameters: &[Parameter], s: &Setting) -> Vec<f64> {
     parameters
         .iter()
         .zip(s)
@@ -122,48 +122,23 @@ pub fn coordinates(parameters: &[Parameter], s: &Setting) -> Vec<f64> {
 /// 1, expansion 2, contraction 1/2, shrink 1/2), from `start` with an initial simplex of
 /// `step` along each axis (inward at a bound). Stops after `budget` calls of `f` or when the
 /// simplex is smaller than 1e-3 on every axis. Returns the best point and its value.
-pub fn nelder_mead(
+pub(crate) fn nelder_mead(
     start: &[f64],
     step: f64,
     budget: usize,
     f: &mut dyn FnMut(&[f64]) -> f64,
 ) -> (Vec<f64>, f64) {
     let n = start.len();
-    let clamp = |x: Vec<f64>| x.into_iter().map(|v| v.clamp(0.0, 1.0)).collect::<Vec<_>>();
-    let mut calls = 0;
-    let mut eval = |x: &[f64], calls: &mut usize| {
-        *calls += 1;
-        f(x)
+    let mut f = Counted {
+        f,
+        calls: 0,
+        budget,
     };
-    let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(n + 1);
-    let x0 = clamp(start.to_vec());
-    let f0 = eval(&x0, &mut calls);
-    simplex.push((x0.clone(), f0));
-    for i in 0..n {
-        if calls >= budget {
-            break;
-        }
-        let mut x = x0.clone();
-        x[i] = if x[i] + step <= 1.0 {
-            x[i] + step
-        } else {
-            x[i] - step
-        };
-        let fx = eval(&x, &mut calls);
-        simplex.push((x, fx));
-    }
+    let mut simplex = initial_simplex(start, step, &mut f);
     let order = |s: &mut Vec<(Vec<f64>, f64)>| s.sort_by(|a, b| a.1.total_cmp(&b.1));
-    while simplex.len() == n + 1 && calls < budget {
+    while simplex.len() == n + 1 && !f.spent() {
         order(&mut simplex);
-        let small = (0..n).all(|k| {
-            let (lo, hi) = simplex
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
-                    (l.min(p.0[k]), h.max(p.0[k]))
-                });
-            hi - lo < 1e-3
-        });
-        if small {
+        if is_small(&simplex, n) {
             break;
         }
         let centroid: Vec<f64> = (0..n)
@@ -171,7 +146,7 @@ pub fn nelder_mead(
             .collect();
         let worst = simplex[n].clone();
         let towards = |t: f64| -> Vec<f64> {
-            clamp(
+            clamp_to_cube(
                 centroid
                     .iter()
                     .zip(&worst.0)
@@ -180,51 +155,107 @@ pub fn nelder_mead(
             )
         };
         let xr = towards(1.0);
-        let fr = eval(&xr, &mut calls);
+        let fr = f.eval(&xr);
         if fr < simplex[0].1 {
-            if calls >= budget {
+            if f.spent() {
                 simplex[n] = (xr, fr);
                 break;
             }
             let xe = towards(2.0);
-            let fe = eval(&xe, &mut calls);
+            let fe = f.eval(&xe);
             simplex[n] = if fe < fr { (xe, fe) } else { (xr, fr) };
         } else if fr < simplex[n - 1].1 {
             simplex[n] = (xr, fr);
         } else {
-            if calls >= budget {
+            if f.spent() {
                 break;
             }
-            let (xc, fc) = if fr < worst.1 {
-                let x = towards(0.5);
-                let fx = eval(&x, &mut calls);
-                (x, fx)
-            } else {
-                let x = towards(-0.5);
-                let fx = eval(&x, &mut calls);
-                (x, fx)
-            };
+            let xc = towards(if fr < worst.1 { 0.5 } else { -0.5 });
+            let fc = f.eval(&xc);
             if fc < worst.1.min(fr) {
                 simplex[n] = (xc, fc);
             } else {
-                let best = simplex[0].0.clone();
-                for p in simplex.iter_mut().skip(1) {
-                    if calls >= budget {
-                        break;
-                    }
-                    let x: Vec<f64> = best
-                        .iter()
-                        .zip(&p.0)
-                        .map(|(b, v)| b + 0.5 * (v - b))
-                        .collect();
-                    let fx = eval(&x, &mut calls);
-                    *p = (x, fx);
-                }
+                shrink(&mut simplex, &mut f);
             }
         }
     }
     order(&mut simplex);
     simplex.swap_remove(0)
+}
+
+/// The function Nelder-Mead minimises, with its calls counted against the budget.
+struct Counted<'a> {
+    f: &'a mut dyn FnMut(&[f64]) -> f64,
+    calls: usize,
+    budget: usize,
+}
+
+impl Counted<'_> {
+    fn eval(&mut self, x: &[f64]) -> f64 {
+        self.calls += 1;
+        (self.f)(x)
+    }
+
+    fn spent(&self) -> bool {
+        self.calls >= self.budget
+    }
+}
+
+fn clamp_to_cube(x: Vec<f64>) -> Vec<f64> {
+    x.into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
+}
+
+/// The start (clamped into the cube) and one point `step` from it along each axis (inward
+/// at a bound), as far as the budget goes.
+fn initial_simplex(start: &[f64], step: f64, f: &mut Counted<'_>) -> Vec<(Vec<f64>, f64)> {
+    let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(start.len() + 1);
+    let x0 = clamp_to_cube(start.to_vec());
+    let f0 = f.eval(&x0);
+    simplex.push((x0.clone(), f0));
+    for i in 0..start.len() {
+        if f.spent() {
+            break;
+        }
+        let mut x = x0.clone();
+        x[i] = if x[i] + step <= 1.0 {
+            x[i] + step
+        } else {
+            x[i] - step
+        };
+        let fx = f.eval(&x);
+        simplex.push((x, fx));
+    }
+    simplex
+}
+
+/// Is the simplex narrower than 1e-3 on every axis?
+fn is_small(simplex: &[(Vec<f64>, f64)], n: usize) -> bool {
+    (0..n).all(|k| {
+        let (lo, hi) = simplex
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+                (l.min(p.0[k]), h.max(p.0[k]))
+            });
+        hi - lo < 1e-3
+    })
+}
+
+/// Every point but the best moved halfway towards it (sorted simplex), as far as the budget
+/// goes.
+fn shrink(simplex: &mut [(Vec<f64>, f64)], f: &mut Counted<'_>) {
+    let best = simplex[0].0.clone();
+    for p in simplex.iter_mut().skip(1) {
+        if f.spent() {
+            break;
+        }
+        let x: Vec<f64> = best
+            .iter()
+            .zip(&p.0)
+            .map(|(b, v)| b + 0.5 * (v - b))
+            .collect();
+        let fx = f.eval(&x);
+        *p = (x, fx);
+    }
 }
 
 #[cfg(test)]

@@ -24,19 +24,19 @@ pub struct Trajectory {
 }
 
 /// Can the design move this parameter?
-pub fn movable(p: &Parameter) -> bool {
+pub(crate) fn movable(p: &Parameter) -> bool {
     match &p.span {
         super::protocol::Span::Values(v) => v.len() > 1,
         super::protocol::Span::Range { .. } => true,
     }
 }
 
-pub fn delta(levels: usize) -> f64 {
+pub(crate) fn delta(levels: usize) -> f64 {
     levels as f64 / (2.0 * (levels as f64 - 1.0))
 }
 
 /// The seeded design (`levels` even, at least 2).
-pub fn design(
+pub(crate) fn design(
     parameters: &[Parameter],
     trajectories: usize,
     levels: usize,
@@ -79,7 +79,7 @@ pub fn design(
 }
 
 /// The setting at unit coordinates `x`.
-pub fn setting_at(parameters: &[Parameter], x: &[f64]) -> Setting {
+pub(crate) fn setting_at(parameters: &[Parameter], x: &[f64]) -> Setting {
     parameters.iter().zip(x).map(|(p, &t)| p.at(t)).collect()
 }
 

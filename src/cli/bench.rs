@@ -15,14 +15,15 @@
 //!   `--threads` threads.
 
 use super::Failure;
+use crate::closed_loop::build_plant;
 use crate::closed_loop::controller::mpc::StepParts;
 use crate::closed_loop::controller::{Command, Controller, Mpc, Observation};
-use crate::closed_loop::{build_plant, run_patient};
-use crate::engine::{self, RunOptions};
 use crate::error::InputError;
-use crate::parts;
 use crate::plant::{CarbRoute, IntegratorKind};
 use crate::rng::patient_seed;
+use crate::run::engine::{self, RunOptions};
+use crate::run::job::Job;
+use crate::run::parts;
 use crate::scenario::ControllerConfig;
 use crate::scenario::{self, Scenario};
 use crate::units::CONTROL_PERIOD_MIN;
@@ -156,9 +157,6 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     else {
         return;
     };
-    let ControllerConfig::Mpc(settings) = &arm.controller else {
-        unreachable!()
-    };
     // Each patient twice, back to back: without the parts' stopwatch, for the step's own
     // cost (each clock read costs tens to hundreds of ns on this kind of machine, and the
     // stopwatch reads it 9 times a step), then with it, for the parts. Interleaved, so that
@@ -166,15 +164,11 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
     let (mut steps, mut profiled_steps, mut parts, mut iters) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for p in &s.patients {
-        let seed = patient_seed(s.seed, &p.id);
-        let schedule = s.meals.schedule(&p.id, seed);
-        let plan = arm.pramlintide.plan(p);
+        let job = Job::new(s, arm, p);
+        let settings = job.mpc_settings().expect("an MPC arm");
         for profile in [false, true] {
             let mut inner = Mpc::new(
-                crate::closed_loop::controller::MpcSettings {
-                    pramlintide: plan,
-                    ..settings.clone()
-                },
+                settings.clone(),
                 p.physiology.weight_kg(),
                 p.therapy.basal_u_per_h,
             );
@@ -185,17 +179,7 @@ fn mpc_steps(s: &Scenario, report: &mut serde_json::Map<String, serde_json::Valu
                 parts: Vec::new(),
                 qp_iterations: Vec::new(),
             };
-            if run_patient(
-                p,
-                &schedule,
-                &s.settings_of(arm),
-                arm.announce,
-                plan,
-                &mut timed,
-                seed,
-            )
-            .is_err()
-            {
+            if job.run(&mut timed).is_err() {
                 break;
             }
             if profile {

@@ -4,7 +4,7 @@
 use super::Failure;
 use crate::atomic;
 use crate::calibrate::{self, evaluate::Evaluator, protocol, report};
-use crate::journal;
+use crate::run::journal;
 use crate::table::{csv_out, parquet};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -40,7 +40,7 @@ pub struct CalibrateArgs {
     /// protocol there with --resume (calibration/README.md, "Shards"). `auto/N` and
     /// `index0=I/N` as for `trial run --shard`.
     #[arg(long, conflicts_with_all = ["resume", "keep_parts"])]
-    pub shard: Option<crate::shard::ShardSpec>,
+    pub shard: Option<crate::run::shard::ShardSpec>,
     /// No progress and no report on stdout.
     #[arg(long, short)]
     pub quiet: bool,
@@ -98,7 +98,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode, Failure> {
         &crate::output_guard::files_in(&out, crate::output_guard::CALIBRATION_OUTPUTS),
     )?;
     let _lock = crate::run::lock(&out)?;
-    let parts_dir = out.join(crate::shard::PARTS_DIR);
+    let parts_dir = out.join(crate::run::shard::PARTS_DIR);
     let mode = journal::Mode::from_flags(args.resume, args.restart);
     let owner = journal::Owner::new(
         "calibrate",

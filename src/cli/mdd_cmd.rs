@@ -4,13 +4,13 @@
 use super::{Failure, check_output_file};
 use crate::atomic;
 use crate::closed_loop::meal_detector::network::Network;
-use crate::engine::{self, RunOptions};
 use crate::error::InputError;
 use crate::mdd::dataset::{self, Rows};
 use crate::mdd::train::{self, TrainSettings};
 use crate::metrics::COLUMNS;
 use crate::patient_result::Status;
 use crate::rng::patient_seed;
+use crate::run::engine::{self, RunOptions};
 use crate::scenario::{self, ControllerConfig, settings, sha256_hex};
 use crate::table::parquet;
 use anyhow::Context;
@@ -215,7 +215,7 @@ pub fn run(cmd: MddCommand) -> Result<ExitCode, Failure> {
             );
             let table = crate::table::schema::summary(&results);
             let cols = [
-                "pct_70_180",
+                crate::metrics::columns::TIR,
                 "mdd_sensitivity",
                 "mdd_fp_per_day",
                 "mdd_u_per_day",

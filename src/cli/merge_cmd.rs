@@ -4,8 +4,8 @@
 use super::Failure;
 use super::run_cmd::report_failures;
 use crate::patient_result::Status;
-use crate::shard;
-use crate::table::run_dir;
+use crate::run::output;
+use crate::run::shard;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -27,7 +27,7 @@ pub struct MergeArgs {
 }
 
 pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
-    crate::out_lock::check_out_dir("--out", &args.out)?;
+    crate::run::out_lock::check_out_dir("--out", &args.out)?;
     let read: Vec<&std::path::Path> = args.parts.iter().map(PathBuf::as_path).collect();
     crate::output_guard::refuse_overwriting_dir_files(
         "--out",
@@ -40,7 +40,7 @@ pub fn run(args: MergeArgs) -> Result<ExitCode, Failure> {
     )?;
     let _lock = crate::run::lock(&args.out)?;
     let m = &merged.manifest;
-    let (written, markdown) = run_dir::write_tables(
+    let (written, markdown) = output::write_tables(
         &args.out,
         &m.scenario,
         &merged.results,

@@ -7,7 +7,7 @@ use super::{Failure, check_output_file};
 use crate::atomic;
 use crate::error::InputError;
 use crate::report::{self, figure::Figure as Drawn, plot};
-use crate::trace_reader::{self, ArmTrace, Traces};
+use crate::run::trace_reader::{self, ArmTrace, Traces};
 use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -5,10 +5,10 @@
 use super::Failure;
 use crate::error::InputError;
 use crate::patient_result::{PatientResult, Status};
+use crate::run::shard::ShardSpec;
+use crate::run::shared_results::SharedResults;
 use crate::run::{self, RunRequest};
 use crate::scenario::spec::World;
-use crate::shard::ShardSpec;
-use crate::shared_results::SharedResults;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;

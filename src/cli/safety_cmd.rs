@@ -17,7 +17,7 @@ pub struct SafetyArgs {
 
 pub fn run(args: SafetyArgs) -> Result<ExitCode, Failure> {
     let out = args.out.clone().unwrap_or_else(|| args.run.clone());
-    crate::out_lock::check_out_dir("--out", &out)?;
+    crate::run::out_lock::check_out_dir("--out", &out)?;
     crate::output_guard::refuse_overwriting_dir_files(
         "--out",
         &[args.run.as_path()],

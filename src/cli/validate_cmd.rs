@@ -25,7 +25,7 @@ pub struct ValidateArgs {
 pub fn run(args: ValidateArgs) -> Result<ExitCode, Failure> {
     let trials = crate::validate::load(&args.trials)?;
     let out = args.out.clone().unwrap_or_else(|| args.runs.clone());
-    crate::out_lock::check_out_dir("--out", &out)?;
+    crate::run::out_lock::check_out_dir("--out", &out)?;
     let (table, md) = crate::validate::validate(&trials, &args.runs)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {

@@ -19,7 +19,7 @@ use crate::rng::{Rng, Stream, mix};
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
 /// The most hazards of one arm (each is a bit of the trace's mask).
-pub const MAX_HAZARDS: usize = 52;
+pub(crate) const MAX_HAZARDS: usize = 52;
 
 /// What goes wrong, with its magnitude.
 #[derive(Clone, Debug, PartialEq)]
@@ -57,14 +57,11 @@ pub enum HazardKind {
     UnloggedSnack { carbs_g: f64 },
     /// Insulin sensitivity multiplied each day by a factor drawn from a log-normal
     /// distribution of mean 1 and coefficient of variation `cv`, bounded to
-    /// [`SENSITIVITY_BOUNDS`].
+    /// `variability::FACTOR_BOUNDS`.
     SensitivityDayToDay { cv: f64 },
     /// The meal gut's rates multiplied each day by a factor drawn as for sensitivity.
     AbsorptionDayToDay { cv: f64 },
 }
-
-/// The bounds of a day's insulin-sensitivity or meal-absorption factor.
-pub const SENSITIVITY_BOUNDS: (f64, f64) = super::variability::FACTOR_BOUNDS;
 
 /// When a hazard happens.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -168,7 +165,7 @@ impl Active {
 }
 
 /// Every hazard of one patient in one arm, as the loop applies them.
-pub struct PatientHazards {
+pub(crate) struct PatientHazards {
     active: Vec<Active>,
     noise: Rng,
     /// Each day's insulin-sensitivity and meal-absorption factors (empty: no such hazard).
@@ -593,10 +590,11 @@ mod tests {
         let f: Vec<f64> = (0..3)
             .map(|d| h.sensitivity(d * MIN_PER_DAY + 7).unwrap())
             .collect();
-        assert!(
-            f.iter()
-                .all(|v| (SENSITIVITY_BOUNDS.0..=SENSITIVITY_BOUNDS.1).contains(v))
-        );
+        assert!(f.iter().all(|v| {
+            (super::super::variability::FACTOR_BOUNDS.0
+                ..=super::super::variability::FACTOR_BOUNDS.1)
+                .contains(v)
+        }));
         assert!(f[0] != f[1] && f[1] != f[2]);
         assert_eq!(h.sensitivity(100), h.sensitivity(1000), "one factor a day");
         assert_eq!(one(HazardKind::SensorStuck).sensitivity(100), None);
@@ -610,10 +608,11 @@ mod tests {
         let g: Vec<f64> = (0..3)
             .map(|d| a.absorption(d * MIN_PER_DAY).unwrap())
             .collect();
-        assert!(
-            g.iter()
-                .all(|v| (SENSITIVITY_BOUNDS.0..=SENSITIVITY_BOUNDS.1).contains(v))
-        );
+        assert!(g.iter().all(|v| {
+            (super::super::variability::FACTOR_BOUNDS.0
+                ..=super::super::variability::FACTOR_BOUNDS.1)
+                .contains(v)
+        }));
         assert!(g[0] != g[1] && one(HazardKind::SensorStuck).absorption(100).is_none());
         // Over many days the factors have about the stated mean and spread.
         let many = daily_factors(0.2, 11, 4000 * MIN_PER_DAY);

@@ -26,7 +26,7 @@ use rescue::RescueSettings;
 use simulation::Simulation;
 
 /// Where every patient starts unless the scenario says (OHSU: 160 mg/dL), mg/dL.
-pub const DEFAULT_START_GLUCOSE_MG_DL: f64 = 160.0;
+pub(crate) const DEFAULT_START_GLUCOSE_MG_DL: f64 = 160.0;
 
 /// Settings shared by every arm of a scenario. `Default` is a scenario that says nothing of
 /// them; each part states its own defaults where it is defined.
@@ -232,7 +232,7 @@ pub enum LoopError {
 
 /// Meals the user will announce, in announcement order (drawn from the patient's own stream,
 /// one draw per meal whatever the fraction, so arms with different fractions stay paired).
-pub fn announcements(
+pub(crate) fn announcements(
     schedule: &MealSchedule,
     a: AnnounceSettings,
     patient_seed: u64,
@@ -260,7 +260,7 @@ pub fn announcements(
 
 /// The patient's body at its starting state: an OHSU patient at its steady state for
 /// `start_glucose_mg_dl`, a UVA/Padova patient at its own basal steady state.
-pub fn build_plant(
+pub(crate) fn build_plant(
     patient: &VirtualPatient,
     settings: &LoopSettings,
 ) -> Result<Box<dyn Plant>, LoopError> {

@@ -41,7 +41,7 @@ impl PumpLimits {
 }
 
 #[derive(Clone, Debug)]
-pub struct Pump {
+pub(crate) struct Pump {
     limits: PumpLimits,
     /// Pulses' worth of dose commanded but not yet delivered, < one increment.
     carry: f64,
@@ -56,10 +56,6 @@ impl Pump {
             carry: 0.0,
             max_pulses: (limits.max_per_period / limits.increment + 1e-9).floor(),
         }
-    }
-
-    pub fn limits(&self) -> PumpLimits {
-        self.limits
     }
 
     /// Delivers `commanded` (any value; NaN and negatives deliver nothing).

@@ -29,7 +29,7 @@ impl Default for RescueSettings {
 }
 
 #[derive(Clone, Debug)]
-pub struct Rescuer {
+pub(crate) struct Rescuer {
     settings: RescueSettings,
     /// When the decided rescue will be eaten.
     pending_min: Option<u32>,

@@ -25,15 +25,15 @@ use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 /// The bounds of a log-normal factor (a day's sensitivity, a meal's absorption, a dose's
 /// absorption): half and double, our choice; at the free-living CVs (0.16-0.30) a draw
 /// beyond them is rarer than 1 in 100 000, so the bounds only guard larger CVs.
-pub const FACTOR_BOUNDS: (f64, f64) = (0.5, 2.0);
+pub(crate) const FACTOR_BOUNDS: (f64, f64) = (0.5, 2.0);
 
 /// The smallest carbohydrate estimate, as a fraction of the truth (an estimate is never 0
 /// or negative).
-pub const MIN_COUNT_FRACTION: f64 = 0.1;
+pub(crate) const MIN_COUNT_FRACTION: f64 = 0.1;
 
 /// How late a late bolus is, minutes: the middle of the 60-120 minutes after a meal's start
 /// that Adolfsson et al. 2020's smart-pen study counts as late (docs/model.md).
-pub const DEFAULT_LATE_BOLUS_DELAY_MIN: u32 = 90;
+pub(crate) const DEFAULT_LATE_BOLUS_DELAY_MIN: u32 = 90;
 
 /// An intraday insulin-sensitivity profile.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -116,7 +116,7 @@ impl Variability {
 
 /// Visentin et al. 2015's classes: (breakfast, lunch, dinner) high (true) or low, and each
 /// class's probability among their 20 subjects. Class 1 (all high) has no pattern.
-pub const VISENTIN_CLASSES: [([bool; 3], f64); 7] = [
+pub(crate) const VISENTIN_CLASSES: [([bool; 3], f64); 7] = [
     ([true, true, true], 0.10),
     ([true, true, false], 0.05),
     ([true, false, true], 0.05),
@@ -129,18 +129,18 @@ pub const VISENTIN_CLASSES: [([bool; 3], f64); 7] = [
 /// A low level, relative to the high: mean and SD (Visentin et al. 2015, "40% +- 23%"), and
 /// the range a draw is kept in (redrawn outside it): a low level is below 60% of the high by
 /// their definition, and we keep it above 10%.
-pub const LOW_LEVEL: (f64, f64) = (0.40, 0.23);
-pub const LOW_LEVEL_RANGE: (f64, f64) = (0.10, 0.60);
+pub(crate) const LOW_LEVEL: (f64, f64) = (0.40, 0.23);
+pub(crate) const LOW_LEVEL_RANGE: (f64, f64) = (0.10, 0.60);
 
 /// Where each level starts, minute of the day: breakfast's at 04:00, lunch's at 11:00,
 /// dinner's at 17:00 (Visentin et al. 2015); each change is a linear ramp over the next hour.
-pub const SEGMENT_START_MIN: [u32; 3] = [240, 660, 1020];
-pub const RAMP_MIN: u32 = 60;
+pub(crate) const SEGMENT_START_MIN: [u32; 3] = [240, 660, 1020];
+pub(crate) const RAMP_MIN: u32 = 60;
 
 /// One patient's levels (breakfast, lunch, dinner), scaled so that the day's mean factor
 /// is 1: the cohort's therapy (basal, ICR) was set for the patient's average sensitivity,
 /// and the profile moves sensitivity around that average, not the average itself.
-pub fn visentin_levels(rng: &mut Rng) -> [f64; 3] {
+pub(crate) fn visentin_levels(rng: &mut Rng) -> [f64; 3] {
     let u = rng.uniform();
     let mut cumulative = 0.0;
     let mut class = VISENTIN_CLASSES[VISENTIN_CLASSES.len() - 1].0;
@@ -167,7 +167,7 @@ pub fn visentin_levels(rng: &mut Rng) -> [f64; 3] {
 }
 
 /// The profile's factor at a minute of the day, from its levels.
-pub fn profile_factor(levels: [f64; 3], minute_of_day: u32) -> f64 {
+pub(crate) fn profile_factor(levels: [f64; 3], minute_of_day: u32) -> f64 {
     // The segment in force and the one before it.
     let i = segment(minute_of_day);
     let start = SEGMENT_START_MIN[i];
@@ -182,7 +182,7 @@ pub fn profile_factor(levels: [f64; 3], minute_of_day: u32) -> f64 {
 
 /// The level of the segment in force at a minute of the day (no ramp): what a pump's
 /// time-of-day settings hold.
-pub fn segment_level(levels: [f64; 3], minute_of_day: u32) -> f64 {
+pub(crate) fn segment_level(levels: [f64; 3], minute_of_day: u32) -> f64 {
     levels[segment(minute_of_day)]
 }
 
@@ -206,7 +206,7 @@ fn daily_mean(levels: [f64; 3]) -> f64 {
 
 /// A log-normal factor of mean 1 and coefficient of variation `cv`, within
 /// [`FACTOR_BOUNDS`].
-pub fn lognormal_factor(rng: &mut Rng, cv: f64) -> f64 {
+pub(crate) fn lognormal_factor(rng: &mut Rng, cv: f64) -> f64 {
     let sigma = (1.0 + cv * cv).ln().sqrt();
     (sigma * rng.normal() - sigma * sigma / 2.0)
         .exp()
@@ -216,7 +216,7 @@ pub fn lognormal_factor(rng: &mut Rng, cv: f64) -> f64 {
 /// One factor per day of a run of `horizon_min` (the day-to-day sensitivity of
 /// `[variability]` and of the `insulin_sensitivity_daily` hazard; the day-to-day absorption
 /// of `meal_absorption_daily`).
-pub fn daily_factors(cv: f64, seed: u64, stream: Stream, horizon_min: u32) -> Vec<f64> {
+pub(crate) fn daily_factors(cv: f64, seed: u64, stream: Stream, horizon_min: u32) -> Vec<f64> {
     let mut rng = Rng::stream(seed, stream);
     (0..horizon_min.div_ceil(MIN_PER_DAY))
         .map(|_| lognormal_factor(&mut rng, cv))
@@ -240,7 +240,7 @@ fn part_rng(patient_seed: u64, part: Part) -> Rng {
 }
 
 /// One patient's free-living variability through a run.
-pub struct PatientVariability {
+pub(crate) struct PatientVariability {
     settings: Variability,
     /// The intraday profile's levels (None: no profile).
     levels: Option<[f64; 3]>,

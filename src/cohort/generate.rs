@@ -22,10 +22,10 @@ use crate::rng::{Rng, Stream};
 use crate::units::MU_PER_U;
 
 /// Nominal Hovorka sensitivities (Sf1 /min per mU/L, Sf2 /min per mU/L, Sf3 per mU/L).
-pub const NOMINAL_SF: [f64; 3] = [51.2e-4, 8.2e-4, 520e-4];
-pub const REFERENCE_WEIGHT_KG: f64 = 76.3;
-pub const WEIGHT_SD_KG: f64 = 15.9;
-pub const REFERENCE_TDIR_U_PER_DAY: f64 = 42.3;
+pub(crate) const NOMINAL_SF: [f64; 3] = [51.2e-4, 8.2e-4, 520e-4];
+pub(crate) const REFERENCE_WEIGHT_KG: f64 = 76.3;
+pub(crate) const WEIGHT_SD_KG: f64 = 15.9;
+pub(crate) const REFERENCE_TDIR_U_PER_DAY: f64 = 42.3;
 const PRUNE_STEPS: usize = 1000;
 const PRUNE_START_MG_DL: f64 = 160.0;
 
@@ -58,7 +58,7 @@ fn reference_tdir(scale: f64) -> Option<f64> {
 }
 
 /// Step 1: the population scale.
-pub fn population_scale() -> f64 {
+pub(crate) fn population_scale() -> f64 {
     (1..=40)
         .map(|k| f64::from(k) * 0.05)
         .filter_map(|sc| reference_tdir(sc).map(|t| (sc, (t - REFERENCE_TDIR_U_PER_DAY).abs())))
@@ -68,7 +68,7 @@ pub fn population_scale() -> f64 {
 }
 
 /// Step 2: one candidate's physiology from the generator's random draws.
-pub fn candidate(scale: f64, rng: &mut Rng) -> OhsuPhysiology {
+pub(crate) fn candidate(scale: f64, rng: &mut Rng) -> OhsuPhysiology {
     let z = rng.normal();
     let v = rng.uniform();
     let weight = rng.normal_with(REFERENCE_WEIGHT_KG, WEIGHT_SD_KG);
@@ -96,7 +96,7 @@ fn glucose_course(params: &OhsuParams, insulin_u_per_h: f64) -> Option<(f64, f64
 }
 
 /// Step 3: the pruning tests; a rejection is counted by reason.
-pub fn prune(p: &OhsuPhysiology, rejections: &mut Rejections) -> bool {
+pub(crate) fn prune(p: &OhsuPhysiology, rejections: &mut Rejections) -> bool {
     let params = OhsuParams::from_physiology(p);
     if steady_state(&params, PRUNE_START_MG_DL).is_err() {
         rejections.no_steady_state += 1;

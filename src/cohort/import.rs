@@ -9,7 +9,7 @@ use crate::plant::OhsuParams;
 use std::path::Path;
 
 /// Row names of `YmSbjt`, in file order (the population README).
-pub const YMSBJT_ROWS: [&str; 15] = [
+pub(crate) const YMSBJT_ROWS: [&str; 15] = [
     "F01", "VG", "k12", "AG", "tmaxG", "EGP0", "tmaxI", "ke", "VI", "ka1", "ka2", "ka3", "Sf1",
     "Sf2", "Sf3",
 ];

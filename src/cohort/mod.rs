@@ -91,14 +91,14 @@ pub struct VirtualPatient {
     pub therapy: Therapy,
 }
 
-pub const ID_COLUMN: &str = "patient_id";
-pub const PHYSIOLOGY_COLUMNS: [&str; 4] = [
+pub(crate) const ID_COLUMN: &str = "patient_id";
+pub(crate) const PHYSIOLOGY_COLUMNS: [&str; 4] = [
     "weight_kg",
     "sf1_per_min_per_mu_l",
     "sf2_per_min_per_mu_l",
     "sf3_per_mu_l",
 ];
-pub const THERAPY_COLUMNS: [&str; 4] = [
+pub(crate) const THERAPY_COLUMNS: [&str; 4] = [
     "tdir_u_per_day",
     "basal_u_per_h",
     "icr_g_per_u",
@@ -107,8 +107,8 @@ pub const THERAPY_COLUMNS: [&str; 4] = [
 
 /// Loads a cohort CSV, deriving any therapy setting it does not give.
 /// Body weights a cohort row may have, kg: beyond them the per-kg model's doses mean nothing.
-pub const MIN_WEIGHT_KG: f64 = 10.0;
-pub const MAX_WEIGHT_KG: f64 = 400.0;
+pub(crate) const MIN_WEIGHT_KG: f64 = 10.0;
+pub(crate) const MAX_WEIGHT_KG: f64 = 400.0;
 
 pub fn load(path: &Path) -> Result<Vec<VirtualPatient>, InputError> {
     let csv = CsvFile::read(path)?;

@@ -40,7 +40,7 @@ pub fn columns(patients: &[VirtualPatient]) -> Vec<(&'static str, Vec<f64>)> {
 }
 
 /// A plain-text table, one row per column.
-pub fn render(patients: &[VirtualPatient]) -> String {
+pub(crate) fn render(patients: &[VirtualPatient]) -> String {
     let mut out = format!(
         "{} patients\n{:<22} {:>12} {:>12} {:>12} {:>12} {:>12}\n",
         patients.len(),

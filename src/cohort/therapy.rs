@@ -8,11 +8,11 @@ use crate::plant::OhsuParams;
 use crate::plant::steady_state::{SteadyStateError, steady_state};
 
 /// Glucose at which the OHSU code computes the basal rate, mg/dL.
-pub const BASAL_GLUCOSE_MG_DL: f64 = 115.0;
+pub(crate) const BASAL_GLUCOSE_MG_DL: f64 = 115.0;
 /// TDIR / (24 x basal): basal is 1/1.78 = 56.18% of the daily requirement (OHSU `TDIR_Basal_Rate`).
-pub const TDIR_PER_BASAL_DAY: f64 = 1.78;
+pub(crate) const TDIR_PER_BASAL_DAY: f64 = 1.78;
 /// The "1700 rule" numerator, mg/dL x U.
-pub const RULE_1700: f64 = 1700.0;
+pub(crate) const RULE_1700: f64 = 1700.0;
 
 /// TDIR (U/day) from physiology: 24 x 1.78 x the steady-state basal at 115 mg/dL.
 pub fn tdir_u_per_day(p: &OhsuPhysiology) -> Result<f64, SteadyStateError> {
@@ -21,7 +21,10 @@ pub fn tdir_u_per_day(p: &OhsuPhysiology) -> Result<f64, SteadyStateError> {
 }
 
 /// Fills in the settings not `given` (order: TDIR, basal, ICR, CF), each derived from TDIR.
-pub fn complete(p: &OhsuPhysiology, given: [Option<f64>; 4]) -> Result<Therapy, SteadyStateError> {
+pub(crate) fn complete(
+    p: &OhsuPhysiology,
+    given: [Option<f64>; 4],
+) -> Result<Therapy, SteadyStateError> {
     let tdir = match given[0] {
         Some(t) => t,
         None => tdir_u_per_day(p)?,

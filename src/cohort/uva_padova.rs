@@ -11,10 +11,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// A cohort CSV with this column is a UVA/Padova cohort.
-pub const MARKER_COLUMN: &str = "kabs";
+pub(crate) const MARKER_COLUMN: &str = "kabs";
 
 /// The model's parameters in file order (simglucose's names), then the 13 steady-state values.
-pub const PARAMETER_COLUMNS: [&str; 34] = [
+pub(crate) const PARAMETER_COLUMNS: [&str; 34] = [
     "BW", "EGPb", "Gb", "Ib", "kabs", "kmax", "kmin", "b", "d", "Vg", "Vi", "Vmx", "Km0", "k1",
     "k2", "p2u", "m1", "m2", "m4", "m30", "ki", "kp1", "kp2", "kp3", "f", "ke1", "ke2", "Fsnc",
     "Vm0", "kd", "ksc", "ka1", "ka2", "u2ss",
@@ -170,7 +170,10 @@ pub fn write_csv(patients: &[VirtualPatient], out: &Path) -> std::io::Result<()>
 /// Converts simglucose's `vpatient_params.csv` (one row per patient, `Name` and the model's
 /// parameters, `x0_ 1`..`x0_13`) and `Quest.csv` (`Name`, `CR`, `CF`, `Age`, `TDI`) to
 /// patients, in the file's order.
-pub fn import_simglucose(params: &Path, quest: &Path) -> Result<Vec<VirtualPatient>, InputError> {
+pub(crate) fn import_simglucose(
+    params: &Path,
+    quest: &Path,
+) -> Result<Vec<VirtualPatient>, InputError> {
     let q = CsvFile::read(quest)?;
     let (qn, cr, cf, tdi) = (
         q.require("Name")?,

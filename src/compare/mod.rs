@@ -8,17 +8,18 @@ pub mod paired;
 
 use crate::error::InputError;
 use crate::metrics::COLUMNS;
+use crate::metrics::columns;
 use crate::table::parquet::ParquetFile;
 use crate::table::{ColumnData, Table, markdown};
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The outcome columns compared by default (the paper's headline rows).
-pub const DEFAULT_METRICS: [&str; 8] = [
-    "pct_70_180",
-    "pct_below_70",
-    "pct_above_180",
-    "pct_above_250",
+pub(crate) const DEFAULT_METRICS: [&str; 8] = [
+    columns::TIR,
+    columns::BELOW_70,
+    columns::ABOVE_180,
+    columns::ABOVE_250,
     "lbgi",
     "hbgi",
     "mean_mg_dl",
@@ -345,7 +346,7 @@ pub fn compare(runs: &[Run], comparisons: &[Comparison], metrics: &[String]) -> 
 }
 
 /// Checks metric names against the outcome columns.
-pub fn check_metrics(metrics: &[String]) -> Result<(), InputError> {
+pub(crate) fn check_metrics(metrics: &[String]) -> Result<(), InputError> {
     match metrics.iter().find(|m| !COLUMNS.contains(&m.as_str())) {
         Some(m) => Err(InputError::arg(
             "--metrics",
@@ -372,7 +373,7 @@ pub fn into_dir(
     );
     check_metrics(&metrics)?;
     let target = out.unwrap_or(first);
-    crate::out_lock::check_out_dir("--out", target)?;
+    crate::run::out_lock::check_out_dir("--out", target)?;
     let read: Vec<&Path> = std::iter::once(first).chain(second).collect();
     crate::output_guard::refuse_overwriting_dir_files(
         "--out",

@@ -74,7 +74,7 @@ fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
 }
 
 /// Regularised incomplete beta I_x(a, b).
-pub fn inc_beta(a: f64, b: f64, x: f64) -> f64 {
+pub(crate) fn inc_beta(a: f64, b: f64, x: f64) -> f64 {
     if x <= 0.0 {
         return 0.0;
     }
@@ -91,7 +91,7 @@ pub fn inc_beta(a: f64, b: f64, x: f64) -> f64 {
 }
 
 /// Two-sided p-value of Student's t with `df` degrees of freedom.
-pub fn t_two_sided_p(t: f64, df: f64) -> f64 {
+pub(crate) fn t_two_sided_p(t: f64, df: f64) -> f64 {
     if !t.is_finite() {
         return if t.is_nan() { f64::NAN } else { 0.0 };
     }
@@ -99,7 +99,7 @@ pub fn t_two_sided_p(t: f64, df: f64) -> f64 {
 }
 
 /// The t quantile with two-sided tail probability `alpha` (bisection on the CDF).
-pub fn t_critical(alpha: f64, df: f64) -> f64 {
+pub(crate) fn t_critical(alpha: f64, df: f64) -> f64 {
     let (mut lo, mut hi) = (0.0, 1e3);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
@@ -131,7 +131,7 @@ fn erfc(x: f64) -> f64 {
 }
 
 /// Two-sided Wilcoxon signed-rank p-value (normal approximation, tie-corrected).
-pub fn wilcoxon_p(diffs: &[f64]) -> f64 {
+pub(crate) fn wilcoxon_p(diffs: &[f64]) -> f64 {
     let mut nz: Vec<f64> = diffs.iter().copied().filter(|d| *d != 0.0).collect();
     let n = nz.len();
     if n == 0 {

@@ -10,7 +10,7 @@ use crate::meals::MealEvent;
 use crate::table::{ColumnData, Table};
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
-pub const LABEL_WINDOW_MIN: u32 = 45;
+pub(crate) const LABEL_WINDOW_MIN: u32 = 45;
 
 /// The rows of one patient's run.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -83,7 +83,7 @@ impl Rows {
 }
 
 /// Reads a dataset written by `trial mdd dataset` (features and labels only).
-pub fn read_parquet(path: &std::path::Path) -> Result<Rows, crate::error::InputError> {
+pub(crate) fn read_parquet(path: &std::path::Path) -> Result<Rows, crate::error::InputError> {
     let file = crate::table::parquet::ParquetFile::read(path, "")?;
     let column = |name: &str| file.complete_numbers(name);
     let cols: Vec<Vec<f64>> = NAMES.iter().map(|n| column(n)).collect::<Result<_, _>>()?;

@@ -64,7 +64,7 @@ fn loss_and_grad(out: &[f64], y: f64, carbs_scaled: f64, carb_weight: f64) -> (f
 }
 
 /// Adds d(loss)/d(weights) of one row to `grads` (same shape as the layers); returns the loss.
-pub fn accumulate(
+pub(crate) fn accumulate(
     net: &Network,
     x: &[f64],
     y: f64,
@@ -115,7 +115,7 @@ fn zeros_like(net: &Network) -> Vec<(Vec<Vec<f64>>, Vec<f64>)> {
 }
 
 /// Mean loss of `net` over the rows `idx`.
-pub fn mean_loss(net: &Network, rows: &Rows, idx: &[usize], carb_weight: f64) -> f64 {
+pub(crate) fn mean_loss(net: &Network, rows: &Rows, idx: &[usize], carb_weight: f64) -> f64 {
     let total: f64 = idx
         .iter()
         .map(|&i| {

@@ -34,7 +34,6 @@ pub struct GeneratorSettings {
 }
 
 struct MealSlot {
-    kind_name: &'static str,
     habit_mean_min: f64,
     habit_sd_min: f64,
     habit_range: (f64, f64),
@@ -43,24 +42,24 @@ struct MealSlot {
 }
 
 const SLOTS: [MealSlot; 3] = [
+    // breakfast
     MealSlot {
-        kind_name: "breakfast",
         habit_mean_min: 465.0,
         habit_sd_min: 50.0,
         habit_range: (330.0, 630.0),
         skip_probability: 0.30,
         median_carbs_g: 30.0,
     },
+    // lunch
     MealSlot {
-        kind_name: "lunch",
         habit_mean_min: 750.0,
         habit_sd_min: 40.0,
         habit_range: (660.0, 870.0),
         skip_probability: 0.20,
         median_carbs_g: 38.0,
     },
+    // dinner
     MealSlot {
-        kind_name: "dinner",
         habit_mean_min: 1125.0,
         habit_sd_min: 50.0,
         habit_range: (990.0, 1290.0),
@@ -80,11 +79,6 @@ const SNACK_MEDIAN_G: f64 = 12.0;
 const SNACK_SIGMA: f64 = 0.6;
 const SNACK_CARBS_RANGE_G: (f64, f64) = (2.0, 60.0);
 const MAX_EVENTS_PER_DAY: usize = 9;
-
-/// Names of the main meals, in slot order (for documentation and tests).
-pub fn slot_names() -> [&'static str; 3] {
-    [SLOTS[0].kind_name, SLOTS[1].kind_name, SLOTS[2].kind_name]
-}
 
 fn lognormal(rng: &mut Rng, median: f64, sigma: f64) -> f64 {
     median * (sigma * rng.normal()).exp()

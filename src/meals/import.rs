@@ -12,10 +12,10 @@ use std::path::Path;
 
 pub const COLUMNS: [&str; 4] = ["patient_id", "minutes", "carbs_g", "kind"];
 /// The `patient_id` of rows that every patient eats.
-pub const EVERY_PATIENT: &str = "*";
+pub(crate) const EVERY_PATIENT: &str = "*";
 const MAX_CARBS_G: f64 = 500.0;
 /// The latest time a meal may have: the end of day 365, the longest scenario.
-pub const MAX_MINUTES: u32 = 365 * crate::units::MIN_PER_DAY;
+pub(crate) const MAX_MINUTES: u32 = 365 * crate::units::MIN_PER_DAY;
 
 /// Reads a meal log; events per patient, sorted by time.
 pub fn read_csv(path: &Path) -> Result<BTreeMap<String, Vec<MealEvent>>, InputError> {

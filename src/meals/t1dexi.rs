@@ -85,7 +85,7 @@ fn text_at(row: &[Value], i: usize) -> &str {
 
 /// Minutes since 1970-01-01T00:00 of an ISO 8601 date-time with at least hours and minutes;
 /// `Ok(None)` for a date without a time (a partial SDTM date).
-pub fn iso_minutes(s: &str) -> Result<Option<i64>, String> {
+pub(crate) fn iso_minutes(s: &str) -> Result<Option<i64>, String> {
     let bad = || {
         format!(
             "`{}` is not an ISO 8601 date-time (YYYY-MM-DDThh:mm[:ss])",
@@ -332,7 +332,7 @@ fn sorted_pairs(
 }
 
 /// The meal CSV of an import (rows by patient id, then time).
-pub fn to_csv(imported: &Imported) -> String {
+pub(crate) fn to_csv(imported: &Imported) -> String {
     let mut s = String::from("patient_id,minutes,carbs_g,kind\n");
     for (patient, evs) in &imported.events {
         for e in evs {

@@ -71,7 +71,7 @@ fn be_i16(b: &[u8]) -> i16 {
 }
 
 /// An IBM floating-point number of 2-8 bytes; `None` for a SAS missing value.
-pub fn ibm_to_f64(bytes: &[u8]) -> Option<f64> {
+pub(crate) fn ibm_to_f64(bytes: &[u8]) -> Option<f64> {
     let mut b = [0u8; 8];
     b[..bytes.len()].copy_from_slice(bytes);
     let rest_zero = b[1..].iter().all(|&x| x == 0);
@@ -94,7 +94,7 @@ pub fn ibm_to_f64(bytes: &[u8]) -> Option<f64> {
 
 /// The 8-byte IBM form of a finite number (`None` = SAS missing `.`). Exact for every f64
 /// between 16^-65 and 16^63.
-pub fn f64_to_ibm(v: Option<f64>) -> [u8; 8] {
+pub(crate) fn f64_to_ibm(v: Option<f64>) -> [u8; 8] {
     let Some(v) = v else {
         return [b'.', 0, 0, 0, 0, 0, 0, 0];
     };

@@ -18,7 +18,7 @@ use crate::csv_input::CsvFile;
 use crate::error::InputError;
 use std::path::Path;
 
-pub const SAMPLE_MIN: f64 = 5.0;
+pub(crate) const SAMPLE_MIN: f64 = 5.0;
 const CLARITY_TIME: &str = "Timestamp (YYYY-MM-DDThh:mm:ss)";
 const CLARITY_MG_DL: &str = "Glucose Value (mg/dL)";
 const CLARITY_MMOL_L: &str = "Glucose Value (mmol/L)";
@@ -143,7 +143,7 @@ fn clarity_readings(csv: &CsvFile) -> Result<Vec<(f64, Option<f64>)>, InputError
 }
 
 /// Minutes since 1970-01-01 00:00 of a local `YYYY-MM-DDThh:mm[:ss]` time (no time zone).
-pub fn parse_timestamp_min(s: &str) -> Option<f64> {
+pub(crate) fn parse_timestamp_min(s: &str) -> Option<f64> {
     let s = s.trim();
     let (date, time) = s.split_once(['T', ' '])?;
     let mut d = date.split('-');
@@ -180,7 +180,7 @@ fn days_in_month(y: i64, m: i64) -> i64 {
 }
 
 /// The resampling rule of the module documentation.
-pub fn resample(mut readings: Vec<(f64, Option<f64>)>) -> CgmRecord {
+pub(crate) fn resample(mut readings: Vec<(f64, Option<f64>)>) -> CgmRecord {
     readings.sort_by(|a, b| a.0.total_cmp(&b.0));
     let n_readings = readings.len();
     let start = readings[0].0;

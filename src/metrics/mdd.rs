@@ -10,7 +10,7 @@
 use crate::closed_loop::meal_detector::Detection;
 use crate::meals::MealEvent;
 
-pub const MATCH_WINDOW_MIN: u32 = 45;
+pub(crate) const MATCH_WINDOW_MIN: u32 = 45;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MddScore {

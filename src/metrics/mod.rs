@@ -23,42 +23,19 @@
 //!   the arm has no detector.
 
 pub mod cgm_file;
+pub mod columns;
 pub mod mdd;
+
+pub use columns::{COLUMNS, TIR};
 
 use crate::closed_loop::LoopResult;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
-
-/// Output columns, in order.
-pub const COLUMNS: [&str; 22] = [
-    "pct_below_54",
-    "pct_below_70",
-    "pct_70_180",
-    "pct_above_180",
-    "pct_above_250",
-    "lbgi",
-    "hbgi",
-    "mean_mg_dl",
-    "sd_mg_dl",
-    "cv_pct",
-    "gmi_pct",
-    "low_events_per_day",
-    "rescues_per_day",
-    "insulin_u_per_day",
-    "pramlintide_mcg_per_day",
-    "controller_fallbacks_per_day",
-    "mdd_sensitivity",
-    "mdd_fp_per_day",
-    "mdd_u_per_day",
-    "mdd_delay_min",
-    "mdd_carb_error_g",
-    "mdd_carb_rel_rmse",
-];
 
 /// The first columns, computed from glucose alone (what a CGM record has).
 pub const GLUCOSE_COLUMNS: usize = 12;
 
 /// Minutes below 70 (and then at or above 70) that start (end) a level-1 low event.
-pub const LOW_EVENT_MIN: f64 = 15.0;
+pub(crate) const LOW_EVENT_MIN: f64 = 15.0;
 
 /// One row of outcomes; `None` where a column does not apply (doses of a CGM file) or
 /// cannot be computed (no valid sample).
@@ -87,12 +64,15 @@ impl Outcome {
 }
 
 /// Kovatchev's symmetrised glucose scale; 0 at 112.5 mg/dL.
-pub fn risk_f(g_mg_dl: f64) -> f64 {
+pub(crate) fn risk_f(g_mg_dl: f64) -> f64 {
     1.509 * (g_mg_dl.ln().powf(1.084) - 5.381)
 }
 
 /// Glucose columns (the first 12) from CGM samples `sample_min` apart; `None` = missing.
-pub fn glucose_columns(samples: &[Option<f64>], sample_min: f64) -> [Option<f64>; GLUCOSE_COLUMNS] {
+pub(crate) fn glucose_columns(
+    samples: &[Option<f64>],
+    sample_min: f64,
+) -> [Option<f64>; GLUCOSE_COLUMNS] {
     let valid: Vec<f64> = samples.iter().flatten().copied().collect();
     let n = valid.len();
     if n == 0 {
@@ -133,7 +113,7 @@ pub fn glucose_columns(samples: &[Option<f64>], sample_min: f64) -> [Option<f64>
 }
 
 /// Number of level-1 low events (see the module documentation).
-pub fn low_events(samples: &[Option<f64>], sample_min: f64) -> u32 {
+pub(crate) fn low_events(samples: &[Option<f64>], sample_min: f64) -> u32 {
     let needed = (LOW_EVENT_MIN / sample_min).ceil().max(1.0) as u32;
     let (mut in_event, mut below, mut above, mut events) = (false, 0u32, 0u32, 0u32);
     for s in samples {
@@ -163,7 +143,7 @@ pub fn low_events(samples: &[Option<f64>], sample_min: f64) -> u32 {
 }
 
 /// Outcomes of a simulated patient who ate `meals`, the glucose rows on `signal`.
-pub fn from_loop(
+pub(crate) fn from_loop(
     result: &LoopResult,
     meals: &[crate::meals::MealEvent],
     signal: crate::closed_loop::OutcomeSignal,

@@ -6,9 +6,9 @@
 //! authors' loop does the same) and held across it, whatever the integrator.
 
 /// Minutes after a session's nominal end during which its uptake gain still decays.
-pub const AFTER_EFFECT_MIN: u32 = 300;
+pub(crate) const AFTER_EFFECT_MIN: u32 = 300;
 /// Time constant of the gain's rise and of its decay, minutes.
-pub const GAIN_TAU_MIN: f64 = 30.0;
+pub(crate) const GAIN_TAU_MIN: f64 = 30.0;
 /// Basal peripheral glucose uptake, mg/min (Lenart & Parker 2002), the scale of M_PGU.
 const BASAL_UPTAKE_MG_MIN: f64 = 35.0;
 /// Basal hepatic glucose production, mg/min (Lenart & Parker 2002), the scale of M_HGP.
@@ -63,12 +63,12 @@ impl Session {
 
 /// Steady-state uptake gain at intensity `pvo2` (% VO2max): G_ss = 0.006 P^2 + 1.2264 P -
 /// 10.1958, mg/min.
-pub fn steady_gain_mg_min(pvo2: f64) -> f64 {
+pub(crate) fn steady_gain_mg_min(pvo2: f64) -> f64 {
     0.006 * pvo2 * pvo2 + 1.2264 * pvo2 - 10.1958
 }
 
 /// The gain `tau` minutes into a session: G = G_ss + (0.1 - G_ss) exp(-tau / 30), mg/min.
-pub fn rising_gain_mg_min(g_ss: f64, tau_min: f64) -> f64 {
+pub(crate) fn rising_gain_mg_min(g_ss: f64, tau_min: f64) -> f64 {
     g_ss + (ONSET_GAIN_MG_MIN - g_ss) * (-tau_min / GAIN_TAU_MIN).exp()
 }
 
@@ -117,7 +117,7 @@ impl Multipliers {
 
 /// The multipliers at `t_min` from a patient's sessions (sorted by onset, not overlapping):
 /// the latest session that has begun decides, so a new bout replaces the tail of the last.
-pub fn multipliers_at(sessions: &[Session], t_min: u32) -> Multipliers {
+pub(crate) fn multipliers_at(sessions: &[Session], t_min: u32) -> Multipliers {
     sessions
         .iter()
         .rev()
@@ -127,7 +127,7 @@ pub fn multipliers_at(sessions: &[Session], t_min: u32) -> Multipliers {
 }
 
 /// The intensity of the session in progress at `t_min`, % VO2max (0 when none), for traces.
-pub fn intensity_at(sessions: &[Session], t_min: u32) -> f64 {
+pub(crate) fn intensity_at(sessions: &[Session], t_min: u32) -> f64 {
     sessions
         .iter()
         .find(|s| s.in_session(t_min))

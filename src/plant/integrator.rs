@@ -6,7 +6,11 @@
 
 /// One forward-Euler step of size `h`.
 #[inline(always)]
-pub fn euler_step<const N: usize>(x: &mut [f64; N], h: f64, f: impl Fn(&[f64; N]) -> [f64; N]) {
+pub(crate) fn euler_step<const N: usize>(
+    x: &mut [f64; N],
+    h: f64,
+    f: impl Fn(&[f64; N]) -> [f64; N],
+) {
     let k = f(x);
     for i in 0..N {
         x[i] += h * k[i];
@@ -15,7 +19,11 @@ pub fn euler_step<const N: usize>(x: &mut [f64; N], h: f64, f: impl Fn(&[f64; N]
 
 /// One classical fourth-order Runge-Kutta step of size `h`.
 #[inline(always)]
-pub fn rk4_step<const N: usize>(x: &mut [f64; N], h: f64, f: impl Fn(&[f64; N]) -> [f64; N]) {
+pub(crate) fn rk4_step<const N: usize>(
+    x: &mut [f64; N],
+    h: f64,
+    f: impl Fn(&[f64; N]) -> [f64; N],
+) {
     let k1 = f(x);
     let mut tmp = [0.0; N];
     for i in 0..N {

@@ -21,7 +21,7 @@ pub struct OhsuPhysiology {
 }
 
 /// Number of plant states.
-pub const N_STATES: usize = 15;
+pub(crate) const N_STATES: usize = 15;
 
 /// Indices into the state vector, named as in docs/model.md.
 pub mod idx {
@@ -239,7 +239,7 @@ impl Rhs {
 
 /// The exact solution after `h` minutes of dx1 = -k1 x1, dx2 = k1 x1 - k2 x2 from (x1, x2),
 /// the equal-rates case included.
-pub fn two_compartments(x1: f64, x2: f64, k1: f64, k2: f64, h: f64) -> (f64, f64) {
+pub(crate) fn two_compartments(x1: f64, x2: f64, k1: f64, k2: f64, h: f64) -> (f64, f64) {
     let (e1, e2) = ((-k1 * h).exp(), (-k2 * h).exp());
     let transfer = if (k2 - k1).abs() > 1e-9 * k1.max(k2) {
         k1 * x1 * (e1 - e2) / (k2 - k1)

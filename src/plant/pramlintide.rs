@@ -5,23 +5,23 @@
 //! numbers are written once.
 
 /// Subcutaneous depot -> intact plasma pramlintide (1/min).
-pub const K_P2_P1: f64 = 0.036103;
+pub(crate) const K_P2_P1: f64 = 0.036103;
 /// Intact -> active metabolite (1/min).
-pub const K_P3_P2: f64 = 0.026_937_35;
+pub(crate) const K_P3_P2: f64 = 0.026_937_35;
 /// Elimination of intact pramlintide (1/min).
-pub const KE2_P2: f64 = 0.504307;
+pub(crate) const KE2_P2: f64 = 0.504307;
 /// Elimination of the active metabolite (1/min).
-pub const KE3_P3: f64 = 0.021_994_95;
+pub(crate) const KE3_P3: f64 = 0.021_994_95;
 /// Volume of distribution (mL/kg).
-pub const VP_ML_PER_KG: f64 = 104.478;
+pub(crate) const VP_ML_PER_KG: f64 = 104.478;
 /// Sensitivity of the first gut transfer to P ((pg/mL)^-1).
-pub const SF_P1: f64 = 0.028_314_85;
+pub(crate) const SF_P1: f64 = 0.028_314_85;
 /// Sensitivity of the second gut transfer to P ((pg/mL)^-1).
-pub const SF_P2: f64 = 0.018_983_4;
+pub(crate) const SF_P2: f64 = 0.018_983_4;
 
 /// Right-hand side of the three-compartment PK (Eqs 5-7) for an input `up` in pg/kg/min.
 #[inline(always)]
-pub fn pk_derivatives(qp: [f64; 3], up_pg_per_kg_min: f64) -> [f64; 3] {
+pub(crate) fn pk_derivatives(qp: [f64; 3], up_pg_per_kg_min: f64) -> [f64; 3] {
     [
         up_pg_per_kg_min - K_P2_P1 * qp[0],
         K_P2_P1 * qp[0] - (KE2_P2 + K_P3_P2) * qp[1],
@@ -31,7 +31,7 @@ pub fn pk_derivatives(qp: [f64; 3], up_pg_per_kg_min: f64) -> [f64; 3] {
 
 /// Active pramlintide concentration P = (QP2 + QP3) / VP in pg/mL (Eq 4).
 #[inline(always)]
-pub fn concentration_pg_per_ml(qp2_pg_per_kg: f64, qp3_pg_per_kg: f64) -> f64 {
+pub(crate) fn concentration_pg_per_ml(qp2_pg_per_kg: f64, qp3_pg_per_kg: f64) -> f64 {
     (qp2_pg_per_kg + qp3_pg_per_kg) / VP_ML_PER_KG
 }
 

@@ -15,7 +15,7 @@ use super::{CarbRoute, Plant, PlantError, integrator};
 
 /// What a UVA/Padova scenario cannot set: the OHSU code's integrator, exercise (not part of
 /// the 2008 model) and a start glucose (each patient starts at its own steady state, its Gb).
-pub const SCENARIO_REFUSALS: &[super::Refusal] = &[
+pub(crate) const SCENARIO_REFUSALS: &[super::Refusal] = &[
     super::Refusal {
         key: "simulation.integrator",
         why: "its plant integrates by RK4 on (at most) 1-min substeps; euler5 (and the \
@@ -32,7 +32,7 @@ pub const SCENARIO_REFUSALS: &[super::Refusal] = &[
 ];
 
 /// Number of plant states: the 13 of the model and 3 of pramlintide.
-pub const N_STATES: usize = 16;
+pub(crate) const N_STATES: usize = 16;
 
 /// Indices into the state vector.
 pub mod idx {
@@ -69,7 +69,7 @@ pub mod idx {
 }
 
 /// The fastest eating, g/min (simglucose's patient).
-pub const EAT_RATE_G_PER_MIN: f64 = 5.0;
+pub(crate) const EAT_RATE_G_PER_MIN: f64 = 5.0;
 /// pmol of insulin per U.
 const PMOL_PER_U: f64 = 6000.0;
 

@@ -10,7 +10,7 @@ use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 use std::fmt::Write;
 
 /// The percentiles drawn, as fractions.
-pub const PERCENTILES: [f64; 5] = [0.05, 0.25, 0.50, 0.75, 0.95];
+pub(crate) const PERCENTILES: [f64; 5] = [0.05, 0.25, 0.50, 0.75, 0.95];
 
 /// The percentiles' column names in a figure's numbers.
 pub const COLUMNS: [&str; 5] = [
@@ -22,11 +22,11 @@ pub const COLUMNS: [&str; 5] = [
 ];
 
 /// The figure's size.
-pub const WIDTH: f64 = 760.0;
-pub const HEIGHT: f64 = 260.0;
+pub(crate) const WIDTH: f64 = 760.0;
+pub(crate) const HEIGHT: f64 = 260.0;
 
 /// Bins per day.
-pub const BINS: usize = (MIN_PER_DAY / CONTROL_PERIOD_MIN) as usize;
+pub(crate) const BINS: usize = (MIN_PER_DAY / CONTROL_PERIOD_MIN) as usize;
 
 /// One arm's profile: for each bin (minute of day `5 k`), the percentiles, mg/dL (NaN for a
 /// bin without readings).

@@ -7,19 +7,19 @@ use super::figure::{Figure, esc, svg_open};
 use crate::closed_loop::OutcomeSignal;
 use crate::metrics;
 use crate::report::plot::COLOURS;
-use crate::trace_reader::Traces;
+use crate::run::trace_reader::Traces;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 use std::fmt::Write;
 
 /// Per arm, per patient (in `patients` order), each day's TIR, %.
-pub fn daily_tir(
+pub(crate) fn daily_tir(
     traces: &Traces,
     patients: &[String],
     signal: OutcomeSignal,
 ) -> Vec<Vec<Vec<f64>>> {
     let tir = metrics::COLUMNS
         .iter()
-        .position(|c| *c == "pct_70_180")
+        .position(|c| *c == crate::metrics::columns::TIR)
         .expect("a metrics column");
     traces
         .iter()

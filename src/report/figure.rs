@@ -163,7 +163,7 @@ impl Figure {
 
 /// An SVG figure's opening: its id, size, and the title that is its text alternative. The
 /// namespace makes the element a valid SVG file on its own.
-pub fn svg_open(id: &str, w: f64, h: f64, title: &str) -> String {
+pub(crate) fn svg_open(id: &str, w: f64, h: f64, title: &str) -> String {
     format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" id=\"{id}\" role=\"img\" \
          aria-labelledby=\"{id}-title\" viewBox=\"0 0 {w} {h}\" width=\"{w}\" height=\"{h}\" \
@@ -174,7 +174,7 @@ pub fn svg_open(id: &str, w: f64, h: f64, title: &str) -> String {
 }
 
 /// A right-aligned label at the left of a figure's row.
-pub fn row_label(svg: &mut String, x: f64, y: f64, text: &str) {
+pub(crate) fn row_label(svg: &mut String, x: f64, y: f64, text: &str) {
     let _ = write!(
         svg,
         "<text x=\"{x}\" y=\"{y}\" text-anchor=\"end\">{}</text>",
@@ -197,7 +197,7 @@ pub fn cell(v: f64, decimals: usize) -> String {
 /// Text for HTML and SVG, in an element or in a quoted attribute: the one escaping function
 /// for every text that reaches the report's page or a figure's SVG (names from a cohort or a
 /// run directory can hold anything but spaces and commas).
-pub fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -16,7 +16,7 @@ fn column<'a>(t: &'a Table, name: &str) -> &'a ColumnData {
 
 /// The forest plot of one run (two or more arms) or of two runs.
 pub fn figure(runs: &[&Path]) -> Result<Figure, InputError> {
-    let metrics = vec!["pct_70_180".to_string()];
+    let metrics = vec![crate::metrics::columns::TIR.to_string()];
     let read: Vec<compare::Run> = runs
         .iter()
         .map(|r| compare::Run::read(r, &metrics))

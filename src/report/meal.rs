@@ -6,7 +6,7 @@
 use super::figure::Figure;
 use crate::error::InputError;
 use crate::report::plot;
-use crate::trace_reader::{ArmTrace, Traces};
+use crate::run::trace_reader::{ArmTrace, Traces};
 
 /// The numbers' step, minutes.
 const STEP_MIN: f64 = 30.0;
@@ -14,7 +14,7 @@ const STEP_MIN: f64 = 30.0;
 /// The meal drawn when none is asked for: the first of `patients`' first meal (carbohydrate
 /// that is not a rescue) at least an hour into the run that every arm's trace has, so that
 /// the figure has its hour before and a curve per arm.
-pub fn default_meal(traces: &Traces, patients: &[String]) -> Option<(String, f64)> {
+pub(crate) fn default_meal(traces: &Traces, patients: &[String]) -> Option<(String, f64)> {
     let is_meal =
         |t: &ArmTrace, k: usize| t.minutes[k] >= 60.0 && t.carbs_g[k] - t.rescue_g[k] > 0.0;
     patients.iter().find_map(|pid| {

@@ -13,7 +13,7 @@
 //!
 //! Every figure ([`figure::Figure`]) has a text alternative and a table of the numbers it
 //! draws. A small inline script records script errors, each figure's drawn size and links
-//! that lead nowhere in `#trial-selfcheck`, which the browser test reads (tests/report.rs).
+//! that lead nowhere in `#trial-selfcheck`, which the browser test reads (tests/suite/report.rs).
 
 pub mod agp;
 pub mod bands;
@@ -27,27 +27,29 @@ pub mod strip;
 pub mod tir;
 
 use crate::error::InputError;
+use crate::metrics::columns;
 use crate::run::record::RunRecord;
+use crate::run::trace_reader::Traces;
 use crate::table::parquet::ParquetFile;
-use crate::trace_reader::Traces;
 use figure::{Figure, cell, esc};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-/// The outcome table's rows (summary columns `<name>_mean`), with their labels.
-const OUTCOMES: [(&str, &str); 12] = [
-    ("pct_below_54", "% < 54 mg/dL"),
-    ("pct_below_70", "% < 70 mg/dL"),
-    ("pct_70_180", "% 70-180 mg/dL (TIR)"),
-    ("pct_above_180", "% > 180 mg/dL"),
-    ("pct_above_250", "% > 250 mg/dL"),
-    ("lbgi", "LBGI"),
-    ("hbgi", "HBGI"),
-    ("mean_mg_dl", "mean glucose, mg/dL"),
-    ("sd_mg_dl", "SD, mg/dL"),
-    ("cv_pct", "CV, %"),
-    ("insulin_u_per_day", "insulin, U/day"),
-    ("pramlintide_mcg_per_day", "pramlintide, mcg/day"),
+/// The outcome table's rows (summary columns `<name>_mean`), labelled by their short labels
+/// ([`crate::metrics::columns`]).
+const OUTCOMES: [&str; 12] = [
+    columns::BELOW_54,
+    columns::BELOW_70,
+    columns::TIR,
+    columns::ABOVE_180,
+    columns::ABOVE_250,
+    "lbgi",
+    "hbgi",
+    "mean_mg_dl",
+    "sd_mg_dl",
+    "cv_pct",
+    "insulin_u_per_day",
+    "pramlintide_mcg_per_day",
 ];
 
 /// A figure's numbers fold away from this many rows.
@@ -83,14 +85,14 @@ impl Run {
         let summary = ParquetFile::read(&dir.join("summary.parquet"), "")?;
         let patients = ParquetFile::read(&dir.join("patients.parquet"), "")?;
         let arms = summary.text("arm")?;
-        let traces = if with_traces && crate::trace_reader::has_traces(dir) {
+        let traces = if with_traces && crate::run::trace_reader::has_traces(dir) {
             // Every column the figures draw; not the hazards, which none shows (a String a
             // row, the largest column of a run with hazards).
-            let drawn: Vec<&str> = crate::trace_reader::all_columns()
+            let drawn: Vec<&str> = crate::run::trace_reader::all_columns()
                 .into_iter()
                 .filter(|c| *c != "hazard")
                 .collect();
-            Some(crate::trace_reader::TraceFile::open(dir)?.collect(&drawn, &|_| true)?)
+            Some(crate::run::trace_reader::TraceFile::open(dir)?.collect(&drawn, &|_| true)?)
         } else {
             None
         };
@@ -288,17 +290,17 @@ pub fn page(request: &Request) -> Result<String, InputError> {
 }
 
 /// The time-in-ranges bars of the run in `dir` (`trial plot --figure tir-bars`).
-pub fn tir_bars(dir: &Path) -> Result<Figure, InputError> {
+pub(crate) fn tir_bars(dir: &Path) -> Result<Figure, InputError> {
     tir_figure(&Runs(vec![Run::read(dir, false)?]))
 }
 
 fn tir_figure(runs: &Runs) -> Result<Figure, InputError> {
     let (b54, b70, tir, a180, a250) = (
-        runs.means("pct_below_54")?,
-        runs.means("pct_below_70")?,
-        runs.means("pct_70_180")?,
-        runs.means("pct_above_180")?,
-        runs.means("pct_above_250")?,
+        runs.means(crate::metrics::columns::BELOW_54)?,
+        runs.means(crate::metrics::columns::BELOW_70)?,
+        runs.means(crate::metrics::columns::TIR)?,
+        runs.means(crate::metrics::columns::ABOVE_180)?,
+        runs.means(crate::metrics::columns::ABOVE_250)?,
     );
     let labelled: Vec<(String, [f64; 5])> = runs
         .arms()
@@ -310,7 +312,7 @@ fn tir_figure(runs: &Runs) -> Result<Figure, InputError> {
 }
 
 /// Each arm's AGP, in the order of `traces`.
-pub fn agp_figures(traces: &Traces) -> Vec<Figure> {
+pub(crate) fn agp_figures(traces: &Traces) -> Vec<Figure> {
     traces
         .iter()
         .enumerate()
@@ -397,10 +399,11 @@ fn outcome_section(runs: &Runs) -> Result<String, InputError> {
         let _ = write!(out, "<th>{}</th>", esc(&label));
     }
     out.push_str("</tr>");
-    for (column, label) in OUTCOMES {
+    for column in OUTCOMES {
         let Ok(values) = runs.means(column) else {
             continue;
         };
+        let label = columns::short_label(column);
         let _ = write!(out, "<tr><th>{}</th>", esc(label));
         for v in values {
             let _ = write!(out, "<td>{}</td>", cell(v, 2));
@@ -425,7 +428,7 @@ fn patients_section(
             file.text("arm")?,
             file.text("patient_id")?,
             file.text("status")?,
-            file.numbers("pct_70_180")?,
+            file.numbers(crate::metrics::columns::TIR)?,
         );
         tir.push(
             (0..arm.len())
@@ -489,7 +492,7 @@ const CSS: &str = "body{font-family:system-ui,sans-serif;max-width:900px;margin:
     figure{margin:0}figcaption{font-size:90%;color:#555}section{overflow-x:auto}";
 
 /// Records script errors, each figure's drawn size, the TIR cells, and in-page links whose
-/// target is missing (read by tests/report.rs).
+/// target is missing (read by tests/suite/report.rs).
 const SELF_CHECK: &str = "<script>\
     var trialErrors=[];window.addEventListener('error',function(e){trialErrors.push(String(e.message));});\
     window.addEventListener('load',function(){var f=[].map.call(document.querySelectorAll('figure svg'),\

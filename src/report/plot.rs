@@ -9,12 +9,12 @@
 //! Both read `traces.parquet` of a run made with `--traces`.
 
 use crate::error::InputError;
-use crate::trace_reader::{ArmTrace, Traces};
+use crate::run::trace_reader::{ArmTrace, Traces};
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
 /// The arms' colours, in arm order (the report uses them too).
-pub const COLOURS: [&str; 8] = [
+pub(crate) const COLOURS: [&str; 8] = [
     "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
 ];
 
@@ -179,7 +179,7 @@ fn ticks(lo: f64, hi: f64, step: f64) -> Vec<f64> {
 }
 
 /// Figure 2-like: one patient, one meal, every arm.
-pub fn meal_figure(
+pub(crate) fn meal_figure(
     traces: &[(String, BTreeMap<String, ArmTrace>)],
     patient: &str,
     meal_min: f64,
@@ -452,7 +452,7 @@ fn exercise_spans(svg: &mut String, panel: &Panel, s: &ArmTrace, idx: &[usize]) 
 }
 
 /// The AGP of one arm's CGM readings (every patient and day).
-pub fn arm_profile(patients: &BTreeMap<String, ArmTrace>) -> super::agp::Profile {
+pub(crate) fn arm_profile(patients: &BTreeMap<String, ArmTrace>) -> super::agp::Profile {
     super::agp::profile(
         patients
             .values()
@@ -461,7 +461,7 @@ pub fn arm_profile(patients: &BTreeMap<String, ArmTrace>) -> super::agp::Profile
 }
 
 /// Figure 3-like: CGM by time of day across every patient-day, per arm.
-pub fn profile_figure(traces: &Traces) -> String {
+pub(crate) fn profile_figure(traces: &Traces) -> String {
     let mut svg = super::figure::svg_open(
         "fig-profile",
         900.0,

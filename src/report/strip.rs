@@ -7,17 +7,18 @@
 use super::figure::{Figure, svg_open};
 use crate::closed_loop::OutcomeSignal;
 use crate::report::plot::COLOURS;
-use crate::trace_reader::Traces;
+use crate::run::trace_reader::Traces;
 use std::fmt::Write;
 
 /// The bin widths tried, minutes (5 = every reading).
-pub const BIN_WIDTHS_MIN: [f64; 9] = [5.0, 15.0, 30.0, 60.0, 120.0, 180.0, 240.0, 360.0, 720.0];
+pub(crate) const BIN_WIDTHS_MIN: [f64; 9] =
+    [5.0, 15.0, 30.0, 60.0, 120.0, 180.0, 240.0, 360.0, 720.0];
 
 /// The most points drawn over every strip of a page.
-pub const MAX_POINTS: usize = 100_000;
+pub(crate) const MAX_POINTS: usize = 100_000;
 
 /// The bin width for `traces` (see the module documentation).
-pub fn bin_width_min(traces: &Traces) -> f64 {
+pub(crate) fn bin_width_min(traces: &Traces) -> f64 {
     let readings: usize = traces
         .iter()
         .flat_map(|(_, p)| p.values())

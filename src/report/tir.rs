@@ -5,7 +5,7 @@ use super::figure::{Figure, esc, row_label, svg_open};
 use std::fmt::Write;
 
 /// The ranges: column name in the figure's numbers, label, colour.
-pub const RANGES: [(&str, &str, &str); 5] = [
+pub(crate) const RANGES: [(&str, &str, &str); 5] = [
     ("pct_below_54", "< 54", "#8b0000"),
     ("pct_54_69", "54-69", "#e4312b"),
     ("pct_70_180", "70-180", "#3a9a45"),
@@ -15,7 +15,7 @@ pub const RANGES: [(&str, &str, &str); 5] = [
 
 /// One arm's five ranges, % of time, from its mean % below 54 and 70, in range, and above 180
 /// and 250.
-pub fn ranges(b54: f64, b70: f64, tir: f64, a180: f64, a250: f64) -> [f64; 5] {
+pub(crate) fn ranges(b54: f64, b70: f64, tir: f64, a180: f64, a250: f64) -> [f64; 5] {
     [b54, b70 - b54, tir, a180 - a250, a250]
 }
 

@@ -3,20 +3,27 @@
 //! tables and `run.json`. The command line parses arguments and prints; everything that
 //! decides what is computed and written is here.
 
-use crate::engine::{self, RunOptions};
-use crate::error::{Failure, InputError};
-use crate::journal;
-use crate::out_lock::{LockError, OutLock};
-use crate::parts;
-use crate::patient_result::{PatientResult, Status};
-use crate::scenario::{self, Scenario};
-use crate::shard::{self, ShardSpec};
+pub mod engine;
+pub mod job;
+pub mod journal;
+pub mod out_lock;
+pub mod output;
+pub mod parts;
 pub mod record;
+pub mod shard;
+pub mod shared_results;
+pub mod trace_reader;
+pub mod traces_file;
 
 use crate::atomic;
-use crate::table::run_dir;
+use crate::error::{Failure, InputError};
+use crate::patient_result::{PatientResult, Status};
+use crate::scenario::{self, Scenario};
 use anyhow::Context;
+use engine::RunOptions;
+use out_lock::{LockError, OutLock};
 use record::RunRecord;
+use shard::ShardSpec;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -24,7 +31,7 @@ use std::time::Instant;
 
 /// Takes the lock of an output directory, checking the path first.
 pub fn lock(out: &Path) -> Result<OutLock, Failure> {
-    crate::out_lock::check_out_dir("--out", out)?;
+    crate::run::out_lock::check_out_dir("--out", out)?;
     OutLock::acquire(out).map_err(|e| match e {
         LockError::Held(e) => Failure::Input(e),
         LockError::Io(e) => Failure::Io(anyhow::anyhow!("locking {}: {e}", out.display())),
@@ -82,7 +89,7 @@ pub struct RunRequest {
     pub keep_parts: bool,
     pub progress: bool,
     /// Results shared with the command's other scenarios (`shared_results.rs`).
-    pub shared: Option<std::sync::Arc<crate::shared_results::SharedResults>>,
+    pub shared: Option<std::sync::Arc<crate::run::shared_results::SharedResults>>,
     /// Set from outside to stop the run: no further job starts, the finished ones stay in
     /// the journal, no table is written, and the run ends in [`Failure::Io`] "interrupted"
     /// (the Python package's Ctrl-C).
@@ -115,7 +122,7 @@ pub struct RunReport {
 
 /// Refuses a scenario this program cannot run by itself: an arm whose controller the host
 /// program was to supply (`controller = "python"`) and did not.
-pub fn check_runnable(scenario: &Scenario) -> Result<(), InputError> {
+pub(crate) fn check_runnable(scenario: &Scenario) -> Result<(), InputError> {
     match scenario.arms.iter().find(
         |a| matches!(&a.controller, scenario::ControllerConfig::Hosted(h) if h.factory.is_none()),
     ) {
@@ -179,7 +186,7 @@ pub fn execute(
     let journal_error: Mutex<Option<String>> = Mutex::new(None);
     let t1 = Instant::now();
     let mut results = pool.install(|| {
-        let journal = journal(&parts_dir, &fingerprint, &scenario.name, &journal_error);
+        let journal = open_journal(&parts_dir, &fingerprint, &scenario.name, &journal_error);
         engine::run_jobs(&scenario, &jobs, &options, &journal)
     });
     let simulate_s = t1.elapsed().as_secs_f64();
@@ -203,7 +210,7 @@ pub fn execute(
     let t2 = Instant::now();
     let (written, markdown) = match &manifest {
         Some(_) => (Vec::new(), String::new()),
-        None => run_dir::write_tables(
+        None => output::write_tables(
             out,
             &scenario.name,
             &results,
@@ -275,10 +282,10 @@ pub fn execute(
 }
 
 /// The journal of a run: each finished result goes to its part file at once, and its trace
-/// then lives there only (the traces table is written from the parts, `table::traces_file`),
+/// then lives there only (the traces table is written from the parts, `run::traces_file`),
 /// so a run holds no more traces in memory than its workers are simulating. A part that
 /// cannot be written keeps its trace in memory, and the first such failure is kept in `error`.
-fn journal<'a>(
+fn open_journal<'a>(
     parts_dir: &'a Path,
     fingerprint: &'a str,
     scenario: &'a str,
@@ -428,7 +435,7 @@ fn previous_results(
 
 /// The outcome signal a run directory recorded in its run.json (CGM when it names none: runs
 /// before the setting existed were on CGM).
-pub fn recorded_outcome_signal(dir: &Path) -> crate::closed_loop::OutcomeSignal {
+pub(crate) fn recorded_outcome_signal(dir: &Path) -> crate::closed_loop::OutcomeSignal {
     RunRecord::read(dir)
         .map(|r| r.outcome_signal)
         .unwrap_or_default()

@@ -4,7 +4,7 @@
 //! left out rather than written empty; a reader of an older run.json gets the defaults.
 
 use crate::closed_loop::OutcomeSignal;
-use crate::shard::ManifestInput;
+use crate::run::shard::ManifestInput;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 pub const FILE: &str = "run.json";
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunRecord {
+pub(crate) struct RunRecord {
     pub trial_version: String,
     /// The build that wrote the tables ([`crate::build::describe`]); empty in run.json of
     /// builds before it was recorded.
@@ -59,7 +59,7 @@ pub struct RunRecord {
 
 /// Wall-clock seconds of a run's stages.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Timings {
+pub(crate) struct Timings {
     pub load: f64,
     pub simulate: f64,
     pub write: f64,

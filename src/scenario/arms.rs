@@ -4,9 +4,9 @@
 //! ([`super::settings`]); this module adds what concerns the arm as a whole (which tables go
 //! with which controller, a basal rate for basal pramlintide, the detector's weights file).
 
+use super::settings::world_settings::{self, WorldError};
 use super::settings::{self, Value};
 use super::spec::{ArmSpec, ControllerKind, SweepSpec};
-use super::world_settings::{self, WorldError};
 use super::{Arm, ArmSettingError, ControllerConfig, PramlintideArm, hashed, resolve};
 use crate::bail_at;
 use crate::closed_loop::AnnounceSettings;
@@ -48,7 +48,7 @@ fn base(name: &str, controller: ControllerKind) -> Arm {
 
 /// Is `name` a valid arm name? Letters, digits, `_`, `-`, `.`, starting with a letter or a
 /// digit (so a name is never a path such as `..`).
-pub fn valid_name(name: &str) -> bool {
+pub(crate) fn valid_name(name: &str) -> bool {
     name.chars()
         .next()
         .is_some_and(|c| c.is_ascii_alphanumeric())
@@ -73,6 +73,57 @@ pub(super) fn build(
         );
     }
     let mut arm = base(name, spec.controller);
+    let kind = spec.controller;
+    check_tables_fit_controller(src, spec)?;
+    let base_dir = src.path.parent().unwrap_or(Path::new("."));
+    if kind == ControllerKind::External {
+        arm.controller = ControllerConfig::External(external(src, spec, base_dir, inputs)?);
+    }
+    if let Some(t) = &spec.mdd
+        && let ControllerConfig::Mpc(m) = &mut arm.controller
+    {
+        m.mdd = Some(MddSettings::new(detector(src, t, base_dir, inputs)?));
+    }
+    // Delivery first: the other pramlintide keys depend on it.
+    if let Some(t) = &spec.pramlintide {
+        match t.get_ref().get("delivery") {
+            Some(v) => apply(src, &mut arm, "pramlintide", "delivery", v)?,
+            None => {
+                return Err(src.error(
+                    t,
+                    "arms.pramlintide.delivery",
+                    "say how pramlintide is delivered: delivery = \"fixed_ratio\", \"basal\", \
+                     \"independent\" or \"none\""
+                        .into(),
+                ));
+            }
+        }
+    }
+    for (table_name, table) in [
+        ("announce", &spec.announce),
+        ("standard_therapy", &spec.standard_therapy),
+        ("pramlintide", &spec.pramlintide),
+        ("mpc", &spec.mpc),
+        ("mdd", &spec.mdd),
+    ] {
+        let Some(t) = table else { continue };
+        for (key, value) in t.get_ref() {
+            let skip = matches!(
+                (table_name, key.as_str()),
+                ("pramlintide", "delivery") | ("mdd", "model")
+            );
+            if !skip {
+                apply(src, &mut arm, table_name, key, value)?;
+            }
+        }
+    }
+    check_whole(src, spec, &arm)?;
+    Ok(arm)
+}
+
+/// A controller's own table (`[arms.mpc]`, `[arms.mdd]`, ...) only in an arm of that
+/// controller.
+fn check_tables_fit_controller(src: &TomlSource<'_>, spec: &ArmSpec) -> Result<(), InputError> {
     let kind = spec.controller;
     for (span, field, wanted, needs) in [
         (
@@ -110,74 +161,42 @@ pub(super) fn build(
             ));
         }
     }
-    let base_dir = src.path.parent().unwrap_or(Path::new("."));
-    if kind == ControllerKind::External {
-        arm.controller = ControllerConfig::External(external(src, spec, base_dir, inputs)?);
+    Ok(())
+}
+
+/// The meal detector's network, from `[arms.mdd] model` (a weights file, fingerprinted
+/// among the run's inputs).
+fn detector(
+    src: &TomlSource<'_>,
+    t: &super::spec::SettingsTable,
+    base_dir: &Path,
+    inputs: &mut Vec<InputFile>,
+) -> Result<Arc<Network>, InputError> {
+    let Some(model) = t.get_ref().get("model") else {
+        return Err(src.error(
+            t,
+            "arms.mdd.model",
+            "meal detection needs the weights file: model = \"...\"".into(),
+        ));
+    };
+    let Some(file) = model.get_ref().as_str() else {
+        return Err(src.error(model, "arms.mdd.model", "expected a file path".into()));
+    };
+    let model_path = resolve(base_dir, Path::new(file));
+    if let Some(why) = crate::input_file::not_a_file(&model_path) {
+        bail_at!(
+            src,
+            model,
+            "arms.mdd.model",
+            "weights file {} {why}",
+            model_path.display()
+        );
     }
-    if let Some(t) = &spec.mdd {
-        let Some(model) = t.get_ref().get("model") else {
-            return Err(src.error(
-                t,
-                "arms.mdd.model",
-                "meal detection needs the weights file: model = \"...\"".into(),
-            ));
-        };
-        let Some(file) = model.get_ref().as_str() else {
-            return Err(src.error(model, "arms.mdd.model", "expected a file path".into()));
-        };
-        let model_path = resolve(base_dir, Path::new(file));
-        if let Some(why) = crate::error::not_a_file(&model_path) {
-            bail_at!(
-                src,
-                model,
-                "arms.mdd.model",
-                "weights file {} {why}",
-                model_path.display()
-            );
-        }
-        let network = Arc::new(Network::load(&model_path)?);
-        if !inputs.iter().any(|i| i.path == model_path) {
-            inputs.push(hashed("mdd_model", &model_path)?);
-        }
-        if let ControllerConfig::Mpc(m) = &mut arm.controller {
-            m.mdd = Some(MddSettings::new(network));
-        }
+    let network = Arc::new(Network::load(&model_path)?);
+    if !inputs.iter().any(|i| i.path == model_path) {
+        inputs.push(hashed("mdd_model", &model_path)?);
     }
-    // Delivery first: the other pramlintide keys depend on it.
-    if let Some(t) = &spec.pramlintide {
-        match t.get_ref().get("delivery") {
-            Some(v) => apply(src, &mut arm, "pramlintide", "delivery", v)?,
-            None => {
-                return Err(src.error(
-                    t,
-                    "arms.pramlintide.delivery",
-                    "say how pramlintide is delivered: delivery = \"fixed_ratio\", \"basal\", \
-                     \"independent\" or \"none\""
-                        .into(),
-                ));
-            }
-        }
-    }
-    for (table_name, table) in [
-        ("announce", &spec.announce),
-        ("standard_therapy", &spec.standard_therapy),
-        ("pramlintide", &spec.pramlintide),
-        ("mpc", &spec.mpc),
-        ("mdd", &spec.mdd),
-    ] {
-        let Some(t) = table else { continue };
-        for (key, value) in t.get_ref() {
-            let skip = matches!(
-                (table_name, key.as_str()),
-                ("pramlintide", "delivery") | ("mdd", "model")
-            );
-            if !skip {
-                apply(src, &mut arm, table_name, key, value)?;
-            }
-        }
-    }
-    check_whole(src, spec, &arm)?;
-    Ok(arm)
+    Ok(network)
 }
 
 /// The program of an external arm: its command (the files it names among the run's
@@ -376,7 +395,7 @@ struct SettingsFile {
 /// through the same registry and whole-world check as the scenario's own tables. The file
 /// joins the run's inputs, so its results are fingerprinted with it.
 pub fn apply_settings_file(scenario: &mut super::Scenario, path: &Path) -> Result<(), InputError> {
-    let text = crate::error::read_to_string(path, "(file)")?;
+    let text = crate::input_file::read_to_string(path, "(file)")?;
     let src = TomlSource::new(path, &text);
     let spec: SettingsFile = src.parse()?;
     let scenario_wide = [

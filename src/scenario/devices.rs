@@ -6,8 +6,8 @@
 
 use super::exercise;
 use super::settings::Value;
+use super::settings::world_settings::{self, WorldError, WorldFault};
 use super::spec::{ScenarioSpec, World};
-use super::world_settings::{self, WorldError, WorldFault};
 use crate::closed_loop::LoopSettings;
 use crate::cohort::VirtualPatient;
 use crate::error::InputError;
@@ -16,7 +16,7 @@ use std::ops::Range;
 use std::path::Path;
 
 /// The loop settings of `spec`; `days` is the longest simulation of any patient.
-pub fn loop_settings(
+pub(crate) fn loop_settings(
     path: &Path,
     text: &str,
     spec: &ScenarioSpec,

@@ -1,7 +1,8 @@
-//! Every hazard kind, declared once (docs/hazards.md, "Kinds", is [`markdown_table`]): its
-//! name, what its magnitude is and the values it takes (a [`Domain`] of the settings
-//! registry, plus a rule the domain cannot say), an optional extra field, whether it has a
-//! timing, what it does, and how its [`HazardKind`] is built. The `[[hazards]]` checker
+//! Every hazard kind, declared once (docs/hazards.md's "Kinds" table is this module's
+//! `markdown_table`, a test keeps them equal): its name, what its magnitude is and the values
+//! it takes (a [`Domain`] of the settings registry, plus a rule the domain cannot say), an
+//! optional extra field, whether it has a timing, what it does, and how its [`HazardKind`] is
+//! built. The `[[hazards]]` checker
 //! (`super::hazards`) reads nothing else about a kind.
 
 use super::settings::{Domain, Value, positive, real};
@@ -151,7 +152,7 @@ const fn day_to_day(
 }
 
 /// Every kind, in docs/hazards.md's order.
-pub static KINDS: &[KindEntry] = &[
+pub(crate) static KINDS: &[KindEntry] = &[
     sized(
         "sensor_compression_low",
         "drop, mg/dL",
@@ -318,7 +319,8 @@ pub static KINDS: &[KindEntry] = &[
 ];
 
 /// docs/hazards.md's kind table.
-pub fn markdown_table() -> String {
+#[cfg(test)]
+fn markdown_table() -> String {
     let mut out = String::from("| kind | magnitude | what it does |\n|---|---|---|\n");
     for k in KINDS {
         let mut magnitude = match k.magnitude_text() {

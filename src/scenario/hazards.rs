@@ -20,7 +20,7 @@ const MAX_DURATION_MIN: u32 = 7 * MIN_PER_DAY;
 /// The most random occurrences per day.
 const MAX_RATE_PER_DAY: f64 = 24.0;
 /// The arm name of every hazard together under `[safety] design = "together"`.
-pub const ALL_HAZARDS: &str = "all";
+pub(crate) const ALL_HAZARDS: &str = "all";
 
 /// A hazard arm of a `[safety]` design, as data (run.json and shard.json carry it for `trial
 /// safety`): the arm, the arm it copies without hazards (its baseline), and the hazard it
@@ -356,7 +356,7 @@ fn overlapping(
 /// Gives each arm its hazards: with no `[safety]`, every arm all of them; with `design =
 /// "together"`, each arm `A` without and a copy `A+all` with all of them; with `"each"`,
 /// `A` without and a copy `A+<name>` per hazard with that one alone.
-pub fn assign(
+pub(crate) fn assign(
     path: &Path,
     text: &str,
     arms: Vec<Arm>,

@@ -11,7 +11,6 @@ pub mod hazards;
 mod meal_log;
 pub mod settings;
 pub mod spec;
-pub mod world_settings;
 
 pub use arms::default_arms;
 
@@ -304,7 +303,7 @@ impl Scenario {
     }
 }
 
-pub fn sha256_hex(bytes: &[u8]) -> String {
+pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes)
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -341,7 +340,7 @@ pub fn load_with(
     cohort: Option<&Path>,
     world: Option<World>,
 ) -> Result<Scenario, InputError> {
-    let text = crate::error::read_to_string(path, "(file)")?;
+    let text = crate::input_file::read_to_string(path, "(file)")?;
     let src = TomlSource::new(path, &text);
     let mut spec: ScenarioSpec = src.parse()?;
     let base = path.parent().unwrap_or(Path::new("."));
@@ -359,28 +358,7 @@ pub fn load_with(
     }
     let mut warnings = Vec::new();
 
-    // Cohort.
-    let cohort_path = match cohort {
-        Some(c) => {
-            if let Some(why) = crate::error::not_a_file(c) {
-                return Err(InputError::arg(
-                    "--cohort",
-                    format!("cohort file {} {why}", c.display()),
-                ));
-            }
-            c.to_path_buf()
-        }
-        None => resolve(base, spec.cohort.get_ref()),
-    };
-    if let Some(why) = crate::error::not_a_file(&cohort_path) {
-        bail_at!(
-            src,
-            &spec.cohort,
-            "cohort",
-            "cohort file {} {why}",
-            cohort_path.display()
-        );
-    }
+    let cohort_path = cohort_path(&src, &spec, base, cohort)?;
     let patients = cohort::load(&cohort_path)?;
     inputs.push(hashed("cohort", &cohort_path)?);
 
@@ -397,7 +375,65 @@ pub fn load_with(
     )?;
     let settings = devices::loop_settings(path, &text, &spec, &patients, meals.max_days())?;
 
-    // Arms.
+    let arms = arms_and_sweeps(&src, &spec, &mut inputs)?;
+    let hazard_plan = hazards::plan(path, &text, &spec.hazards, &patients, meals.max_days())?;
+    let arms = hazards::assign(path, &text, arms, &hazard_plan, spec.safety.as_ref())?;
+    let faults = faults(path, &text, &spec.faults, &arms, &patients)?;
+
+    let name = scenario_name(&src, &spec, path)?;
+    Ok(Scenario {
+        name,
+        description: spec.description,
+        path: path.to_path_buf(),
+        seed: spec.seed,
+        patients,
+        meals,
+        settings,
+        arms,
+        inputs,
+        faults,
+        warnings,
+    })
+}
+
+/// The cohort file: `--cohort`'s, else the scenario's `cohort`, which must be a file.
+fn cohort_path(
+    src: &TomlSource<'_>,
+    spec: &ScenarioSpec,
+    base: &Path,
+    cohort: Option<&Path>,
+) -> Result<PathBuf, InputError> {
+    let cohort_path = match cohort {
+        Some(c) => {
+            if let Some(why) = crate::input_file::not_a_file(c) {
+                return Err(InputError::arg(
+                    "--cohort",
+                    format!("cohort file {} {why}", c.display()),
+                ));
+            }
+            c.to_path_buf()
+        }
+        None => resolve(base, spec.cohort.get_ref()),
+    };
+    if let Some(why) = crate::input_file::not_a_file(&cohort_path) {
+        bail_at!(
+            src,
+            &spec.cohort,
+            "cohort",
+            "cohort file {} {why}",
+            cohort_path.display()
+        );
+    }
+    Ok(cohort_path)
+}
+
+/// The `[[arms]]`, each built through the settings registry, then the `[[sweeps]]` expanded
+/// (one sweep per arm).
+fn arms_and_sweeps(
+    src: &TomlSource<'_>,
+    spec: &ScenarioSpec,
+    inputs: &mut Vec<InputFile>,
+) -> Result<Vec<Arm>, InputError> {
     if spec.arms.get_ref().is_empty() {
         return Err(src.error(
             &spec.arms,
@@ -407,7 +443,7 @@ pub fn load_with(
     }
     let mut arms: Vec<Arm> = Vec::new();
     for a in spec.arms.get_ref() {
-        let arm = arms::build(&src, a, &mut inputs)?;
+        let arm = arms::build(src, a, inputs)?;
         if arms.iter().any(|x| x.name == arm.name) {
             bail_at!(
                 src,
@@ -427,18 +463,25 @@ pub fn load_with(
                 src,
                 &sweep.arm,
                 "sweeps.arm",
-                "arm `{name}` is swept by an earlier [[sweeps]] already: one arm takes one                      sweep (to vary a second setting, sweep a copy of the arm under another                      name, or give the values as separate arms)"
+                "arm `{name}` is swept by an earlier [[sweeps]] already: one arm takes one \
+                 sweep (to vary a second setting, sweep a copy of the arm under another \
+                 name, or give the values as separate arms)"
             );
         }
         swept.push(name);
-        arms::expand_sweep(&src, &mut arms, sweep)?;
+        arms::expand_sweep(src, &mut arms, sweep)?;
     }
-    let hazard_plan = hazards::plan(path, &text, &spec.hazards, &patients, meals.max_days())?;
-    let arms = hazards::assign(path, &text, arms, &hazard_plan, spec.safety.as_ref())?;
-    let faults = faults(path, &text, &spec.faults, &arms, &patients)?;
+    Ok(arms)
+}
 
-    // The name is the default output directory (runs/<name>), so it must not be a path.
-    let name = match &spec.name {
+/// The scenario's name: its `name`, else its file's stem made a valid name. It is the
+/// default output directory (runs/<name>), so it must not be a path.
+fn scenario_name(
+    src: &TomlSource<'_>,
+    spec: &ScenarioSpec,
+    path: &Path,
+) -> Result<String, InputError> {
+    Ok(match &spec.name {
         Some(n) if arms::valid_name(n.get_ref()) => n.get_ref().clone(),
         Some(n) => {
             bail_at!(
@@ -470,19 +513,6 @@ pub fn load_with(
                 format!("s{clean}")
             }
         }
-    };
-    Ok(Scenario {
-        name,
-        description: spec.description,
-        path: path.to_path_buf(),
-        seed: spec.seed,
-        patients,
-        meals,
-        settings,
-        arms,
-        inputs,
-        faults,
-        warnings,
     })
 }
 

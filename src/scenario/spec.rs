@@ -12,7 +12,7 @@ use toml::Spanned;
 /// The whole scenario file.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ScenarioSpec {
+pub(crate) struct ScenarioSpec {
     /// Shown in reports and the default output directory; defaults to the file's stem.
     pub name: Option<Spanned<String>>,
     pub description: Option<String>,
@@ -76,7 +76,7 @@ impl ScenarioSpec {
 /// A named set of defaults (README, "Matching the OHSU code").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Preset {
+pub(crate) enum Preset {
     /// `simulation.integrator = "euler5"`, `pumps.exact = true`, `rescue.delay_min = 15`.
     OhsuCode,
 }
@@ -175,7 +175,7 @@ impl World {
 /// `[[exercise]]`: one session (Resalat 2019; docs/model.md, "Exercise").
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ExerciseSpec {
+pub(crate) struct ExerciseSpec {
     /// Minute of the simulation at which the session starts (a multiple of 5).
     pub start_min: Spanned<u32>,
     /// Nominal length, minutes (a multiple of 5, 5..=600).
@@ -212,14 +212,14 @@ pub struct HazardSpec {
 /// with each hazard alone) or `together` (every arm without, and with all of them).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SafetySpec {
+pub(crate) struct SafetySpec {
     pub design: Spanned<SafetyDesign>,
 }
 
 /// How `[safety]` meets the hazards with the arms (docs/hazards.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum SafetyDesign {
+pub(crate) enum SafetyDesign {
     /// Each arm `A` without hazards and a copy `A+all` with all of them.
     Together,
     /// Each arm `A` without hazards and a copy `A+<name>` per hazard.
@@ -230,7 +230,7 @@ pub enum SafetyDesign {
 /// arm the fault applies to.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct FaultSpec {
+pub(crate) struct FaultSpec {
     pub patient: Spanned<String>,
     pub arm: Option<Spanned<String>>,
     pub kind: Spanned<FaultKind>,
@@ -252,7 +252,7 @@ pub enum FaultKind {
 /// `settings::SETTINGS`); values are numbers or words (`"none"`, `"aware"`, ...).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SweepSpec {
+pub(crate) struct SweepSpec {
     pub arm: Spanned<String>,
     pub setting: Spanned<String>,
     pub values: Spanned<Vec<toml::Value>>,
@@ -260,7 +260,7 @@ pub struct SweepSpec {
 
 /// An arm's `[arms.<table>]`: keys and values, checked against `settings::SETTINGS` when the
 /// arm is built (so one declaration serves the parser, sweeps and calibration).
-pub type SettingsTable = Spanned<BTreeMap<String, Spanned<toml::Value>>>;
+pub(crate) type SettingsTable = Spanned<BTreeMap<String, Spanned<toml::Value>>>;
 
 fn default_seed() -> u64 {
     1
@@ -268,7 +268,7 @@ fn default_seed() -> u64 {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum MealSource {
+pub(crate) enum MealSource {
     /// The T1DEXI-like generator.
     Generate,
     /// A meal log (`path`).
@@ -278,7 +278,7 @@ pub enum MealSource {
 /// `[meals]`
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct MealsSpec {
+pub(crate) struct MealsSpec {
     pub source: MealSource,
     /// generate: fewest days per patient (default 3).
     #[serde(default = "default_min_days")]
@@ -301,7 +301,7 @@ fn default_max_days() -> Spanned<Days> {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum ControllerKind {
+pub(crate) enum ControllerKind {
     /// Basal + meal boluses by ICR for announced meals.
     StandardTherapy,
     /// The model predictive controller of Jacobs et al. 2025 (`[arms.mpc]`).
@@ -315,7 +315,7 @@ pub enum ControllerKind {
 /// `[[arms]]`
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ArmSpec {
+pub(crate) struct ArmSpec {
     /// Unique; letters, digits, `_`, `-`, `.`, starting with a letter or digit.
     pub name: Spanned<String>,
     pub controller: ControllerKind,
@@ -336,7 +336,7 @@ pub struct ArmSpec {
 /// (docs/external_controllers.md).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ExternalSpec {
+pub(crate) struct ExternalSpec {
     /// Program and arguments, run in the scenario file's directory.
     pub command: Spanned<Vec<String>>,
     /// Seconds (default `external::DEFAULT_TIMEOUT_S`).
@@ -345,7 +345,7 @@ pub struct ExternalSpec {
 
 /// A number checked to lie in (0, HI] while parsing.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Positive<const HI: i64>(pub f64);
+pub(crate) struct Positive<const HI: i64>(pub f64);
 
 impl<'de, const HI: i64> Deserialize<'de> for Positive<HI> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -363,7 +363,7 @@ impl<'de, const HI: i64> Deserialize<'de> for Positive<HI> {
 
 /// A whole number of days, 1..=365.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Days(pub u32);
+pub(crate) struct Days(pub u32);
 
 impl<'de> Deserialize<'de> for Days {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {

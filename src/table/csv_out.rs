@@ -3,7 +3,7 @@
 
 use super::{ColumnData, Table};
 
-pub fn to_bytes(table: &Table) -> Vec<u8> {
+pub(crate) fn to_bytes(table: &Table) -> Vec<u8> {
     let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
     w.write_record(table.columns.iter().map(|c| c.name.as_str()))
         .expect("writing to memory cannot fail");

@@ -12,7 +12,7 @@ pub fn table(header: &[String], rows: &[Vec<String>]) -> String {
 }
 
 /// `mean (SD)` with two decimals, as in the paper's tables; `-` when undefined.
-pub fn mean_sd(mean: f64, sd: f64) -> String {
+pub(crate) fn mean_sd(mean: f64, sd: f64) -> String {
     match (mean.is_finite(), sd.is_finite()) {
         (true, true) => format!("{mean:.2} ({sd:.2})"),
         (true, false) => format!("{mean:.2} (-)"),

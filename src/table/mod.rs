@@ -5,9 +5,7 @@
 pub mod csv_out;
 pub mod markdown;
 pub mod parquet;
-pub mod run_dir;
 pub mod schema;
-pub mod traces_file;
 
 /// A column's values; `None` in a float column is an empty CSV cell and a Parquet null.
 #[derive(Clone, Debug, PartialEq)]

@@ -8,7 +8,7 @@
 use super::{ColumnData, Table};
 use polars::prelude::*;
 
-pub fn to_bytes(table: &Table) -> PolarsResult<Vec<u8>> {
+pub(crate) fn to_bytes(table: &Table) -> PolarsResult<Vec<u8>> {
     let mut df = frame(table)?;
     let mut buf = Vec::new();
     writer(&mut buf, &df).finish(&mut df)?;
@@ -16,7 +16,7 @@ pub fn to_bytes(table: &Table) -> PolarsResult<Vec<u8>> {
 }
 
 /// The table as a one-chunk DataFrame.
-pub fn frame(table: &Table) -> PolarsResult<DataFrame> {
+pub(crate) fn frame(table: &Table) -> PolarsResult<DataFrame> {
     let columns: Vec<Column> = table
         .columns
         .iter()
@@ -34,7 +34,7 @@ pub fn frame(table: &Table) -> PolarsResult<DataFrame> {
 
 /// Our Parquet writer's settings for tables shaped like `df`: Snappy, and the Arrow schema at
 /// the oldest compatibility level (module header). Shared by [`to_bytes`] and the streamed
-/// traces table (`traces_file`), so that both write the same bytes.
+/// traces table (`run::traces_file`), so that both write the same bytes.
 pub fn writer<W: std::io::Write>(w: W, df: &DataFrame) -> ParquetWriter<W> {
     let arrow = df.schema().to_arrow(CompatLevel::oldest());
     let schema = polars_parquet::arrow::write::schema_to_metadata_key(&arrow);
@@ -109,7 +109,7 @@ impl ParquetFile {
 
 /// A Parquet file read in parts: its metadata parsed once, then any columns of any run of
 /// rows (only the row groups that hold them are decoded), each as a [`ParquetFile`].
-pub struct ParquetParts {
+pub(crate) struct ParquetParts {
     path: std::path::PathBuf,
     metadata: polars::io::parquet::metadata::FileMetadataRef,
     columns: Vec<String>,

@@ -8,9 +8,6 @@ use crate::metrics::COLUMNS;
 use crate::patient_result::{PatientResult, Status};
 use crate::stats;
 
-/// Leading columns of `patients`, before the outcome columns.
-pub const PATIENT_KEY_COLUMNS: [&str; 5] = ["arm", "patient_id", "status", "error", "days"];
-
 pub fn patients(results: &[PatientResult]) -> Table {
     let mut t = Table::default();
     t.push(
@@ -68,7 +65,7 @@ pub fn patients(results: &[PatientResult]) -> Table {
 }
 
 /// Per-arm statistics of one outcome column over the arm's successful patients.
-pub struct ArmColumn {
+pub(crate) struct ArmColumn {
     pub mean: f64,
     pub sd: f64,
 }
@@ -137,37 +134,12 @@ pub fn summary(results: &[PatientResult]) -> Table {
     t
 }
 
-/// Human labels of the outcome columns, in the paper's Table 3 wording.
-pub fn label(column: &str) -> &'static str {
-    match column {
-        "pct_below_54" => "Very low (<54 mg/dL), %",
-        "pct_below_70" => "Low (<70 mg/dL), %",
-        "pct_70_180" => "In range (70-180 mg/dL), %",
-        "pct_above_180" => "High (>180 mg/dL), %",
-        "pct_above_250" => "Very high (>250 mg/dL), %",
-        "lbgi" => "LBGI",
-        "hbgi" => "HBGI",
-        "mean_mg_dl" => "Mean CGM, mg/dL",
-        "sd_mg_dl" => "SD CGM, mg/dL",
-        "cv_pct" => "CV, %",
-        "gmi_pct" => "GMI, %",
-        "low_events_per_day" => "Low events / day",
-        "rescues_per_day" => "Rescue treatments / day",
-        "insulin_u_per_day" => "Total daily insulin, U",
-        "pramlintide_mcg_per_day" => "Total daily pramlintide, mcg",
-        "controller_fallbacks_per_day" => "Controller fallbacks / day",
-        "mdd_sensitivity" => "MDD sensitivity",
-        "mdd_fp_per_day" => "MDD FP / day",
-        "mdd_u_per_day" => "MDD units / day",
-        "mdd_delay_min" => "MDD detection delay, min",
-        "mdd_carb_error_g" => "MDD carbohydrate error, g",
-        "mdd_carb_rel_rmse" => "MDD carbohydrate relative RMS error",
-        _ => "",
-    }
-}
+/// Human labels of the outcome columns, in the paper's Table 3 wording (one table of them:
+/// [`crate::metrics::columns`]).
+pub use crate::metrics::columns::label;
 
 /// summary.md: one column per arm, one row per outcome, cells `mean (SD)`.
-pub fn summary_markdown(
+pub(crate) fn summary_markdown(
     title: &str,
     results: &[PatientResult],
     signal: crate::closed_loop::OutcomeSignal,

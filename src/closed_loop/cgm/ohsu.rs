@@ -17,15 +17,15 @@ use crate::rng::Rng;
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
 /// Interstitial time constant, min.
-pub const TAU_MIN: f64 = 3.78;
+pub(crate) const TAU_MIN: f64 = 3.78;
 /// Calibration gain on day 0 and its daily drift.
-pub const GAIN_DAY0: f64 = 0.95;
-pub const GAIN_PER_DAY: f64 = 0.004;
+pub(crate) const GAIN_DAY0: f64 = 0.95;
+pub(crate) const GAIN_PER_DAY: f64 = 0.004;
 /// Calibration offset, mg/dL.
-pub const OFFSET_MG_DL: f64 = 6.35;
+pub(crate) const OFFSET_MG_DL: f64 = 6.35;
 /// AR(2) coefficients and innovation SD (mg/dL) of the sensor noise.
-pub const AR: (f64, f64) = (1.30, -0.42);
-pub const INNOVATION_SD_MG_DL: f64 = 3.19;
+pub(crate) const AR: (f64, f64) = (1.30, -0.42);
+pub(crate) const INNOVATION_SD_MG_DL: f64 = 3.19;
 
 pub struct OhsuCgm {
     front: FrontEnd,
@@ -37,7 +37,7 @@ pub struct OhsuCgm {
 }
 
 /// Stationary variance and lag-1 correlation of the AR(2) noise.
-pub fn stationary() -> (f64, f64) {
+pub(crate) fn stationary() -> (f64, f64) {
     let (p1, p2) = AR;
     let s2 = INNOVATION_SD_MG_DL * INNOVATION_SD_MG_DL;
     let var = s2 * (1.0 - p2) / ((1.0 + p2) * ((1.0 - p2).powi(2) - p1 * p1));
@@ -45,7 +45,7 @@ pub fn stationary() -> (f64, f64) {
 }
 
 /// The calibration gain on day `day`.
-pub fn gain(day: u32) -> f64 {
+pub(crate) fn gain(day: u32) -> f64 {
     GAIN_DAY0 + GAIN_PER_DAY * f64::from(day)
 }
 

@@ -31,14 +31,14 @@ use std::time::{Duration, Instant};
 const STDERR_TAIL: usize = 2000;
 
 /// The longest reply line read, bytes; a longer line fails the patient.
-pub const MAX_REPLY_LINE_BYTES: usize = 64 * 1024;
+pub(crate) const MAX_REPLY_LINE_BYTES: usize = 64 * 1024;
 
 /// Reply lines read ahead of the loop; a child that writes more waits (its pipe fills).
-pub const REPLY_QUEUE_LINES: usize = 16;
+pub(crate) const REPLY_QUEUE_LINES: usize = 16;
 
 /// How long a failure's message waits for the rest of the child's standard error once its
 /// process group is killed.
-pub const STDERR_WAIT: Duration = Duration::from_millis(300);
+pub(crate) const STDERR_WAIT: Duration = Duration::from_millis(300);
 
 /// How an external arm's controller is started.
 #[derive(Clone, Debug, PartialEq)]
@@ -54,10 +54,10 @@ pub struct ExternalSettings {
 
 /// The default of `timeout_s`, seconds: far above a controller's step, short enough that a
 /// hung child fails its patient soon.
-pub const DEFAULT_TIMEOUT_S: f64 = 10.0;
+pub(crate) const DEFAULT_TIMEOUT_S: f64 = 10.0;
 
 /// The running child, or why it failed.
-pub struct External {
+pub(crate) struct External {
     child: Option<Child>,
     /// Messages to the writer thread; dropping it closes the child's standard input.
     outbox: Option<Sender<String>>,

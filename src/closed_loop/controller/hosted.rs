@@ -40,7 +40,7 @@ impl PartialEq for Hosted {
 }
 
 /// Why a hosted arm cannot run when nothing supplied its controller.
-pub const NOT_SUPPLIED: &str = "controller = \"python\" arms take their controller from the \
+pub(crate) const NOT_SUPPLIED: &str = "controller = \"python\" arms take their controller from the \
     Python package: trial.run(scenario, controllers={\"<arm>\": obj})";
 
 impl Hosted {

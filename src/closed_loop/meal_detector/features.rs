@@ -17,12 +17,12 @@
 
 use crate::units::{CONTROL_PERIOD_MIN, MIN_PER_DAY};
 
-pub const N_FEATURES: usize = 18;
-pub const WINDOW: usize = 12;
+pub(crate) const N_FEATURES: usize = 18;
+pub(crate) const WINDOW: usize = 12;
 /// Periods of delivered insulin the insulin-on-board feature weighs (8 h).
-pub const IOB_HISTORY: usize = 96;
+pub(crate) const IOB_HISTORY: usize = 96;
 
-pub const NAMES: [&str; N_FEATURES] = [
+pub(crate) const NAMES: [&str; N_FEATURES] = [
     "cgm_now",
     "rise_5",
     "rise_10",
@@ -44,7 +44,7 @@ pub const NAMES: [&str; N_FEATURES] = [
 ];
 
 /// The OHSU insulin-on-board weight of a dose `age_min` minutes old.
-pub fn iob_weight(age_min: f64) -> f64 {
+pub(crate) fn iob_weight(age_min: f64) -> f64 {
     if age_min < 30.0 {
         age_min / 30.0
     } else if age_min <= 90.0 {
@@ -56,7 +56,7 @@ pub fn iob_weight(age_min: f64) -> f64 {
 
 /// `iob_weight` of a dose 1, 2, ..., `IOB_HISTORY` periods old, computed once (the detector
 /// weighs the whole history every step).
-pub fn iob_weights_by_age() -> &'static [f64; IOB_HISTORY] {
+pub(crate) fn iob_weights_by_age() -> &'static [f64; IOB_HISTORY] {
     static WEIGHTS: std::sync::LazyLock<[f64; IOB_HISTORY]> = std::sync::LazyLock::new(|| {
         std::array::from_fn(|i| iob_weight(((i + 1) as u32 * CONTROL_PERIOD_MIN) as f64))
     });
@@ -64,7 +64,7 @@ pub fn iob_weights_by_age() -> &'static [f64; IOB_HISTORY] {
 }
 
 /// Insulin on board (U) from the delivered history, oldest first; the last entry is one period old.
-pub fn insulin_on_board(insulin_u: &[f64]) -> f64 {
+pub(crate) fn insulin_on_board(insulin_u: &[f64]) -> f64 {
     insulin_u
         .iter()
         .rev()
@@ -75,7 +75,7 @@ pub fn insulin_on_board(insulin_u: &[f64]) -> f64 {
 
 /// Features at a step: `cgm` ends with the current reading; `insulin_u` is the delivered
 /// history before this step.
-pub fn features(
+pub(crate) fn features(
     cgm: &[f64],
     insulin_u: &[f64],
     minute_of_day: u32,

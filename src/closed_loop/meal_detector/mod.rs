@@ -49,7 +49,7 @@ impl DetectorSettings {
 
 /// The stateful detector of one patient.
 #[derive(Clone, Debug)]
-pub struct MealDetector {
+pub(crate) struct MealDetector {
     settings: DetectorSettings,
     /// The settings' network laid out for the in-loop pass.
     inference: Inference,
@@ -65,10 +65,6 @@ impl MealDetector {
             next_allowed_min: 0,
             log: Vec::new(),
         }
-    }
-
-    pub fn settings(&self) -> &DetectorSettings {
-        &self.settings
     }
 
     /// Can a meal be detected at `time_min` (not within the lock-out of the last)? When

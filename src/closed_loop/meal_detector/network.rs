@@ -10,9 +10,9 @@ use super::features::{N_FEATURES, NAMES};
 use crate::error::InputError;
 use std::path::Path;
 
-pub const FORMAT: &str = "trial-mdd-v1";
+pub(crate) const FORMAT: &str = "trial-mdd-v1";
 /// Widest layer a weights file may have.
-pub const MAX_WIDTH: usize = 256;
+pub(crate) const MAX_WIDTH: usize = 256;
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Layer {
@@ -125,7 +125,7 @@ impl Network {
 
     /// Loads and checks a weights file; every problem names the file and the field.
     pub fn load(path: &Path) -> Result<Self, InputError> {
-        let text = crate::error::read_to_string(path, "(file)")?;
+        let text = crate::input_file::read_to_string(path, "(file)")?;
         let net: Network = crate::error::parse_json(text.as_bytes(), "(json)").map_err(|e| {
             InputError::new(path, e.field, format!("not a weights file: {}", e.message))
                 .at(e.line, e.column)

@@ -53,7 +53,7 @@ const INV: [f64; 12] = [
 /// row) run side by side instead of one after another; each entry sees the same operations
 /// in the same order, so its bits do not depend on K or on its neighbours.
 #[inline(always)]
-pub fn tanh_each<const K: usize>(v: &mut [f64; K]) {
+pub(crate) fn tanh_each<const K: usize>(v: &mut [f64; K]) {
     let (mut t, mut r, mut p) = ([0.0; K], [0.0; K], [0.0; K]);
     for i in 0..K {
         let a = v[i].abs();

@@ -43,7 +43,7 @@ fn lifeline() -> Option<&'static (OwnedFd, OwnedFd)> {
 /// Makes `command` start its child as the leader of a new process group, with a guardian
 /// that kills the group when trial dies. Without a lifeline (no pipe could be made) the
 /// group is still made and killed at each patient's end.
-pub fn in_own_group(command: &mut Command) {
+pub(crate) fn in_own_group(command: &mut Command) {
     command.process_group(0);
     let Some((read, _write)) = lifeline() else {
         return;

@@ -22,14 +22,14 @@ pub enum Bound {
 }
 
 #[derive(Clone, Debug, PartialEq)]
-pub struct BoxSolution {
+pub(crate) struct BoxSolution {
     pub u: Vec<f64>,
     pub active: Vec<Bound>,
     pub iterations: u32,
 }
 
 #[derive(Clone, Debug, PartialEq)]
-pub enum BoxFailure {
+pub(crate) enum BoxFailure {
     /// Some lo > hi: there is no feasible point.
     Infeasible,
     /// H is not positive definite on the free variables.
@@ -39,7 +39,7 @@ pub enum BoxFailure {
 }
 
 /// Solves the QP exactly; see the module documentation.
-pub fn solve(
+pub(crate) fn solve(
     h: &DMatrix<f64>,
     g: &DVector<f64>,
     lo: &[f64],
@@ -57,7 +57,7 @@ pub fn solve(
 /// The solver's buffers: a caller that solves one problem after another (the MPC, every
 /// step) keeps one, so that a solve allocates nothing once they have grown to its size.
 #[derive(Clone, Debug, Default)]
-pub struct BoxWork {
+pub(crate) struct BoxWork {
     /// After [`solve_in`]: the solution and where each variable sits.
     pub u: Vec<f64>,
     pub active: Vec<Bound>,
@@ -68,7 +68,7 @@ pub struct BoxWork {
 
 /// [`solve`] into `work` (`work.u`, `work.active`), returning the number of iterations: the
 /// same operations, so the same bits.
-pub fn solve_in(
+pub(crate) fn solve_in(
     h: &DMatrix<f64>,
     g: &DVector<f64>,
     lo: &[f64],
@@ -180,7 +180,7 @@ pub fn solve_in(
 /// The exact minimiser for a given active set (the bounded variables at their bounds, the
 /// others solved), if it satisfies the KKT conditions: within the box, and every bound's
 /// multiplier of the right sign (to 1e-9 relative). Used to certify another solver's answer.
-pub fn polish(
+pub(crate) fn polish(
     h: &DMatrix<f64>,
     g: &DVector<f64>,
     lo: &[f64],

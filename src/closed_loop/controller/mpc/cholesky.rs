@@ -14,7 +14,7 @@
 
 /// Solves a x = b in place (`b` becomes x) for the m x m column-major `a` (only its lower
 /// triangle is read; it is overwritten by L). `None` if a is not positive definite.
-pub fn solve(a: &mut [f64], m: usize, b: &mut [f64]) -> Option<()> {
+pub(crate) fn solve(a: &mut [f64], m: usize, b: &mut [f64]) -> Option<()> {
     assert!(a.len() == m * m && b.len() == m);
     for j in 0..m {
         for k in 0..j {

@@ -18,7 +18,7 @@ use super::model::{N, ix};
 use nalgebra::{SMatrix, SVector};
 
 /// The states the covariance can be nonzero on, ascending.
-pub const STATES: [usize; M] = [ix::Q1, ix::Q2, ix::X, ix::M1, ix::M2, ix::D];
+pub(crate) const STATES: [usize; M] = [ix::Q1, ix::Q2, ix::X, ix::M1, ix::M2, ix::D];
 const M: usize = 6;
 
 type Block = [[f64; M]; M];
@@ -30,14 +30,14 @@ fn inside(i: usize) -> bool {
 
 /// Does `ad` take no state of the block to one outside it (so a covariance on the block
 /// stays there)?
-pub fn keeps_the_block(ad: &SMatrix<f64, N, N>) -> bool {
+pub(crate) fn keeps_the_block(ad: &SMatrix<f64, N, N>) -> bool {
     (0..N)
         .filter(|&i| !inside(i))
         .all(|i| STATES.iter().all(|&k| ad[(i, k)] == 0.0))
 }
 
 /// Is `p` zero outside the block?
-pub fn on_the_block(p: &SMatrix<f64, N, N>) -> bool {
+pub(crate) fn on_the_block(p: &SMatrix<f64, N, N>) -> bool {
     (0..N).all(|i| (0..N).all(|j| (inside(i) && inside(j)) || p[(i, j)] == 0.0))
 }
 
@@ -89,7 +89,11 @@ fn store(p: &mut SMatrix<f64, N, N>, c: &Block) {
 }
 
 /// p = ad p ad' + q, with p and q on the block and `keeps_the_block(ad)`.
-pub fn propagate(p: &mut SMatrix<f64, N, N>, ad: &SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
+pub(crate) fn propagate(
+    p: &mut SMatrix<f64, N, N>,
+    ad: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) {
     let a = block(ad);
     let mut c = mul_transposed(&mul(&a, &block(p)), &a);
     for (cr, &i) in c.iter_mut().zip(&STATES) {
@@ -102,7 +106,7 @@ pub fn propagate(p: &mut SMatrix<f64, N, N>, ad: &SMatrix<f64, N, N>, q: &SMatri
 
 /// The Joseph-form update p = (I - k h') p (I - k h')' + k k' r for a reading of Q1 alone
 /// (h = `h_q1` at Q1, zero elsewhere), with p, and so k, on the block.
-pub fn correct(p: &mut SMatrix<f64, N, N>, k: &SVector<f64, N>, h_q1: f64, r: f64) {
+pub(crate) fn correct(p: &mut SMatrix<f64, N, N>, k: &SVector<f64, N>, h_q1: f64, r: f64) {
     // I - k h': its column Q1 (the block's first) is 1 - k h at Q1 and -k h below; the other
     // columns are the identity's less k times an exact zero, as the full matrix forms them.
     let ikh: Block = std::array::from_fn(|row| {

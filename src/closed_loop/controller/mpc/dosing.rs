@@ -59,7 +59,7 @@ pub enum TwinStart {
 /// The `basal` twin start: the estimate's glucose and pramlintide, every insulin state at its
 /// steady state under `basal` (mU/kg/min) with the disturbance balancing that glucose, and
 /// only the detected meal's `carbs_g` in the gut.
-pub fn basal_start(
+pub(crate) fn basal_start(
     model: &ProcessModel,
     estimate: &[f64; N],
     basal: f64,
@@ -74,7 +74,7 @@ pub fn basal_start(
 }
 
 /// The plain rule's bolus: `carbs_g` / `icr_g_per_u` x `fraction` - `on_board_u`, at least 0.
-pub fn ratio_dose(carbs_g: f64, icr_g_per_u: f64, fraction: f64, on_board_u: f64) -> f64 {
+pub(crate) fn ratio_dose(carbs_g: f64, icr_g_per_u: f64, fraction: f64, on_board_u: f64) -> f64 {
     (carbs_g / icr_g_per_u * fraction - on_board_u).max(0.0)
 }
 
@@ -112,7 +112,7 @@ impl Default for DosingSettings {
 
 /// The inputs the twin needs besides its state.
 #[derive(Clone, Copy, Debug)]
-pub struct Twin<'a> {
+pub(crate) struct Twin<'a> {
     pub model: &'a ProcessModel,
     /// Model units (mU/kg/min) per U delivered in one period, and (pg/kg/min) per mcg.
     pub per_u: f64,
@@ -122,7 +122,7 @@ pub struct Twin<'a> {
 }
 
 #[derive(Clone, Debug, PartialEq)]
-pub struct DoseChoice {
+pub(crate) struct DoseChoice {
     pub dose_u: f64,
     /// Lowest predicted glucose under the chosen dose, mg/dL.
     pub predicted_min_mg_dl: f64,

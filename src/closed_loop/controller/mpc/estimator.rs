@@ -9,8 +9,8 @@
 //! follow the known doses exactly.
 
 use super::covariance;
+use super::kernels::zero_skipping::{mat_mat, mat_mat_transposed, mat_vec};
 use super::model::{N, ProcessModel, ix};
-use super::zero_skipping::{mat_mat, mat_mat_transposed, mat_vec};
 use crate::plant::integrator::rk4_step;
 use nalgebra::{SMatrix, SVector};
 
@@ -48,7 +48,7 @@ impl Default for EstimatorSettings {
 pub const DETECTED_MEAL_SD_FRACTION: f64 = 0.7;
 
 #[derive(Clone, Debug)]
-pub struct Estimator {
+pub(crate) struct Estimator {
     pub x: [f64; N],
     p: SMatrix<f64, N, N>,
     q: SMatrix<f64, N, N>,

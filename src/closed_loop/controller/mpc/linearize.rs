@@ -30,7 +30,7 @@ pub struct Discrete {
 
 /// Continuous-time (A, c) at `x`.
 #[inline]
-pub fn continuous(
+pub(crate) fn continuous(
     model: &ProcessModel,
     x: &[f64; N],
     kind: Linearization,
@@ -254,7 +254,7 @@ pub fn discretize(model: &ProcessModel, a: &[[f64; N]; N], c: &[f64; N], ts_min:
 /// with every rounding (barring underflow; docs/performance.md, "Rounding allowed to
 /// change").
 #[derive(Clone, Debug, PartialEq)]
-pub struct Balancing([f64; N]);
+pub(crate) struct Balancing([f64; N]);
 
 impl Default for Balancing {
     fn default() -> Self {
@@ -263,14 +263,14 @@ impl Default for Balancing {
 }
 
 /// [`discretize`] with the balancing started from `balancing` and left in it.
-pub fn discretize_from(
+pub(crate) fn discretize_from(
     model: &ProcessModel,
     a: &[[f64; N]; N],
     c: &[f64; N],
     ts_min: f64,
     balancing: &mut Balancing,
 ) -> Discrete {
-    use super::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
+    use super::kernels::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
     const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
     const NO_PRAM: [usize; 8] = UNAWARE_STATES;
     let b = model.input_matrix();
@@ -418,7 +418,7 @@ mod tests {
     /// board, in both forms and models.
     #[test]
     fn the_patterns_discretisation_has_the_general_ones_bits() {
-        use super::super::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
+        use super::super::kernels::structure::{AWARE, UNAWARE_COMPACT, UNAWARE_STATES, products};
         const ALL: [usize; N] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
         let mut compared = 0;
         for (aware, kind) in FORMS {

@@ -34,204 +34,34 @@
 
 pub mod box_qp;
 mod cholesky;
+mod condense;
 mod covariance;
 pub mod dosing;
 pub mod estimator;
-#[allow(unsafe_code)] // SSE2 intrinsics: the module says why each is sound
-pub mod lanes;
+mod kernels;
 pub mod linearize;
 pub mod meal_bolus;
 pub mod model;
+mod predict;
 pub mod qp;
-pub mod structure;
-pub mod zero_skipping;
+pub mod settings;
+
+pub use qp::QpCheck;
+pub use settings::{
+    CO_FORMULATION_MCG_PER_U, IobCurve, MddSettings, MpcSettings, PramlintidePlan, QpSolver,
+};
 
 use super::{Command, Controller, Observation};
-use crate::closed_loop::meal_detector::network::Network;
-use crate::closed_loop::meal_detector::{Detection, DetectorSettings, MealDetector, features};
+use crate::closed_loop::meal_detector::{Detection, MealDetector, features};
 use crate::units::{CONTROL_PERIOD_MIN, PG_PER_MCG};
-use dosing::{DetectionDose, DosingSettings, Twin, TwinModel, TwinStart};
-use estimator::{Estimator, EstimatorSettings};
-use lanes::Lanes;
-use linearize::{Balancing, Discrete, Linearization, continuous, discretize_from};
-use meal_bolus::{BolusInputs, MealBolusSettings};
+use dosing::{DetectionDose, Twin, TwinModel, TwinStart};
+use estimator::Estimator;
+use linearize::{Balancing, Discrete, continuous, discretize_from};
+use meal_bolus::BolusInputs;
 use model::{N, ProcessModel, u_per_h_to_model};
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use std::sync::Arc;
-
-/// Meal detection and dosing: the detector, and how the MPC doses what it detects.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MddSettings {
-    pub detector: DetectorSettings,
-    pub dosing: DosingSettings,
-}
-
-impl MddSettings {
-    /// Detection with these weights, every setting at its default.
-    pub fn new(network: Arc<Network>) -> Self {
-        MddSettings {
-            detector: DetectorSettings::new(network),
-            dosing: DosingSettings::default(),
-        }
-    }
-}
-
-/// How insulin on board weighs a past dose (module docs, "safety").
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum IobCurve {
-    /// 1 for the dose delivered last period, falling linearly to 0 at 4 h.
-    Linear4h,
-    /// The OHSU curve of Mosquera-Lopez and Jacobs 2022, over 8 h.
-    Ohsu2022,
-}
-
-impl IobCurve {
-    /// Insulin on board above basal, U, from the delivered history (oldest first; the last
-    /// entry is the period just delivered).
-    pub fn on_board_u(self, history: &[f64], basal_step_u: f64) -> f64 {
-        match self {
-            IobCurve::Linear4h => history
-                .iter()
-                .rev()
-                .zip(&LINEAR_4H_WEIGHTS)
-                .map(|(u, w)| (u - basal_step_u) * w)
-                .sum(),
-            // The detector's weights by age in periods, over its 8 h.
-            IobCurve::Ohsu2022 => history
-                .iter()
-                .rev()
-                .zip(features::iob_weights_by_age())
-                .map(|(u, w)| (u - basal_step_u) * w)
-                .sum(),
-        }
-    }
-}
-
-/// Which solver the MPC's QP goes to.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum QpSolver {
-    /// The exact primal active-set method for box constraints ([`box_qp`]).
-    ActiveSet,
-    /// clarabel's interior-point method ([`qp`]).
-    Clarabel,
-}
-
-/// The active-set solution compared with clarabel at reference accuracy (one step).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct QpCheck {
-    /// Does clarabel classify every bound decisively (dual and slack 1e4 apart)? A bound
-    /// the optimum touches with a multiplier near zero (weakly active) is not decisive: an
-    /// interior-point method cannot tell it from a free variable a hair inside.
-    pub decisive: bool,
-    /// Where decisive: do both solvers put the same variables at the same bounds?
-    pub same_active_set: bool,
-    /// Where decisive: largest |difference| from clarabel's solution polished on its active
-    /// set (U or mcg).
-    pub max_abs_difference: f64,
-    /// Objective of the active-set solution minus clarabel's, relative to |objective|: never
-    /// meaningfully positive if the active-set solution is the minimiser.
-    pub objective_excess: f64,
-}
-
-/// The paper's co-formulation ratio, mcg of pramlintide per U of insulin.
-pub const CO_FORMULATION_MCG_PER_U: f64 = 6.0;
-
-/// How pramlintide reaches the patient in this arm, as the controller must know it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum PramlintidePlan {
-    /// No pramlintide.
-    None,
-    /// Every delivered unit of insulin carries this many mcg (a co-formulation).
-    FixedRatio { mcg_per_u: f64 },
-    /// A constant infusion, mcg/h.
-    Basal { mcg_per_h: f64 },
-    /// The MPC chooses pramlintide as a second decision variable.
-    Independent,
-}
-
-impl PramlintidePlan {
-    /// Pramlintide to deliver over one period of `period_min` minutes, mcg: the one rule every
-    /// arm follows, given the insulin delivered in the period and what the controller chose
-    /// (used by the independent arm only).
-    pub fn mcg(self, insulin_u: f64, controller_mcg: f64, period_min: u32) -> f64 {
-        match self {
-            PramlintidePlan::None => 0.0,
-            PramlintidePlan::FixedRatio { mcg_per_u } => mcg_per_u * insulin_u,
-            PramlintidePlan::Basal { mcg_per_h } => mcg_per_h * f64::from(period_min) / 60.0,
-            PramlintidePlan::Independent => controller_mcg,
-        }
-    }
-}
-
-#[derive(Clone, Debug, PartialEq)]
-pub struct MpcSettings {
-    pub pram_aware: bool,
-    pub linearization: Linearization,
-    pub target_mg_dl: f64,
-    pub horizon_steps: usize,
-    /// Periods per control move; they must add up to `horizon_steps`.
-    pub blocks: Vec<usize>,
-    pub reference_tau_min: f64,
-    pub insulin_weight: f64,
-    pub pramlintide_weight: f64,
-    pub max_basal_multiple: f64,
-    pub max_pramlintide_mcg_per_step: f64,
-    /// Independent arm: pramlintide over any 24 h at most this x TDI (mcg per U/day);
-    /// `None`: no daily budget.
-    pub pramlintide_budget_mcg_per_u_tdi: Option<f64>,
-    /// Insulin-on-board limit on the MPC's insulin above basal, fraction of TDI; `None`: none.
-    pub max_iob_fraction_tdi: Option<f64>,
-    /// The insulin-on-board curve behind that limit (and the plain dose rule).
-    pub iob_curve: IobCurve,
-    pub disturbance_tau_min: f64,
-    pub estimator: EstimatorSettings,
-    pub pramlintide: PramlintidePlan,
-    /// Meal detection and dosing, if on.
-    pub mdd: Option<MddSettings>,
-    /// The hybrid closed loop: a bolus for each announced meal ([`meal_bolus`]).
-    pub meal_bolus: MealBolusSettings,
-    /// Injected fault (scenario `[[faults]]`): every QP gets an empty box, so the solver
-    /// reports it infeasible and the controller falls back.
-    pub fault_unsolvable_qp: bool,
-    pub qp_solver: QpSolver,
-    /// Also solve every QP with clarabel at reference accuracy and record the comparison in
-    /// [`StepStats::qp_check`] (for tests; slow).
-    pub check_qp: bool,
-}
-
-impl Default for MpcSettings {
-    fn default() -> Self {
-        MpcSettings {
-            pram_aware: false,
-            linearization: Linearization::Foh,
-            target_mg_dl: 110.0,
-            horizon_steps: 60,
-            blocks: vec![1, 1, 2, 4, 52],
-            // The values marked "protocol A" are that calibration's best setting, the one the
-            // rule of calibration/README.md ("How the defaults are chosen") picks
-            // (calibration/results/protocol_a/best.toml; a test checks they agree).
-            reference_tau_min: 23.09, // protocol A
-            insulin_weight: 9563.0,   // protocol A
-            pramlintide_weight: 1.0,
-            max_basal_multiple: 10.0,
-            max_pramlintide_mcg_per_step: 60.0,
-            pramlintide_budget_mcg_per_u_tdi: Some(CO_FORMULATION_MCG_PER_U),
-            max_iob_fraction_tdi: Some(0.05), // protocol A
-            iob_curve: IobCurve::Linear4h,
-            disturbance_tau_min: 10000.0,
-            estimator: EstimatorSettings {
-                disturbance_sd: 0.003749, // protocol A
-                ..EstimatorSettings::default()
-            },
-            pramlintide: PramlintidePlan::None,
-            mdd: None,
-            meal_bolus: MealBolusSettings::default(),
-            fault_unsolvable_qp: false,
-            qp_solver: QpSolver::ActiveSet,
-            check_qp: false,
-        }
-    }
-}
+use nalgebra::{DMatrix, DVector, SVector};
+use predict::{Horizon, move_column};
+use qp::compare_with_clarabel;
 
 /// Per-step figures kept for the benchmark.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -331,21 +161,6 @@ pub struct Mpc {
 }
 
 const PERIOD: f64 = CONTROL_PERIOD_MIN as f64;
-/// Insulin-on-board window, periods (4 h).
-const IOB_PERIODS: usize = 48;
-
-/// The `linear_4h` weight of a dose by its age in periods, 1 - age / 48 (the period just
-/// delivered 1), each computed once, when compiling, by that expression (IEEE arithmetic
-/// there too, so with its bits): the MPC weighs the history every step.
-const LINEAR_4H_WEIGHTS: [f64; IOB_PERIODS] = {
-    let mut weights = [0.0; IOB_PERIODS];
-    let mut age = 0;
-    while age < IOB_PERIODS {
-        weights[age] = 1.0 - age as f64 / IOB_PERIODS as f64;
-        age += 1;
-    }
-    weights
-};
 /// Periods in 24 h: the window of the independent arm's daily pramlintide budget.
 const PERIODS_PER_DAY: usize = 288;
 
@@ -396,16 +211,6 @@ impl Mpc {
 
     pub fn settings(&self) -> &MpcSettings {
         &self.settings
-    }
-
-    /// The estimated glucose, mg/dL, after the last step.
-    pub fn estimated_glucose_mg_dl(&self) -> Option<f64> {
-        self.estimator.as_ref().map(Estimator::glucose_mg_dl)
-    }
-
-    /// The estimated process-model state after the last step (model.rs lists the states).
-    pub fn state_estimate(&self) -> Option<&[f64; N]> {
-        self.estimator.as_ref().map(|e| &e.x)
     }
 
     /// Reference trajectory for k = 1..=horizon, into `r`.
@@ -672,7 +477,7 @@ impl Mpc {
             }
             start = end;
         }
-        condense(gamma, free, r, pairs, err, qp_h, qp_g);
+        condense::condense(gamma, free, r, pairs, err, qp_h, qp_g);
         let (h, g) = (qp_h, qp_g);
         let wi = s.insulin_weight / (basal_step_u * basal_step_u);
         for (j, &len) in s.blocks.iter().enumerate() {
@@ -722,226 +527,6 @@ impl Mpc {
     }
 }
 
-/// What the prediction over the horizon starts from, as plain arrays.
-struct Horizon {
-    x0: [f64; N],
-    cd: [f64; N],
-    /// The known input's effect per period (basal pramlintide), where there is one.
-    known: Option<[f64; N]>,
-    /// This period's meal bolus, already decided, in the first step.
-    bolus: [f64; N],
-    b_ins: [f64; N],
-    /// The pramlintide channel, where the MPC chooses pramlintide.
-    b_pram: Option<[f64; N]>,
-    c_row: f64,
-}
-
-impl Horizon {
-    /// The free response and unit step responses ([`Horizon::run`]) by the kernel `ad`
-    /// allows: by the model's structure where Ad fits it (straight-line products,
-    /// structure/), the free response and the insulin step side by side, else by Ad's
-    /// nonzeros (zero_skipping.rs). Either way each glucose is the sum of the same nonzero
-    /// terms in the same order (ORDER): a zero term that one way adds and the other does not
-    /// changes no nonzero sum. A unit step of pramlintide moves only glucose, the gut and
-    /// the pramlintide chain.
-    fn respond(
-        &self,
-        ad: &SMatrix<f64, N, N>,
-        b_ins: &SVector<f64, N>,
-        np: usize,
-        out: (&mut Vec<f64>, &mut [f64], &mut [f64]),
-    ) {
-        // The unaware pattern lies inside the aware one, so either fit allows the aware kernel.
-        let unaware = structure::fits(ad, &structure::UNAWARE_OFF);
-        let aware = unaware || structure::fits(ad, &structure::AWARE_OFF);
-        if aware {
-            let a = structure::entries(ad);
-            let spread = structure::Spread::of(ad);
-            let pram_states = self
-                .b_pram
-                .is_some_and(|v| structure::moves_within(&v, &structure::PRAMLINTIDE));
-            match (unaware, pram_states) {
-                // (A pram-unaware model has no pramlintide step.)
-                (true, _) => self.run(
-                    np,
-                    |xv| structure::unaware_paired(&spread, xv),
-                    |v| structure::aware(a, v),
-                    out,
-                ),
-                (false, true) => self.run(
-                    np,
-                    |xv| structure::aware_paired(&spread, xv),
-                    |v| structure::pramlintide(a, v),
-                    out,
-                ),
-                (false, false) => self.run(
-                    np,
-                    |xv| structure::aware_paired(&spread, xv),
-                    |v| structure::aware(a, v),
-                    out,
-                ),
-            }
-        } else {
-            let sparse = zero_skipping::SparseRows::of(ad);
-            let sparse_i = zero_skipping::SparseRows::reaching(ad, b_ins);
-            self.run(
-                np,
-                |xv| {
-                    let x = sparse.mat_vec(&std::array::from_fn(|i| xv[i].lo()).into());
-                    let v = sparse_i.mat_vec(&std::array::from_fn(|i| xv[i].hi()).into());
-                    std::array::from_fn(|i| Lanes::new(x[i], v[i]))
-                },
-                |v| sparse.mat_vec(&(*v).into()).into(),
-                out,
-            )
-        }
-    }
-
-    /// Into `free`, the free response's glucose at steps 1..=np; into `step_i` and `step_p`,
-    /// each unit step's glucose summed from step 0 (index k + 1 after k steps). `ad` is the
-    /// product with Ad of the free response and the insulin step side by side (lanes lo
-    /// and hi of each state), `ad_p` that of the pramlintide step.
-    /// Each state's update of the free response is that product's entry plus cd (plus the
-    /// known input, plus the bolus at the first step), added in that order; the insulin
-    /// step's lane adds zeros there, which change no nonzero value.
-    #[inline(always)]
-    fn run(
-        &self,
-        np: usize,
-        ad: impl Fn(&[Lanes; N]) -> [Lanes; N],
-        ad_p: impl Fn(&[f64; N]) -> [f64; N],
-        (free, step_i, step_p): (&mut Vec<f64>, &mut [f64], &mut [f64]),
-    ) {
-        let on_free =
-            |v: &[f64; N]| -> [Lanes; N] { std::array::from_fn(|i| Lanes::new(v[i], 0.0)) };
-        let (cd, known, bolus) = (
-            on_free(&self.cd),
-            self.known.as_ref().map(on_free),
-            on_free(&self.bolus),
-        );
-        let c = Lanes::splat(self.c_row);
-        let mut xv: [Lanes; N] = std::array::from_fn(|i| Lanes::new(self.x0[i], self.b_ins[i]));
-        let mut vp = self.b_pram;
-        // (Every entry is written below.)
-        free.resize(np, 0.0);
-        for (k, free_k) in free.iter_mut().enumerate() {
-            step_i[k + 1] = step_i[k] + (xv[0] * c).hi();
-            xv = ad(&xv);
-            for (xi, c) in xv.iter_mut().zip(&cd) {
-                *xi = *xi + *c;
-            }
-            // Adding a known input of zero would change no bit but a zero's sign.
-            if let Some(known) = &known {
-                for (xi, c) in xv.iter_mut().zip(known) {
-                    *xi = *xi + *c;
-                }
-            }
-            if k == 0 {
-                for (xi, c) in xv.iter_mut().zip(&bolus) {
-                    *xi = *xi + *c;
-                }
-            }
-            *free_k = (xv[0] * c).lo();
-            if let Some(v) = &mut vp {
-                step_p[k + 1] = step_p[k] + v[0] * self.c_row;
-                *v = ad_p(v);
-            }
-        }
-    }
-}
-
-/// Into `column`, Gamma's column of a move held over periods start..end: the glucose at
-/// step k (row k - 1) is `step[k - start] - step[k - min(k, end)]`, `step` being the unit
-/// step response summed from step 0 (`step[0]` is 0), and 0 before the move starts.
-fn move_column(column: &mut [f64], step: &[f64], start: usize, end: usize) {
-    let np = column.len();
-    let start = start.min(np);
-    column[..start].fill(0.0);
-    let held = end.clamp(start, np);
-    for (g, s) in column[start..held].iter_mut().zip(&step[1..]) {
-        *g = s - step[0];
-    }
-    for ((g, s), before) in column[held..]
-        .iter_mut()
-        .zip(&step[held - start + 1..])
-        .zip(&step[1..])
-    {
-        *g = s - before;
-    }
-}
-
-/// The condensed QP's tracking part from Gamma (column-major, one column per decision) and
-/// the free response's error from the reference: H = 2 Gamma'Gamma and g = 2 Gamma'(free -
-/// r), each entry a sum over the horizon in order, as nalgebra's dense products form it, so
-/// with the same bits (zero_skipping.rs); H's lower triangle is its upper one, the products
-/// being the same numbers. H is column-major.
-fn condense(
-    gamma: &[f64],
-    free: &[f64],
-    r: &[f64],
-    pairs: &mut Vec<(usize, usize)>,
-    err: &mut Vec<f64>,
-    h: &mut DMatrix<f64>,
-    g: &mut DVector<f64>,
-) {
-    let np = free.len();
-    let nv = gamma.len() / np;
-    err.clear();
-    err.extend(free.iter().zip(r).map(|(f, r)| f - r));
-    let err = &err[..];
-    // Column j of Gamma, or the error for j = nv.
-    let column = |j: usize| {
-        if j == nv {
-            err
-        } else {
-            &gamma[j * np..(j + 1) * np]
-        }
-    };
-    // Every entry of both is written below; they are the last step's when of its size.
-    if h.shape() != (nv, nv) {
-        *h = DMatrix::zeros(nv, nv);
-    }
-    if g.len() != nv {
-        *g = DVector::zeros(nv);
-    }
-    // The sum for (i, j): H's (i, j), or g's i for j = nv.
-    let mut put = |v: f64, (i, j): (usize, usize)| {
-        if j == nv {
-            g[i] = v * 2.0;
-        } else {
-            h[(i, j)] = v * 2.0;
-            h[(j, i)] = v * 2.0;
-        }
-    };
-    if nv == 5 {
-        // The usual case (one channel, five moves): all 20 sums in two passes of ten over
-        // the columns.
-        let values = sums_of_five(std::array::from_fn(column));
-        values
-            .iter()
-            .zip(FIVE_PAIRS)
-            .for_each(|(&v, ij)| put(v, ij));
-        return;
-    }
-    // Every sum H and g need, as (i, j), in the same order as `FIVE_PAIRS`: a list that
-    // depends on nv alone (its length nv (nv + 3) / 2 tells nv), kept from the last step.
-    if pairs.len() != nv * (nv + 3) / 2 {
-        pairs.clear();
-        for i in 0..nv {
-            pairs.extend((i..=nv).map(|j| (i, j)));
-        }
-    }
-    for group in pairs.chunks(4) {
-        // A short last group repeats its first sum.
-        let pick = |c: usize| group[c.min(group.len() - 1) * usize::from(c < group.len())];
-        let values = dots4(
-            std::array::from_fn(|c| column(pick(c).0)),
-            std::array::from_fn(|c| column(pick(c).1)),
-        );
-        values.iter().zip(group).for_each(|(&v, &ij)| put(v, ij));
-    }
-}
-
 /// The optimisation's buffers, reused from step to step so that the step allocates only
 /// the QP's own few vectors.
 #[derive(Clone, Debug, Default)]
@@ -960,162 +545,6 @@ struct Workspace {
     g: DVector<f64>,
     /// The QP solver's buffers, and its solution.
     qp: box_qp::BoxWork,
-}
-
-/// The 20 sums H and g need for five decisions, as (i, j) pairs of columns: (0, 0), (0, 1),
-/// ..., (0, 5), (1, 1), ..., (4, 5), column 5 being the error.
-const FIVE_PAIRS: [(usize, usize); 20] = {
-    let mut pairs = [(0, 0); 20];
-    let (mut i, mut n) = (0, 0);
-    while i < 5 {
-        let mut j = i;
-        while j <= 5 {
-            pairs[n] = (i, j);
-            n += 1;
-            j += 1;
-        }
-        i += 1;
-    }
-    pairs
-};
-
-/// The sums of `FIVE_PAIRS`, in that order, each summed from its first term in order, as
-/// `dots4` sums them, two to an instruction ([`Lanes`]): per period, column i's entry
-/// (spread over both lanes) times the pairs of columns (0, 1), (2, 3) and (4, 5) that hold
-/// its sums, 11 products for the 20 sums (two lanes, of (1, 0) and (3, 2), are not used).
-fn sums_of_five(columns: [&[f64]; 6]) -> [f64; 20] {
-    let n = columns[0].len();
-    let [c0, c1, c2, c3, c4, c5] = columns;
-    let (c1, c2, c3, c4, c5) = (&c1[..n], &c2[..n], &c3[..n], &c4[..n], &c5[..n]);
-    // a_ij: the sums of column i with columns j and j + 1. (Named, not in an array, so
-    // that they stay in registers.)
-    let z = Lanes::splat(0.0);
-    let (mut a00, mut a02, mut a04, mut a10, mut a12, mut a14) = (z, z, z, z, z, z);
-    let (mut a22, mut a24, mut a32, mut a34, mut a44) = (z, z, z, z, z);
-    for k in 0..n {
-        let (p0, p2, p4) = (
-            Lanes::new(c0[k], c1[k]),
-            Lanes::new(c2[k], c3[k]),
-            Lanes::new(c4[k], c5[k]),
-        );
-        let [e0, e1, e2, e3, e4] = [c0[k], c1[k], c2[k], c3[k], c4[k]].map(Lanes::splat);
-        a00 = a00 + e0 * p0;
-        a02 = a02 + e0 * p2;
-        a04 = a04 + e0 * p4;
-        a10 = a10 + e1 * p0;
-        a12 = a12 + e1 * p2;
-        a14 = a14 + e1 * p4;
-        a22 = a22 + e2 * p2;
-        a24 = a24 + e2 * p4;
-        a32 = a32 + e3 * p2;
-        a34 = a34 + e3 * p4;
-        a44 = a44 + e4 * p4;
-    }
-    [
-        a00.lo(),
-        a00.hi(),
-        a02.lo(),
-        a02.hi(),
-        a04.lo(),
-        a04.hi(),
-        a10.hi(),
-        a12.lo(),
-        a12.hi(),
-        a14.lo(),
-        a14.hi(),
-        a22.lo(),
-        a22.hi(),
-        a24.lo(),
-        a24.hi(),
-        a32.hi(),
-        a34.lo(),
-        a34.hi(),
-        a44.lo(),
-        a44.hi(),
-    ]
-}
-
-/// Four dot products side by side, each summed from its first term in order (so none waits
-/// on another).
-fn dots4(xs: [&[f64]; 4], ys: [&[f64]; 4]) -> [f64; 4] {
-    let n = xs[0].len();
-    assert!(xs.iter().chain(&ys).all(|v| v.len() == n));
-    let mut acc = [0.0; 4];
-    for k in 0..n {
-        for c in 0..4 {
-            acc[c] += xs[c][k] * ys[c][k];
-        }
-    }
-    acc
-}
-
-/// Solves the QP with both solvers and compares them. clarabel (at 1e-12 tolerances) gives
-/// the reference active set independently from complementarity: a bound is active when its
-/// dual exceeds its slack 1e4-fold, inactive when the slack exceeds the dual 1e4-fold.
-/// When every bound is so classified, clarabel's solution is polished to the exact
-/// minimiser on that active set, certified by the KKT conditions, and compared.
-pub(super) fn compare_with_clarabel(
-    h: &DMatrix<f64>,
-    g: &DVector<f64>,
-    lo: &[f64],
-    hi: &[f64],
-) -> QpCheck {
-    const DECISIVE: f64 = 1e4;
-    let exact = box_qp::solve(h, g, lo, hi).expect("solved above");
-    let objective = |u: &[f64]| {
-        let u = DVector::from_column_slice(u);
-        0.5 * u.dot(&(h * &u)) + g.dot(&u)
-    };
-    let Ok(reference) = qp::solve_box_to(h, g, lo, hi, qp::Accuracy::Reference) else {
-        return QpCheck {
-            decisive: false,
-            same_active_set: false,
-            max_abs_difference: f64::INFINITY,
-            objective_excess: f64::INFINITY,
-        };
-    };
-    let (fe, fc) = (objective(&exact.u), objective(&reference.u));
-    let objective_excess = (fe - fc) / fc.abs().max(1e-300);
-    let n = g.len();
-    let mut decisive = true;
-    let active: Vec<box_qp::Bound> = (0..n)
-        .map(|i| {
-            let (zu, su) = reference.upper[i];
-            let (zl, sl) = reference.lower[i];
-            if lo[i] == hi[i] || zl > DECISIVE * sl {
-                box_qp::Bound::Lower
-            } else if zu > DECISIVE * su {
-                box_qp::Bound::Upper
-            } else {
-                decisive &= sl > DECISIVE * zl && su > DECISIVE * zu;
-                box_qp::Bound::Free
-            }
-        })
-        .collect();
-    if !decisive {
-        return QpCheck {
-            decisive,
-            same_active_set: true,
-            max_abs_difference: 0.0,
-            objective_excess,
-        };
-    }
-    let Some(polished) = box_qp::polish(h, g, lo, hi, &active) else {
-        return QpCheck {
-            decisive,
-            same_active_set: false,
-            max_abs_difference: f64::INFINITY,
-            objective_excess,
-        };
-    };
-    QpCheck {
-        decisive,
-        same_active_set: active == exact.active,
-        max_abs_difference: (0..n)
-            .map(|i| (polished[i] - exact.u[i]).abs())
-            .fold(0.0, f64::max),
-        objective_excess,
-    }
 }
 
 impl Controller for Mpc {
@@ -1191,62 +620,7 @@ impl Controller for Mpc {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The five-decision sums against four at a time, bit for bit, on columns whose
-    /// entries span twelve decades (so that another order of any sum would show).
-    #[test]
-    fn the_five_decision_sums_equal_four_at_a_time() {
-        let mut rng = crate::rng::Rng::from_seed(5);
-        for _ in 0..100 {
-            let cols: Vec<Vec<f64>> = (0..6)
-                .map(|_| {
-                    (0..60)
-                        .map(|_| rng.normal() * 10f64.powf(12.0 * rng.uniform() - 6.0))
-                        .collect()
-                })
-                .collect();
-            let all = sums_of_five(std::array::from_fn(|c| &cols[c][..]));
-            let mut n = 0;
-            for i in 0..5 {
-                for j in i..=5 {
-                    assert_eq!(FIVE_PAIRS[n], (i, j));
-                    let four = dots4([&cols[i][..]; 4], [&cols[j][..]; 4]);
-                    assert_eq!(all[n].to_bits(), four[0].to_bits(), "({i}, {j})");
-                    n += 1;
-                }
-            }
-            assert_eq!(n, 20);
-        }
-    }
-
-    /// Both insulin-on-board curves on a hand-computed history: a 2 U bolus 30 min ago (6
-    /// periods) and 1 U 3 h ago (36 periods), on a basal of 0.1 U per period.
-    #[test]
-    fn insulin_on_board_follows_each_curves_formula() {
-        let basal = 0.1;
-        let mut history = vec![basal; 100];
-        let n = history.len();
-        // The last entry is the period just delivered (age index 0).
-        history[n - 1 - 6] = basal + 2.0;
-        history[n - 1 - 36] = basal + 1.0;
-        let linear = IobCurve::Linear4h.on_board_u(&history, basal);
-        let want = 2.0 * (1.0 - 6.0 / 48.0) + 1.0 * (1.0 - 36.0 / 48.0);
-        assert!((linear - want).abs() < 1e-12, "{linear} vs {want}");
-        // OHSU 2022: age (i + 1) x 5 min; 35 min is on the plateau (1), 185 min decays as
-        // exp(-0.012 (185 - 90)).
-        let ohsu = IobCurve::Ohsu2022.on_board_u(&history, basal);
-        let want = 2.0 + (-0.012f64 * 95.0).exp();
-        assert!((ohsu - want).abs() < 1e-12, "{ohsu} vs {want}");
-        // Nothing above basal: nothing on board, under either curve.
-        for c in [IobCurve::Linear4h, IobCurve::Ohsu2022] {
-            assert_eq!(c.on_board_u(&vec![basal; 100], basal), 0.0);
-        }
-        // The linear curve's table, computed when compiling, has the expression's bits.
-        for (age, w) in LINEAR_4H_WEIGHTS.iter().enumerate() {
-            let at_run_time = 1.0 - std::hint::black_box(age as f64) / IOB_PERIODS as f64;
-            assert_eq!(w.to_bits(), at_run_time.to_bits(), "age {age}");
-        }
-    }
+    use meal_bolus::MealBolusSettings;
 
     /// The hybrid closed loop: an announced meal brings carbs / ICR + correction - insulin on
     /// board, and the QP, knowing that bolus, gives less of its own than the same MPC that

@@ -32,17 +32,17 @@ pub mod ix {
 }
 
 /// Table 2 of the paper.
-pub const P1: f64 = 0.0122;
-pub const Q1B_MG_PER_KG: f64 = 260.0;
-pub const P2: f64 = 0.035;
-pub const K21: f64 = 0.058;
-pub const K12: f64 = 0.0885;
-pub const KA: f64 = 0.026;
-pub const KE: f64 = 0.013;
-pub const TMAX_G_MIN: f64 = 40.0;
-pub const AG: f64 = 0.8;
-pub const VDI_L_PER_KG: f64 = 1.274;
-pub const VDG_DL_PER_KG: f64 = 1.289;
+pub(crate) const P1: f64 = 0.0122;
+pub(crate) const Q1B_MG_PER_KG: f64 = 260.0;
+pub(crate) const P2: f64 = 0.035;
+pub(crate) const K21: f64 = 0.058;
+pub(crate) const K12: f64 = 0.0885;
+pub(crate) const KA: f64 = 0.026;
+pub(crate) const KE: f64 = 0.013;
+pub(crate) const TMAX_G_MIN: f64 = 40.0;
+pub(crate) const AG: f64 = 0.8;
+pub(crate) const VDI_L_PER_KG: f64 = 1.274;
+pub(crate) const VDG_DL_PER_KG: f64 = 1.289;
 
 /// The model of one patient.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,7 +59,7 @@ pub struct ProcessModel {
 }
 
 /// Basal insulin in model units (mU/kg/min) from a pump rate in U/h.
-pub fn u_per_h_to_model(u_per_h: f64, weight_kg: f64) -> f64 {
+pub(crate) fn u_per_h_to_model(u_per_h: f64, weight_kg: f64) -> f64 {
     u_per_h * MU_PER_U / 60.0 / weight_kg
 }
 

@@ -4,6 +4,8 @@
 //! option (`MpcSettings::qp_solver`; not a scenario setting). A solve that does not converge
 //! is a status, not an error.
 
+use super::box_qp;
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
@@ -11,7 +13,7 @@ use clarabel::solver::{
 use nalgebra::{DMatrix, DVector};
 
 #[derive(Clone, Debug, PartialEq)]
-pub struct QpSolution {
+pub(crate) struct QpSolution {
     pub u: Vec<f64>,
     pub iterations: u32,
     /// Per variable: its upper bound's and its lower bound's (dual, slack) at the solution.
@@ -20,13 +22,13 @@ pub struct QpSolution {
 }
 
 #[derive(Clone, Debug, PartialEq)]
-pub enum QpFailure {
+pub(crate) enum QpFailure {
     Setup(String),
     Status(SolverStatus),
 }
 
 /// Solves the box-constrained QP. `h` must be symmetric positive semidefinite.
-pub fn solve_box(
+pub(crate) fn solve_box(
     h: &DMatrix<f64>,
     g: &DVector<f64>,
     lo: &[f64],
@@ -37,7 +39,7 @@ pub fn solve_box(
 
 /// How closely clarabel solves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Accuracy {
+pub(crate) enum Accuracy {
     /// clarabel's default tolerances (1e-8).
     Default,
     /// Tolerances of 1e-12: a reference to check the exact active-set solver against.
@@ -45,7 +47,7 @@ pub enum Accuracy {
 }
 
 /// [`solve_box`] at the chosen accuracy.
-pub fn solve_box_to(
+pub(crate) fn solve_box_to(
     h: &DMatrix<f64>,
     g: &DVector<f64>,
     lo: &[f64],
@@ -134,5 +136,91 @@ mod tests {
             solve_box(&h, &g, &[1.0], &[0.0]),
             Err(QpFailure::Status(_))
         ));
+    }
+}
+
+/// The active-set solution compared with clarabel at reference accuracy (one step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QpCheck {
+    /// Does clarabel classify every bound decisively (dual and slack 1e4 apart)? A bound
+    /// the optimum touches with a multiplier near zero (weakly active) is not decisive: an
+    /// interior-point method cannot tell it from a free variable a hair inside.
+    pub decisive: bool,
+    /// Where decisive: do both solvers put the same variables at the same bounds?
+    pub same_active_set: bool,
+    /// Where decisive: largest |difference| from clarabel's solution polished on its active
+    /// set (U or mcg).
+    pub max_abs_difference: f64,
+    /// Objective of the active-set solution minus clarabel's, relative to |objective|: never
+    /// meaningfully positive if the active-set solution is the minimiser.
+    pub objective_excess: f64,
+}
+
+/// Solves the QP with both solvers and compares them. clarabel (at 1e-12 tolerances) gives
+/// the reference active set independently from complementarity: a bound is active when its
+/// dual exceeds its slack 1e4-fold, inactive when the slack exceeds the dual 1e4-fold.
+/// When every bound is so classified, clarabel's solution is polished to the exact
+/// minimiser on that active set, certified by the KKT conditions, and compared.
+pub(super) fn compare_with_clarabel(
+    h: &DMatrix<f64>,
+    g: &DVector<f64>,
+    lo: &[f64],
+    hi: &[f64],
+) -> QpCheck {
+    const DECISIVE: f64 = 1e4;
+    let exact = box_qp::solve(h, g, lo, hi).expect("solved above");
+    let objective = |u: &[f64]| {
+        let u = DVector::from_column_slice(u);
+        0.5 * u.dot(&(h * &u)) + g.dot(&u)
+    };
+    let Ok(reference) = solve_box_to(h, g, lo, hi, Accuracy::Reference) else {
+        return QpCheck {
+            decisive: false,
+            same_active_set: false,
+            max_abs_difference: f64::INFINITY,
+            objective_excess: f64::INFINITY,
+        };
+    };
+    let (fe, fc) = (objective(&exact.u), objective(&reference.u));
+    let objective_excess = (fe - fc) / fc.abs().max(1e-300);
+    let n = g.len();
+    let mut decisive = true;
+    let active: Vec<box_qp::Bound> = (0..n)
+        .map(|i| {
+            let (zu, su) = reference.upper[i];
+            let (zl, sl) = reference.lower[i];
+            if lo[i] == hi[i] || zl > DECISIVE * sl {
+                box_qp::Bound::Lower
+            } else if zu > DECISIVE * su {
+                box_qp::Bound::Upper
+            } else {
+                decisive &= sl > DECISIVE * zl && su > DECISIVE * zu;
+                box_qp::Bound::Free
+            }
+        })
+        .collect();
+    if !decisive {
+        return QpCheck {
+            decisive,
+            same_active_set: true,
+            max_abs_difference: 0.0,
+            objective_excess,
+        };
+    }
+    let Some(polished) = box_qp::polish(h, g, lo, hi, &active) else {
+        return QpCheck {
+            decisive,
+            same_active_set: false,
+            max_abs_difference: f64::INFINITY,
+            objective_excess,
+        };
+    };
+    QpCheck {
+        decisive,
+        same_active_set: active == exact.active,
+        max_abs_difference: (0..n)
+            .map(|i| (polished[i] - exact.u[i]).abs())
+            .fold(0.0, f64::max),
+        objective_excess,
     }
 }
