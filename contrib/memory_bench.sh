@@ -6,8 +6,8 @@
 # generate`), measured with GNU time (/usr/bin/time -v, "Maximum resident set size"). The last
 # column is each 10x figure over its 1x one. The 10x run needs about 25 GB of disk in WORK
 # (its part files and traces) and half an hour on 2 cores; --skip-10x leaves it out. `trial
-# report` still holds every trace it draws (1.7 GB on the 1x run), so on the 10x run it is
-# left out unless --report-10x is given (it would need about 17 GB).
+# report` still holds every trace's minutes and glucose (531 MB on the 1x run), so on the 10x
+# run it is left out unless --report-10x is given (it would need about 5 GB).
 #
 # Usage: contrib/memory_bench.sh [--trial BIN] [--work DIR] [--skip-10x] [--report-10x]
 set -euo pipefail

@@ -7,6 +7,7 @@ use super::figure::Figure;
 use crate::error::InputError;
 use crate::report::plot;
 use crate::run::trace_reader::{ArmTrace, Traces};
+use std::collections::BTreeMap;
 
 /// The numbers' step, minutes.
 const STEP_MIN: f64 = 30.0;
@@ -15,21 +16,45 @@ const STEP_MIN: f64 = 30.0;
 /// that is not a rescue) at least an hour into the run that every arm's trace has, so that
 /// the figure has its hour before and a curve per arm.
 pub(crate) fn default_meal(traces: &Traces, patients: &[String]) -> Option<(String, f64)> {
-    let is_meal =
-        |t: &ArmTrace, k: usize| t.minutes[k] >= 60.0 && t.carbs_g[k] - t.rescue_g[k] > 0.0;
+    default_meal_of(&meal_index(traces), patients)
+}
+
+/// Per arm (in the traces' order), per patient, the minutes of its meals (see
+/// [`meal_minutes`]): what the default meal is chosen from, kept when the traces' carbohydrate
+/// columns are not (the report holds only the glucose of every trace).
+pub(crate) type MealIndex = Vec<(String, BTreeMap<String, Vec<f64>>)>;
+
+/// The minutes of a trace's meals: carbohydrate that is not a rescue, an hour or more into
+/// the run, in order.
+pub(crate) fn meal_minutes(t: &ArmTrace) -> Vec<f64> {
+    (0..t.minutes.len())
+        .filter(|&k| t.minutes[k] >= 60.0 && t.carbs_g[k] - t.rescue_g[k] > 0.0)
+        .map(|k| t.minutes[k])
+        .collect()
+}
+
+fn meal_index(traces: &Traces) -> MealIndex {
+    traces
+        .iter()
+        .map(|(arm, by)| {
+            let meals = by.iter().map(|(p, t)| (p.clone(), meal_minutes(t)));
+            (arm.clone(), meals.collect())
+        })
+        .collect()
+}
+
+/// [`default_meal`] from the meals' minutes alone.
+pub(crate) fn default_meal_of(meals: &MealIndex, patients: &[String]) -> Option<(String, f64)> {
     patients.iter().find_map(|pid| {
-        let ts: Vec<&ArmTrace> = traces
+        let ms: Vec<&Vec<f64>> = meals
             .iter()
             .map(|(_, by)| by.get(pid))
             .collect::<Option<_>>()?;
-        let first = ts.first()?;
-        (0..first.minutes.len())
-            .filter(|&k| is_meal(first, k))
-            .map(|k| first.minutes[k])
-            .find(|&m| {
-                ts.iter()
-                    .all(|t| (0..t.minutes.len()).any(|k| t.minutes[k] == m && is_meal(t, k)))
-            })
+        let first = ms.first()?;
+        first
+            .iter()
+            .copied()
+            .find(|m| ms.iter().all(|t| t.contains(m)))
             .map(|m| (pid.clone(), m))
     })
 }

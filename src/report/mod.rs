@@ -26,12 +26,14 @@ pub mod plot;
 pub mod strip;
 pub mod tir;
 
+use crate::closed_loop::OutcomeSignal;
 use crate::error::InputError;
 use crate::metrics::columns;
 use crate::run::record::RunRecord;
-use crate::run::trace_reader::Traces;
+use crate::run::trace_reader::{ArmTrace, Traces};
 use crate::table::parquet::ParquetFile;
 use figure::{Figure, cell, esc};
+use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
@@ -76,25 +78,47 @@ struct Run {
     patients: ParquetFile,
     /// Arms in the summary's order.
     arms: Vec<String>,
+    /// Every trace's glucose (the columns the figures of every patient draw), or None for a
+    /// run without traces.
     traces: Option<Traces>,
+    /// The meals of every trace, for the meal figure's default (`meal::default_meal_of`).
+    meals: meal::MealIndex,
 }
 
 impl Run {
-    fn read(dir: &Path, with_traces: bool) -> Result<Run, InputError> {
+    /// Reads a run; with `glucose_of` (the page's outcome signal), its traces' minutes, CGM
+    /// and that signal's glucose, one trace at a time, with each trace's meal minutes. The
+    /// other columns are read for the meal figure's patient alone ([`Runs::meal_traces`]),
+    /// so that the page holds two or three numbers a step, not ten.
+    fn read(dir: &Path, glucose_of: Option<OutcomeSignal>) -> Result<Run, InputError> {
         let record = RunRecord::load(dir)?;
         let summary = ParquetFile::read(&dir.join("summary.parquet"), "")?;
         let patients = ParquetFile::read(&dir.join("patients.parquet"), "")?;
         let arms = summary.text("arm")?;
-        let traces = if with_traces && crate::run::trace_reader::has_traces(dir) {
-            // Every column the figures draw; not the hazards, which none shows (a String a
-            // row, the largest column of a run with hazards).
-            let drawn: Vec<&str> = crate::run::trace_reader::all_columns()
-                .into_iter()
-                .filter(|c| *c != "hazard")
-                .collect();
-            Some(crate::run::trace_reader::TraceFile::open(dir)?.collect(&drawn, &|_| true)?)
-        } else {
-            None
+        let mut meals: meal::MealIndex = Vec::new();
+        let traces = match glucose_of {
+            Some(signal) if crate::run::trace_reader::has_traces(dir) => {
+                let mut columns = vec!["cgm_mg_dl", "carbs_g", "rescue_g"];
+                if signal == OutcomeSignal::Plasma {
+                    columns.push("plasma_glucose_mg_dl");
+                }
+                let mut traces: Traces = Vec::new();
+                let file = crate::run::trace_reader::TraceFile::open(dir)?;
+                file.each(&columns, &|_| true, &mut |arm, patient, mut t| {
+                    if traces.last().is_none_or(|(a, _)| a != arm) {
+                        traces.push((arm.to_string(), BTreeMap::new()));
+                        meals.push((arm.to_string(), BTreeMap::new()));
+                    }
+                    let minutes = meal::meal_minutes(&t);
+                    (t.carbs_g, t.rescue_g) = (Vec::new(), Vec::new());
+                    let last = traces.len() - 1;
+                    traces[last].1.insert(patient.to_string(), t);
+                    meals[last].1.insert(patient.to_string(), minutes);
+                    Ok(())
+                })?;
+                Some(traces)
+            }
+            _ => None,
         };
         Ok(Run {
             dir: dir.to_path_buf(),
@@ -103,6 +127,7 @@ impl Run {
             patients,
             arms,
             traces,
+            meals,
         })
     }
 
@@ -150,15 +175,51 @@ impl Runs {
     }
 
     /// Every run's traces with labelled arms (moved out of the runs, not copied), or None
-    /// when no run has any.
-    fn take_traces(&mut self) -> Option<Traces> {
-        let mut out: Traces = Vec::new();
+    /// when no run has any; and their meals, labelled alike.
+    fn take_traces(&mut self) -> Option<(Traces, meal::MealIndex)> {
+        let (mut out, mut meals): (Traces, meal::MealIndex) = (Vec::new(), Vec::new());
         for r in 0..self.0.len() {
             for (arm, by_patient) in self.0[r].traces.take().into_iter().flatten() {
                 out.push((self.label(r, &arm), by_patient));
             }
+            for (arm, by_patient) in std::mem::take(&mut self.0[r].meals) {
+                meals.push((self.label(r, &arm), by_patient));
+            }
         }
-        (!out.is_empty()).then_some(out)
+        (!out.is_empty()).then_some((out, meals))
+    }
+
+    /// Every column the meal figure draws of `patient`'s traces, arms as in `traces` (an arm
+    /// without the patient's trace keeps no entry for it), read anew from each run's file.
+    fn meal_traces(&self, traces: &Traces, patient: &str) -> Result<Traces, InputError> {
+        // Not the hazards, which no figure shows.
+        let drawn: Vec<&str> = crate::run::trace_reader::all_columns()
+            .into_iter()
+            .filter(|c| *c != "hazard")
+            .collect();
+        let mut found: BTreeMap<String, ArmTrace> = BTreeMap::new();
+        for (r, run) in self.0.iter().enumerate() {
+            if !crate::run::trace_reader::has_traces(&run.dir) {
+                continue;
+            }
+            let file = crate::run::trace_reader::TraceFile::open(&run.dir)?;
+            file.each(&drawn, &|_| true, &mut |arm, p, t| {
+                if p == patient {
+                    found.insert(self.label(r, arm), t);
+                }
+                Ok(())
+            })?;
+        }
+        Ok(traces
+            .iter()
+            .map(|(label, _)| {
+                let mut by = BTreeMap::new();
+                if let Some(t) = found.remove(label) {
+                    by.insert(patient.to_string(), t);
+                }
+                (label.clone(), by)
+            })
+            .collect())
     }
 
     /// The signal the outcomes are on, as a label ("CGM", or both runs' when they differ).
@@ -175,11 +236,16 @@ impl Runs {
 
 /// The report page of `request`.
 pub fn page(request: &Request) -> Result<String, InputError> {
+    // The first run's outcome signal is the one the patients' figures draw.
+    let signal = match request.runs.first() {
+        Some(d) => RunRecord::load(d)?.outcome_signal,
+        None => OutcomeSignal::default(),
+    };
     let mut runs = Runs(
         request
             .runs
             .iter()
-            .map(|d| Run::read(d, true))
+            .map(|d| Run::read(d, Some(signal)))
             .collect::<Result<_, _>>()?,
     );
     // The pairing checks (same cohort, same patients) come first: a page of two unrelated
@@ -190,7 +256,10 @@ pub fn page(request: &Request) -> Result<String, InputError> {
     } else {
         None
     };
-    let traces = runs.take_traces();
+    let (traces, meals) = match runs.take_traces() {
+        Some((t, m)) => (Some(t), m),
+        None => (None, Vec::new()),
+    };
     if traces.is_none() {
         let asked = [
             ("--patient", request.patient.is_some()),
@@ -255,7 +324,7 @@ pub fn page(request: &Request) -> Result<String, InputError> {
             (Some(p), Some(m)) => Some((p.clone(), m)),
             (None, Some(m)) => patients.first().map(|p| (p.clone(), m)),
             (Some(p), None) => Some(
-                meal::default_meal(traces, std::slice::from_ref(p)).ok_or_else(|| {
+                meal::default_meal_of(&meals, std::slice::from_ref(p)).ok_or_else(|| {
                     InputError::arg(
                         "--patient",
                         format!(
@@ -265,13 +334,13 @@ pub fn page(request: &Request) -> Result<String, InputError> {
                     )
                 })?,
             ),
-            (None, None) => meal::default_meal(traces, &patients),
+            (None, None) => meal::default_meal_of(&meals, &patients),
         };
         if let Some((p, m)) = chosen {
             section(
                 &mut html,
                 "One meal under every arm",
-                &meal::figure(traces, &p, m)?.html(FOLD_ROWS),
+                &meal::figure(&runs.meal_traces(traces, &p)?, &p, m)?.html(FOLD_ROWS),
             );
         }
     }
@@ -291,7 +360,7 @@ pub fn page(request: &Request) -> Result<String, InputError> {
 
 /// The time-in-ranges bars of the run in `dir` (`trial plot --figure tir-bars`).
 pub(crate) fn tir_bars(dir: &Path) -> Result<Figure, InputError> {
-    tir_figure(&Runs(vec![Run::read(dir, false)?]))
+    tir_figure(&Runs(vec![Run::read(dir, None)?]))
 }
 
 fn tir_figure(runs: &Runs) -> Result<Figure, InputError> {
