@@ -391,6 +391,8 @@ struct Env {
     trial_seed: u64,
     /// The insulin-on-board curve `info` reports: the arm's ([`Job::iob_curve`]).
     iob_curve: IobCurve,
+    /// Control periods of the simulation under the current trial seed.
+    periods: usize,
 }
 
 #[pymethods]
@@ -436,8 +438,10 @@ impl Env {
             arm_index,
             patient_index,
             iob_curve: IobCurve::Linear4h,
+            periods: 0,
         };
-        env.iob_curve = env.job().iob_curve();
+        let job = env.job();
+        (env.iob_curve, env.periods) = (job.iob_curve(), periods_of(&job));
         Ok(env)
     }
 
@@ -449,10 +453,11 @@ impl Env {
         if let Some(seed) = seed {
             self.trial_seed = seed;
         }
-        let sim = self
-            .job()
+        let job = self.job();
+        let sim = job
             .simulation()
             .map_err(|e| TrialError::new_err(e.to_string()))?;
+        self.periods = periods_of(&job);
         self.sim = Some(sim);
         self.observe(py)
     }
@@ -510,8 +515,13 @@ impl Env {
     /// Control periods in the whole simulation.
     #[getter]
     fn periods(&self) -> usize {
-        (self.job().schedule.duration_min() / CONTROL_PERIOD_MIN) as usize
+        self.periods
     }
+}
+
+/// Control periods in a job's whole simulation.
+fn periods_of(job: &Job<'_>) -> usize {
+    (job.schedule.duration_min() / CONTROL_PERIOD_MIN) as usize
 }
 
 impl Env {

@@ -16,6 +16,7 @@ mod report_cmd;
 mod run_cmd;
 mod safety_cmd;
 mod settings_cmd;
+mod twin_cmd;
 mod validate_cmd;
 
 pub use crate::error::Failure;
@@ -76,6 +77,9 @@ pub enum Command {
     /// Meal detection: training data, training, evaluation.
     #[command(subcommand)]
     Mdd(mdd_cmd::MddCommand),
+    /// A person's own record: read, checked and put on the 5-minute grid (the twin's input).
+    #[command(subcommand)]
+    Twin(twin_cmd::TwinCommand),
 }
 
 /// Parses the arguments, runs the command and returns the exit code.
@@ -97,6 +101,7 @@ pub fn main() -> ExitCode {
         Command::Report(a) => report_cmd::run(a),
         Command::Safety(a) => safety_cmd::run(a),
         Command::Validate(a) => validate_cmd::run(a),
+        Command::Twin(c) => twin_cmd::run(c),
     };
     match result {
         Ok(code) => code,

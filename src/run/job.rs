@@ -1,7 +1,7 @@
 //! One (arm, patient) job, set up the one way every route needs it: the engine's fan-out,
 //! `trial bench`'s MPC figures and Python's `trial.Env` all start a patient from a [`Job`],
 //! so that none of them can take another world, pramlintide plan, meal schedule or
-//! insulin-on-board curve than the arm's (docs/architecture.md, "One job set-up").
+//! insulin-on-board curve than the arm's (docs/architecture.md, "One idiom per job").
 
 use crate::closed_loop::controller::mpc::IobCurve;
 use crate::closed_loop::controller::mpc::PramlintidePlan;
@@ -114,8 +114,8 @@ mod tests {
         crate::scenario::load(&root.join("scenarios").join(name)).unwrap()
     }
 
-    /// Before the job set-up was one, the bench ran a hazard arm in the scenario's world
-    /// (without its hazards).
+    /// A hazard arm's world has its hazards (an earlier bench ran hazard arms without them,
+    /// in the scenario's world).
     #[test]
     fn a_hazard_arm_runs_in_its_own_world_and_the_others_in_the_scenarios() {
         let s = scenario("safety_smoke.toml");
@@ -129,28 +129,32 @@ mod tests {
         );
     }
 
+    /// Before, `trial.Env` delivered pramlintide as if every arm were independent and
+    /// counted insulin on board by `linear_4h` whatever the arm's MPC counted.
     #[test]
     fn the_plan_and_insulin_on_board_curve_are_the_arms() {
         let mut s = scenario("smoke.toml");
-        let mut arm = s
-            .arms
-            .iter()
-            .find(|a| matches!(a.controller, ControllerConfig::Mpc(_)))
-            .cloned()
-            .unwrap_or_else(|| s.arms[0].clone());
-        arm.controller = ControllerConfig::Mpc(MpcSettings {
+        let mut mpc = s.arms[0].clone();
+        mpc.controller = ControllerConfig::Mpc(MpcSettings {
             iob_curve: IobCurve::Ohsu2022,
             ..MpcSettings::default()
         });
-        arm.pramlintide = PramlintideArm::FixedRatio { mcg_per_u: 6.0 };
-        s.arms.push(arm);
-        let arm = s.arms.last().unwrap();
+        mpc.pramlintide = PramlintideArm::FixedRatio { mcg_per_u: 6.0 };
+        s.arms.push(mpc);
         let p = &s.patients[0];
-        let job = Job::new(&s, arm, p);
+        let job = Job::new(&s, s.arms.last().unwrap(), p);
         assert_eq!(job.iob_curve(), IobCurve::Ohsu2022);
-        assert_eq!(job.plan, arm.pramlintide.plan(p));
+        assert_eq!(job.plan, PramlintidePlan::FixedRatio { mcg_per_u: 6.0 });
         assert_eq!(job.mpc_settings().unwrap().pramlintide, job.plan);
-        assert!(matches!(job.plan, PramlintidePlan::FixedRatio { .. }));
+        // Standard therapy without pramlintide: no MPC settings, the linear curve, no plan.
+        let standard = Job::new(&s, &s.arms[0], p);
+        assert!(matches!(
+            s.arms[0].controller,
+            ControllerConfig::StandardTherapy(_)
+        ));
+        assert_eq!(standard.iob_curve(), IobCurve::Linear4h);
+        assert_eq!(standard.plan, PramlintidePlan::None);
+        assert!(standard.mpc_settings().is_none());
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The house rules of `src/` that the compiler does not keep, kept by reading the source
 //! (docs/architecture.md, "Rules"): no import cycle between modules, no file over 800 lines,
 //! no function over 150 lines (100 in `calibrate/` and `scenario/`), and TOML spans turned
-//! into file:line:field only inside `toml_input.rs`.
+//! into file:line:field only through `toml_input.rs` (and `error.rs`'s JSON reader).
 //!
 //! The module graph: each file is a module (`a/mod.rs` is `a`); a path `crate::x::y` or
 //! `super::...` outside `#[cfg(test)]` code is an edge to the longest module it names. An
@@ -113,7 +113,7 @@ fn paths_named(code: &str, me: &Module) -> Vec<Module> {
         let after = &rest[rest
             .find(|c: char| !(is_ident(c) || c == ':'))
             .unwrap_or(rest.len())..];
-        if rest[..rest.len() - after.len()].ends_with("::") && after.starts_with('{') {
+        if after.starts_with('{') {
             let group = &after[1..after.find('}').unwrap_or(after.len())];
             for item in group.split(',') {
                 let mut p = base.clone();
@@ -256,11 +256,14 @@ fn no_function_over_150_lines_nor_over_100_in_calibrate_and_scenario() {
 }
 
 #[test]
-fn toml_spans_become_positions_only_in_toml_input() {
+fn byte_offsets_become_line_and_column_only_in_error_and_toml_input() {
+    // `error::line_column` turns a byte offset into line:column; the loaders reach it only
+    // through `TomlSource` (toml_input.rs) and `parse_json` (error.rs).
     let offenders: Vec<String> = modules()
         .iter()
         .filter(|(f, _, text)| {
-            !f.ends_with("toml_input.rs") && code(text).contains("toml_input::at(")
+            !(f.ends_with("toml_input.rs") || f.ends_with("error.rs"))
+                && code(text).contains("line_column(")
         })
         .map(|(f, _, _)| f.display().to_string())
         .collect();

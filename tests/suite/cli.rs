@@ -50,6 +50,14 @@ fn bad_input_corpus_exits_2_naming_file_line_and_field_and_writes_nothing() {
             ])
         } else if name.starts_with("cgm_") {
             trial(&["metrics", file.to_str().unwrap()])
+        } else if name.starts_with("record_") {
+            trial(&[
+                "twin",
+                "import",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
         } else if name.starts_with("mat_") {
             trial(&[
                 "cohort",

@@ -1,7 +1,7 @@
 //! The binary files of the bad-input corpus (SAS transport and MAT-files) are made here, from
 //! our own writers, so that each defect is documented by the code that makes it. The test
 //! fails if a committed file differs from what this code makes; `UPDATE_CORPUS=1 cargo test
-//! --release --test corpus_files` rewrites them.
+//! --release --test suite corpus_files::` rewrites them.
 
 use crate::common;
 

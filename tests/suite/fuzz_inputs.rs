@@ -177,6 +177,10 @@ fn fuzz_cohort_and_meal_csv_readers() {
     fuzz("cgm", cgm, "g.csv", |p| {
         trial::metrics::cgm_file::read(p).map(|_| ())
     });
+    let records = vec![read("tests/twin/record_mmol_l.csv")];
+    fuzz("record", records, "r.csv", |p| {
+        trial::twin::record::read(p).map(|_| ())
+    });
 }
 
 #[test]

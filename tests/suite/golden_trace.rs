@@ -5,7 +5,7 @@
 //! insulin, pramlintide and meal boluses within 1e-9 U (or mcg): issue 21's allowance for a
 //! faster method that rounds differently (the detector's own tanh does: its meal boluses,
 //! before the pump's rounding, move by about 1e-15 U). A deliberate change of the model
-//! regenerates the file (`UPDATE_GOLDEN=1 cargo test --release --test golden_trace`); a
+//! regenerates the file (`UPDATE_GOLDEN=1 cargo test --release --test suite golden_trace::`); a
 //! change meant to be only faster must never need that.
 
 use crate::common;

@@ -27,5 +27,6 @@ mod robustness;
 mod settings_routes;
 mod step_api;
 mod t1dexi;
+mod twin;
 mod uva_padova;
 mod validation;

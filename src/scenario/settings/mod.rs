@@ -15,10 +15,12 @@ mod setting;
 pub mod world_settings;
 
 use crate::closed_loop::LoopSettings;
+use crate::cohort::VirtualPatient;
 use crate::scenario::Arm;
 pub use arm_settings::ARM_SETTINGS;
 pub use setting::{Domain, Scope, Setting, Value};
 pub(crate) use setting::{positive, real};
+use world_settings::WorldError;
 
 /// Every setting: the arms' ([`ARM_SETTINGS`]), then the scenario-wide ones
 /// ([`world_settings::WORLD_SETTINGS`]).
@@ -88,6 +90,35 @@ pub(crate) fn markdown_table() -> String {
         ));
     }
     out
+}
+
+/// The world's one apply step (here, beside the registry it goes through, so that
+/// `world_settings` declares settings and checks the world without calling back up).
+impl LoopSettings {
+    /// Writes one scenario-wide setting, checked against its domain
+    /// ([`apply_scenario`]). A route that writes several then checks the
+    /// world whole; [`LoopSettings::with_settings`] does both.
+    pub fn set(&mut self, key: &str, value: &Value) -> Result<(), String> {
+        apply_scenario(self, key, value)
+    }
+
+    /// A copy with each `(key, value)` written in order, then checked as a whole for this
+    /// cohort ([`world_settings::check_world`]): the one apply step of every route that sets the world (the
+    /// scenario's tables and preset, a settings fragment, a calibration parameter).
+    pub fn with_settings<'v>(
+        &self,
+        entries: impl IntoIterator<Item = (&'v str, &'v Value)>,
+        patients: &[VirtualPatient],
+    ) -> Result<LoopSettings, WorldError> {
+        let mut world = self.clone();
+        for (index, (key, value)) in entries.into_iter().enumerate() {
+            world
+                .set(key, value)
+                .map_err(|why| WorldError::Entry { index, why })?;
+        }
+        world_settings::check_world(&world, patients).map_err(WorldError::World)?;
+        Ok(world)
+    }
 }
 
 #[cfg(test)]

@@ -532,33 +532,6 @@ pub enum WorldError {
     World(WorldFault),
 }
 
-impl LoopSettings {
-    /// Writes one scenario-wide setting, checked against its domain
-    /// ([`super::apply_scenario`]). A route that writes several then checks the
-    /// world whole; [`LoopSettings::with_settings`] does both.
-    pub fn set(&mut self, key: &str, value: &Value) -> Result<(), String> {
-        super::apply_scenario(self, key, value)
-    }
-
-    /// A copy with each `(key, value)` written in order, then checked as a whole for this
-    /// cohort ([`check_world`]): the one apply step of every route that sets the world (the
-    /// scenario's tables and preset, a settings fragment, a calibration parameter).
-    pub fn with_settings<'v>(
-        &self,
-        entries: impl IntoIterator<Item = (&'v str, &'v Value)>,
-        patients: &[VirtualPatient],
-    ) -> Result<LoopSettings, WorldError> {
-        let mut world = self.clone();
-        for (index, (key, value)) in entries.into_iter().enumerate() {
-            world
-                .set(key, value)
-                .map_err(|why| WorldError::Entry { index, why })?;
-        }
-        check_world(&world, patients).map_err(WorldError::World)?;
-        Ok(world)
-    }
-}
-
 /// Why a scenario's world is refused as a whole: the keys at fault (the first is the field
 /// an error names; a route points at the first of them it set) and the reason.
 #[derive(Debug, PartialEq)]
