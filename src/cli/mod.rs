@@ -167,6 +167,30 @@ pub(crate) fn check_output_file(flag: &str, path: &std::path::Path) -> Result<()
             format!("{} is a directory", path.display()),
         ));
     }
+    if path.as_os_str().as_encoded_bytes().ends_with(b"/") {
+        return Err(InputError::arg(
+            flag,
+            format!("{} ends with `/`: name a file", path.display()),
+        ));
+    }
+    // The file is replaced by renaming a finished one onto its name: a link would be
+    // replaced, not written through, and a device or pipe would become a plain file.
+    if let Ok(meta) = path.symlink_metadata() {
+        let why = if meta.file_type().is_symlink() {
+            Some(
+                "is a symbolic link (the output would replace the link, not the file it names): give the file itself",
+            )
+        } else if !meta.is_file() {
+            Some("is not a regular file (a device, pipe or socket): name a file")
+        } else if meta.permissions().readonly() {
+            Some("is read-only")
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(InputError::arg(flag, format!("{} {why}", path.display())));
+        }
+    }
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty())
         && !parent.is_dir()
     {

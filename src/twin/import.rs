@@ -82,8 +82,9 @@ pub fn summary(r: &Record) -> Vec<String> {
     ));
     if n_notes.duplicate_times > 0 || n_notes.out_of_order > 0 {
         lines.push(format!(
-            "{} rows share their time with an earlier one (readings averaged, doses summed, \
-             the last basal kept); {} rows are earlier than the row before them (sorted)",
+            "{} rows share their time with another row (readings averaged, doses summed, \
+             the file's last basal kept); {} rows are earlier than the row before them \
+             (sorted)",
             n_notes.duplicate_times, n_notes.out_of_order
         ));
     }

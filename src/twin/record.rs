@@ -40,6 +40,13 @@ pub const COLUMNS: [&str; 6] = [
 /// The longest record read, days (as for a CGM file).
 const MAX_SPAN_DAYS: f64 = 1096.0;
 
+/// The largest entry of each dose column, per row: far above a meal, a bolus or a basal rate
+/// of anyone's record (pumps stop at 25-75 U a bolus and 15-35 U/h), low enough that a sum
+/// stays finite. A larger number is a mistake in the file (a unit, a misplaced column).
+const MAX_CARBS_G: f64 = 500.0;
+const MAX_BOLUS_U: f64 = 100.0;
+const MAX_BASAL_U_PER_H: f64 = 50.0;
+
 /// A record on the 5-minute grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Record {
@@ -63,7 +70,7 @@ pub struct Notes {
     pub mmol_l: bool,
     pub rows: usize,
     pub readings: usize,
-    /// Rows whose time another row has too.
+    /// Rows whose time another row has too (all of them: three rows of one time are 3).
     pub duplicate_times: usize,
     /// Rows earlier than the row before them (the record is sorted by time).
     pub out_of_order: usize,
@@ -164,21 +171,22 @@ pub fn read(path: &Path) -> Result<Record, InputError> {
         rows.push(Row {
             minutes,
             cgm,
-            carbs: dose(&csv, row, carbs)?,
-            bolus: dose(&csv, row, bolus)?,
+            carbs: dose(&csv, row, carbs, MAX_CARBS_G)?,
+            bolus: dose(&csv, row, bolus, MAX_BOLUS_U)?,
             basal: match basal {
-                Some(c) => non_negative(&csv, row, c)?,
+                Some(c) => bounded(&csv, row, c, MAX_BASAL_U_PER_H)?,
                 None => None,
             },
         });
     }
-    // The grid's first bin must know the rate (rows may come in any order).
+    // The rate in force from the start: given by a row at the earliest time (rows may come
+    // in any order).
     let earliest = (0..rows.len())
         .min_by(|&a, &b| rows[a].minutes.total_cmp(&rows[b].minutes))
         .expect("rows");
-    let in_first_bin = |r: &Row| ((r.minutes - rows[earliest].minutes) / SAMPLE_MIN).round() == 0.0;
+    let t0 = rows[earliest].minutes;
     if let Some(c) = basal
-        && !rows.iter().any(|r| in_first_bin(r) && r.basal.is_some())
+        && !rows.iter().any(|r| r.minutes == t0 && r.basal.is_some())
     {
         return Err(csv.error(
             &csv.rows[earliest],
@@ -205,7 +213,7 @@ pub fn read(path: &Path) -> Result<Record, InputError> {
             path,
             "time",
             format!(
-                "the record spans {:.0} days; at most {MAX_SPAN_DAYS} are read at once (split \
+                "the record spans {:.4} days; at most {MAX_SPAN_DAYS} are read at once (split \
                  the file)",
                 (last - first) / 1440.0
             ),
@@ -236,6 +244,9 @@ fn local_minutes(
             ),
         )
     };
+    if !is_clock(clock) {
+        return Err(bad());
+    }
     let local = crate::metrics::cgm_file::parse_timestamp_min(clock).ok_or_else(bad)?;
     let offset = match offset {
         Some(o) => Some(parse_offset(o).ok_or_else(bad)?),
@@ -280,7 +291,39 @@ fn split_offset(text: &str) -> (&str, Option<&str>) {
     }
 }
 
-/// Minutes east of UTC of `Z`, `+hh:mm`, `-hhmm` or `+hh`.
+/// Is `clock` exactly `YYYY-MM-DD hh:mm` or `YYYY-MM-DD hh:mm:ss[.fff]` (`T` or a space
+/// between), digit for digit? (The calendar's own checks come after.)
+fn is_clock(clock: &str) -> bool {
+    let b = clock.as_bytes();
+    let digits =
+        |r: std::ops::Range<usize>| b.get(r).is_some_and(|d| d.iter().all(u8::is_ascii_digit));
+    let date_and_hm = b.len() >= 16
+        && digits(0..4)
+        && b[4] == b'-'
+        && digits(5..7)
+        && b[7] == b'-'
+        && digits(8..10)
+        && matches!(b[10], b'T' | b' ')
+        && digits(11..13)
+        && b[13] == b':'
+        && digits(14..16);
+    let seconds = match &b[16.min(b.len())..] {
+        [] => true,
+        [b':', rest @ ..] => {
+            rest.len() >= 2
+                && rest[..2].iter().all(u8::is_ascii_digit)
+                && match &rest[2..] {
+                    [] => true,
+                    [b'.', frac @ ..] => !frac.is_empty() && frac.iter().all(u8::is_ascii_digit),
+                    _ => false,
+                }
+        }
+        _ => false,
+    };
+    date_and_hm && seconds
+}
+
+/// Minutes east of UTC of `Z`, `+hh:mm`, `-hhmm` or `+hh`, within UTC-12:00 to UTC+14:00.
 fn parse_offset(o: &str) -> Option<i32> {
     if o == "Z" {
         return Some(0);
@@ -290,31 +333,38 @@ fn parse_offset(o: &str) -> Option<i32> {
         b'-' => (-1, &o[1..]),
         _ => return None,
     };
-    let digits: String = rest.chars().filter(|c| *c != ':').collect();
-    if !digits.chars().all(|c| c.is_ascii_digit()) || !matches!(digits.len(), 2 | 4) {
+    let digits = match rest.as_bytes() {
+        [h1, h2] => [*h1, *h2, b'0', b'0'],
+        [h1, h2, b':', m1, m2] | [h1, h2, m1, m2] => [*h1, *h2, *m1, *m2],
+        _ => return None,
+    };
+    if !digits.iter().all(u8::is_ascii_digit) {
         return None;
     }
-    let hh: i32 = digits[..2].parse().ok()?;
-    let mm: i32 = if digits.len() == 4 {
-        digits[2..].parse().ok()?
-    } else {
-        0
-    };
-    (hh <= 14 && mm < 60).then_some(sign * (hh * 60 + mm))
+    let n = |a: u8, b: u8| i32::from(a - b'0') * 10 + i32::from(b - b'0');
+    let (hh, mm) = (n(digits[0], digits[1]), n(digits[2], digits[3]));
+    let minutes = sign * (hh * 60 + mm);
+    (mm < 60 && (-12 * 60..=14 * 60).contains(&minutes)).then_some(minutes)
 }
 
 /// A dose column's value in a row: 0 when the column or the cell is empty.
-fn dose(csv: &CsvFile, row: &CsvRow, col: Option<usize>) -> Result<f64, InputError> {
+fn dose(csv: &CsvFile, row: &CsvRow, col: Option<usize>, max: f64) -> Result<f64, InputError> {
     match col {
-        Some(c) => Ok(non_negative(csv, row, c)?.unwrap_or(0.0)),
+        Some(c) => Ok(bounded(csv, row, c, max)?.unwrap_or(0.0)),
         None => Ok(0.0),
     }
 }
 
-fn non_negative(csv: &CsvFile, row: &CsvRow, col: usize) -> Result<Option<f64>, InputError> {
+/// A cell in [0, max], or empty (a -0 is 0).
+fn bounded(csv: &CsvFile, row: &CsvRow, col: usize, max: f64) -> Result<Option<f64>, InputError> {
     match csv.optional_f64_at(row, col)? {
         Some(v) if v < 0.0 => Err(csv.error(row, col, format!("{v} is negative"))),
-        v => Ok(v),
+        Some(v) if v > max => Err(csv.error(
+            row,
+            col,
+            format!("{v} is above {max}, more than any one entry of a record"),
+        )),
+        v => Ok(v.map(|x| x + 0.0)),
     }
 }
 
@@ -325,7 +375,12 @@ fn count_order(rows: &[Row], notes: &mut Notes) {
         .count();
     let mut times: Vec<f64> = rows.iter().map(|r| r.minutes).collect();
     times.sort_by(f64::total_cmp);
-    notes.duplicate_times = times.windows(2).filter(|w| w[0] == w[1]).count();
+    // Every row of a time that more than one row has.
+    notes.duplicate_times = (0..times.len())
+        .filter(|&i| {
+            (i > 0 && times[i - 1] == times[i]) || (i + 1 < times.len() && times[i + 1] == times[i])
+        })
+        .count();
 }
 
 /// The rows on the 5-minute grid anchored at the earliest time.
@@ -336,7 +391,6 @@ fn on_grid(path: &Path, mut rows: Vec<Row>, has_basal: bool, notes: Notes) -> Re
     let bin = |t: f64| ((t - start) / SAMPLE_MIN).round() as usize;
     let n = bin(rows[rows.len() - 1].minutes) + 1;
     let (mut sums, mut carbs, mut bolus) = (vec![(0.0, 0u32); n], vec![0.0; n], vec![0.0; n]);
-    let mut basal_at: Vec<Option<f64>> = vec![None; n];
     for r in &rows {
         let k = bin(r.minutes);
         if let Some(g) = r.cgm {
@@ -345,16 +399,22 @@ fn on_grid(path: &Path, mut rows: Vec<Row>, has_basal: bool, notes: Notes) -> Re
         }
         carbs[k] += r.carbs;
         bolus[k] += r.bolus;
-        if r.basal.is_some() {
-            basal_at[k] = r.basal;
-        }
     }
+    // A bin's basal: the last rate given at or before the bin's time (a change later in the
+    // bin's 5 minutes counts from the next bin on). Rows are sorted, so the changes are too.
     let basal = has_basal.then(|| {
-        let mut rate = basal_at[0].expect("checked: the first bin has a rate");
-        basal_at
+        let changes: Vec<(f64, f64)> = rows
             .iter()
-            .map(|b| {
-                rate = b.unwrap_or(rate);
+            .filter_map(|r| r.basal.map(|b| (r.minutes, b)))
+            .collect();
+        let (mut next, mut rate) = (0, f64::NAN);
+        (0..n)
+            .map(|k| {
+                let t = start + SAMPLE_MIN * k as f64;
+                while next < changes.len() && changes[next].0 <= t {
+                    rate = changes[next].1;
+                    next += 1;
+                }
                 rate
             })
             .collect()
@@ -420,7 +480,33 @@ mod tests {
         assert_eq!(r.cgm_mg_dl, vec![Some(want[0]), Some(want[1])]);
         assert_eq!(r.carbs_g, vec![20.0, 10.0]);
         assert_eq!(r.basal_u_per_h, None);
-        assert_eq!((r.notes.duplicate_times, r.notes.out_of_order), (1, 1));
+        // Both rows of 07:05 share a time; one row comes before an earlier one.
+        assert_eq!((r.notes.duplicate_times, r.notes.out_of_order), (2, 1));
+    }
+
+    #[test]
+    fn a_bins_basal_is_the_rate_in_force_at_its_time() {
+        // 07:02 is in the first bin's 5 minutes, but after its time: it counts from 07:05.
+        let r = record(
+            "time,cgm_mg_dl,basal_u_per_h\n\
+             2024-03-01 07:00,100,1.0\n\
+             2024-03-01 07:02,,3.0\n\
+             2024-03-01 07:12,100,\n",
+        )
+        .unwrap();
+        assert_eq!(r.basal_u_per_h, Some(vec![1.0, 3.0, 3.0]));
+        // Given at 07:10 twice (the file's last wins), then at 07:12:29 (from 07:15 on).
+        let r = record(
+            "time,cgm_mg_dl,basal_u_per_h\n\
+             2024-03-01 07:00,100,1.0\n\
+             2024-03-01 07:10,,1.5\n\
+             2024-03-01 07:10,,2.0\n\
+             2024-03-01 07:12:29,,0.5\n\
+             2024-03-01 07:15,100,\n",
+        )
+        .unwrap();
+        assert_eq!(r.basal_u_per_h, Some(vec![1.0, 1.0, 2.0, 0.5]));
+        assert_eq!(r.notes.duplicate_times, 2);
     }
 
     #[test]
@@ -438,6 +524,21 @@ mod tests {
         assert_eq!(parse_offset("Z"), Some(0));
         assert_eq!(parse_offset("-0530"), Some(-330));
         assert_eq!(parse_offset("+1"), None);
+        assert_eq!(parse_offset("+05:45"), Some(345));
+        for bad in [
+            "+0:100", "+01::00", "+:01:00:", "+14:59", "-12:30", "+01:60",
+        ] {
+            assert_eq!(parse_offset(bad), None, "{bad}");
+        }
+        assert!(is_clock("2024-03-01T07:00:05.25") && is_clock("2024-03-01 07:00"));
+        for bad in [
+            "2024-03-01 7.5:00",
+            "2024-1-1T7:5:9",
+            "+2024-03-01 07:00",
+            "2024-03-01 07:00:",
+        ] {
+            assert!(!is_clock(bad), "{bad}");
+        }
         assert_eq!(split_offset("2024-03-01 07:00"), ("2024-03-01 07:00", None));
     }
 
@@ -471,6 +572,22 @@ mod tests {
                 "record.csv:3: field `basal_u_per_h`",
             ),
             ("time,cgm_mg_dl\n2024-03-01 07:00,\n", "no glucose readings"),
+            (
+                "time,cgm_mg_dl\n2024-03-01 1e1:0.5e1,100\n",
+                "record.csv:2: field `time`",
+            ),
+            (
+                "time,cgm_mg_dl,carbs_g\n2024-03-01 07:00,100,1e308\n",
+                "above 500",
+            ),
+            (
+                "time,cgm_mg_dl,basal_u_per_h\n2024-03-01 07:00,100,\n2024-03-01 07:02,100,1\n",
+                "record.csv:2: field `basal_u_per_h`",
+            ),
+            (
+                "time,cgm_mg_dl\n2024-03-01 00:00,100\n2027-03-02 00:01,100\n",
+                "1096.0007 days",
+            ),
             (
                 "time,cgm_mg_dl\n2024-03-01 07:00+01:00,100\n2024-03-01 07:05,100\n",
                 "offset",

@@ -25,7 +25,7 @@ fn a_record_in_mmol_l_across_a_daylight_saving_change_goes_onto_the_grid() {
         "5 readings in mmol/L (x 18 to mg/dL), 44 samples without one",
         "longest gap 205 min from 2024-03-30 22:35:00",
         "carbohydrate 40 g in 1 samples, boluses 4 U in 1, basal 0.8-1 U/h (1 changes)",
-        "1 rows share their time with an earlier one",
+        "2 rows share their time with another row",
         "UTC offsets +01:00 then +02:00",
     ] {
         assert!(said.contains(want), "missing `{want}` in:\n{said}");
@@ -57,4 +57,42 @@ fn import_refuses_to_write_over_its_record() {
         std::fs::read_to_string(&record).unwrap(),
         "time,cgm_mg_dl\n2024-03-01 07:00,100\n"
     );
+}
+
+/// `--out` is replaced by renaming a finished file onto it: a symbolic link or a named pipe
+/// there would be replaced, not written through, so both are refused (the check every
+/// command's `--out FILE` shares).
+#[test]
+fn import_refuses_an_out_that_is_a_link_or_a_pipe() {
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("r.csv");
+    std::fs::write(&record, "time,cgm_mg_dl\n2024-03-01 07:00,100\n").unwrap();
+    let target = dir.path().join("target.csv");
+    std::fs::write(&target, "mine\n").unwrap();
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    let pipe = dir.path().join("pipe");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&pipe)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    for (out, why) in [(&link, "symbolic link"), (&pipe, "not a regular file")] {
+        let o = trial(&[
+            "twin",
+            "import",
+            record.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(why), "{}", stderr(&o));
+    }
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "mine\n");
 }
