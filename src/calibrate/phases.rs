@@ -3,10 +3,12 @@
 //! run on the prediction arms, and the Morris ranking (the module docs of `calibrate` say
 //! what each phase decides).
 
-use super::evaluate::{self, Evaluator, cell_mean, failures};
+use super::evaluate::{self, Evaluator, cell_mean, failures, screen_patients};
 use super::protocol::Protocol;
 use super::search::{self, Setting};
-use super::*;
+use super::{
+    Evaluation, Phase, Prediction, Progress, analysis, batch_settings, loss, protocol, sensitivity,
+};
 
 pub(super) struct Calibration<'a> {
     pub(super) p: &'a Protocol,

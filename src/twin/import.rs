@@ -33,19 +33,19 @@ pub fn to_csv(r: &Record) -> String {
 pub fn summary(r: &Record) -> Vec<String> {
     let n = r.cgm_mg_dl.len();
     let end = r.start_min + SAMPLE_MIN * (n - 1) as f64;
-    let n_notes = &r.notes;
+    let notes = &r.notes;
     let mut lines = vec![format!(
         "{}: {} to {} ({:.2} days), {} rows on {n} 5-min samples",
         r.path.display(),
         format_minutes(r.start_min),
         format_minutes(end),
         SAMPLE_MIN * n as f64 / 1440.0,
-        n_notes.rows
+        notes.rows
     )];
     let mut cgm = format!(
         "CGM: {} readings{}, {} samples without one",
-        n_notes.readings,
-        if n_notes.mmol_l {
+        notes.readings,
+        if notes.mmol_l {
             " in mmol/L (x 18 to mg/dL)"
         } else {
             " in mg/dL"
@@ -80,15 +80,15 @@ pub fn summary(r: &Record) -> Vec<String> {
         r.bolus_u.iter().sum::<f64>(),
         entries(&r.bolus_u)
     ));
-    if n_notes.duplicate_times > 0 || n_notes.out_of_order > 0 {
+    if notes.duplicate_times > 0 || notes.out_of_order > 0 {
         lines.push(format!(
             "{} rows share their time with another row (readings averaged, doses summed, \
              the file's last basal kept); {} rows are earlier than the row before them \
              (sorted)",
-            n_notes.duplicate_times, n_notes.out_of_order
+            notes.duplicate_times, notes.out_of_order
         ));
     }
-    match n_notes.offsets_min.as_slice() {
+    match notes.offsets_min.as_slice() {
         [] => lines.push("times: local, without a UTC offset".into()),
         [o] => lines.push(format!("times: UTC offset {} throughout", offset_text(*o))),
         [first, rest @ ..] => lines.push(format!(

@@ -3,19 +3,26 @@
 //! each read as docs/twin.md says. Bad records are in the corpus (tests/corpus/bad/record_*).
 
 use crate::common::{root, stderr, trial};
+use std::path::Path;
+use std::process::Output;
+
+/// `trial twin import RECORD --out OUT`.
+fn import(record: &Path, out: &Path) -> Output {
+    trial(&[
+        "twin",
+        "import",
+        record.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
 
 #[test]
 fn a_record_in_mmol_l_across_a_daylight_saving_change_goes_onto_the_grid() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("grid.csv");
     let record = root().join("tests/twin/record_mmol_l.csv");
-    let o = trial(&[
-        "twin",
-        "import",
-        record.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = import(&record, &out);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let said = String::from_utf8(o.stdout).unwrap();
     for want in [
@@ -49,8 +56,7 @@ fn import_refuses_to_write_over_its_record() {
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("r.csv");
     std::fs::write(&record, "time,cgm_mg_dl\n2024-03-01 07:00,100\n").unwrap();
-    let r = record.to_str().unwrap();
-    let o = trial(&["twin", "import", r, "--out", r]);
+    let o = import(&record, &record);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--out"), "{}", stderr(&o));
     assert_eq!(
@@ -78,13 +84,7 @@ fn import_refuses_an_out_that_is_a_link_or_a_pipe() {
         .unwrap();
     assert!(made.success());
     for (out, why) in [(&link, "symbolic link"), (&pipe, "not a regular file")] {
-        let o = trial(&[
-            "twin",
-            "import",
-            record.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = import(&record, out);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains(why), "{}", stderr(&o));
     }
