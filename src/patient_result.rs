@@ -20,7 +20,8 @@ pub struct PatientResult {
     pub status: Status,
     pub days: u32,
     pub outcome: Option<Outcome>,
-    pub trace: Option<Trace>,
+    /// Boxed: most results hold none, and an unboxed `Option<Trace>` is ~0.4 KB each.
+    pub trace: Option<Box<Trace>>,
     /// A kept trace that is not in memory but in its part file (a run with traces keeps no
     /// trace in memory once its part is written: `run::traces_file` reads it back).
     pub spilled_trace: Option<SpilledTrace>,

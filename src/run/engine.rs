@@ -70,9 +70,12 @@ pub(crate) fn run_jobs(
             .as_ref()
             .is_some_and(|c| c.load(Ordering::Relaxed))
     };
-    let results: Vec<PatientResult> = jobs
+    // Collected in job order into one vector (an indexed collect writes in place; a
+    // filtered one would gather pieces and copy them, twice the results' memory at its peak),
+    // then the cancelled jobs' empty slots are dropped in place.
+    let results: Vec<Option<PatientResult>> = jobs
         .par_iter()
-        .filter_map(|&(a, p)| {
+        .map(|&(a, p)| {
             if cancelled() {
                 return None;
             }
@@ -96,7 +99,11 @@ pub(crate) fn run_jobs(
         })
         .collect();
     bar.finish_and_clear();
-    results
+    #[allow(
+        clippy::filter_map_identity,
+        reason = "flatten() would not collect in place"
+    )]
+    results.into_iter().filter_map(|r| r).collect()
 }
 
 /// The one order of results: arm order of the scenario, then patient id.
@@ -164,7 +171,7 @@ fn run_one(
                 &schedule.events,
                 scenario.settings.outcome_signal,
             )),
-            keep_trace.then_some(result.trace),
+            keep_trace.then(|| Box::new(result.trace)),
         ),
         Ok(Err(e)) => (Status::Failed(e.to_string()), None, None),
         Err(panic) => {

@@ -20,24 +20,34 @@ pub(crate) fn write_tables(
     signal: crate::closed_loop::OutcomeSignal,
 ) -> anyhow::Result<(Vec<String>, String)> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let patients = schema::patients(results);
+    let patients = schema::Patients(results);
     let summary = schema::summary(results);
     let mut markdown = schema::summary_markdown(title, results, signal);
     if let Some(w) = crate::plausibility::glucose_warning(results) {
         markdown.push_str(&format!("\n**Warning:** {w}.\n"));
     }
     let mut written = Vec::new();
+    // The patients table, a row per result, goes straight from the results to its files.
+    for (name, parquet_file) in [("patients.csv", false), ("patients.parquet", true)] {
+        let p = out.join(name);
+        atomic::write_with(&p, |f| {
+            let mut w = std::io::BufWriter::new(f);
+            if parquet_file {
+                parquet::write(&mut w, &patients).map_err(std::io::Error::other)?;
+            } else {
+                csv_out::write(&mut w, &patients)?;
+            }
+            std::io::Write::flush(&mut w)
+        })
+        .with_context(|| format!("writing {}", p.display()))?;
+        written.push(name.to_string());
+    }
     let mut write = |name: &str, bytes: Vec<u8>| -> anyhow::Result<()> {
         let p = out.join(name);
         atomic::write(&p, &bytes).with_context(|| format!("writing {}", p.display()))?;
         written.push(name.to_string());
         Ok(())
     };
-    write("patients.csv", csv_out::to_bytes(&patients))?;
-    write(
-        "patients.parquet",
-        parquet::to_bytes(&patients).context("encoding patients.parquet")?,
-    )?;
     write("summary.csv", csv_out::to_bytes(&summary))?;
     write(
         "summary.parquet",

@@ -243,7 +243,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Part, InputError> {
             status,
             days: header.days,
             outcome,
-            trace,
+            trace: trace.map(Box::new),
             spilled_trace: None,
             plasma_range_mg_dl: header
                 .plasma_range_bits
@@ -324,6 +324,7 @@ pub(crate) fn read_trace(spilled: &SpilledTrace) -> Result<Trace, InputError> {
     read(&spilled.part)?
         .result
         .trace
+        .map(|t| *t)
         .ok_or_else(|| InputError::new(&spilled.part, "trace_steps", "the part has no trace"))
 }
 
@@ -476,17 +477,19 @@ mod tests {
             outcome: Some(Outcome { values }),
             plasma_range_mg_dl: Some((99.0, 1e-300)),
             spilled_trace: None,
-            trace: with_trace.then(|| Trace {
-                cgm_mg_dl: vec![100.0, 101.5],
-                plasma_glucose_mg_dl: vec![99.0, 1e-300],
-                insulin_u: vec![0.1, 0.2],
-                pramlintide_mcg: vec![0.0, 0.6],
-                carbs_g: vec![0.0, 45.0],
-                rescue_g: vec![0.0, 0.0],
-                mdd_bolus_u: vec![0.0, 3.1],
-                exercise_pct_vo2max: vec![0.0, 60.0],
-                hazards: Vec::new(),
-                hazard_mask: Vec::new(),
+            trace: with_trace.then(|| {
+                Box::new(Trace {
+                    cgm_mg_dl: vec![100.0, 101.5],
+                    plasma_glucose_mg_dl: vec![99.0, 1e-300],
+                    insulin_u: vec![0.1, 0.2],
+                    pramlintide_mcg: vec![0.0, 0.6],
+                    carbs_g: vec![0.0, 45.0],
+                    rescue_g: vec![0.0, 0.0],
+                    mdd_bolus_u: vec![0.0, 3.1],
+                    exercise_pct_vo2max: vec![0.0, 60.0],
+                    hazards: Vec::new(),
+                    hazard_mask: Vec::new(),
+                })
             }),
         }
     }

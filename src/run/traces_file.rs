@@ -232,7 +232,7 @@ mod tests {
             outcome: Some(crate::metrics::Outcome {
                 values: [Some(1.0); crate::metrics::COLUMNS.len()],
             }),
-            trace: Some(trace),
+            trace: Some(Box::new(trace)),
             spilled_trace: None,
             plasma_range_mg_dl: None,
         };

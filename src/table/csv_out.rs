@@ -1,26 +1,32 @@
 //! CSV writer. Floats use Rust's shortest round-trip formatting (deterministic, and exactly
 //! the value written to Parquet); missing values are empty cells.
 
-use super::{ColumnData, Table};
+use super::{Cell, Cells, Table};
 
 pub(crate) fn to_bytes(table: &Table) -> Vec<u8> {
-    let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
-    w.write_record(table.columns.iter().map(|c| c.name.as_str()))
-        .expect("writing to memory cannot fail");
-    let mut record: Vec<String> = Vec::with_capacity(table.columns.len());
+    let mut bytes = Vec::new();
+    write(&mut bytes, table).expect("writing to memory cannot fail");
+    bytes
+}
+
+/// Writes `table` as CSV into `out`, a row at a time (nothing of the table is copied).
+pub(crate) fn write(out: impl std::io::Write, table: &dyn Cells) -> std::io::Result<()> {
+    let mut w = csv::WriterBuilder::new().from_writer(out);
+    w.write_record(table.names())?;
+    let columns = table.names().len();
+    let mut record: Vec<String> = Vec::with_capacity(columns);
     for row in 0..table.rows() {
         record.clear();
-        for c in &table.columns {
-            record.push(match &c.data {
-                ColumnData::Text(v) => v[row].clone(),
-                ColumnData::Int(v) => v[row].to_string(),
-                ColumnData::Float(v) => v[row].map_or_else(String::new, |x| x.to_string()),
+        for c in 0..columns {
+            record.push(match table.cell(row, c) {
+                Cell::Text(v) => v.to_string(),
+                Cell::Int(v) => v.to_string(),
+                Cell::Float(v) => v.map_or_else(String::new, |x| x.to_string()),
             });
         }
-        w.write_record(&record)
-            .expect("writing to memory cannot fail");
+        w.write_record(&record)?;
     }
-    w.into_inner().expect("flushing memory cannot fail")
+    w.flush()
 }
 
 #[cfg(test)]

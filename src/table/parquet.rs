@@ -5,31 +5,65 @@
 //! `large_string`, not the newer `string_view`, which pyarrow cannot filter on and pyarrow 14
 //! cannot open at all.
 
-use super::{ColumnData, Table};
+use super::{Cell, Cells, Kind, Table};
 use polars::prelude::*;
 
 pub(crate) fn to_bytes(table: &Table) -> PolarsResult<Vec<u8>> {
-    let mut df = frame(table)?;
     let mut buf = Vec::new();
-    writer(&mut buf, &df).finish(&mut df)?;
+    write(&mut buf, table)?;
     Ok(buf)
 }
 
+/// Writes `table` as Parquet into `out`. The table is copied once, into the DataFrame the
+/// encoder needs, a column at a time from its cells.
+pub(crate) fn write(out: impl std::io::Write, table: &dyn Cells) -> PolarsResult<()> {
+    let mut df = frame(table)?;
+    writer(out, &df).finish(&mut df)?;
+    Ok(())
+}
+
 /// The table as a one-chunk DataFrame.
-pub(crate) fn frame(table: &Table) -> PolarsResult<DataFrame> {
+pub(crate) fn frame(table: &dyn Cells) -> PolarsResult<DataFrame> {
+    let rows = table.rows();
     let columns: Vec<Column> = table
-        .columns
-        .iter()
-        .map(|c| {
-            let name: PlSmallStr = c.name.as_str().into();
-            match &c.data {
-                ColumnData::Text(v) => Column::new(name, v.as_slice()),
-                ColumnData::Int(v) => Column::new(name, v.as_slice()),
-                ColumnData::Float(v) => Column::new(name, v.as_slice()),
+        .names()
+        .into_iter()
+        .zip(table.kinds())
+        .enumerate()
+        .map(|(c, (name, kind))| {
+            let name: PlSmallStr = name.into();
+            match kind {
+                Kind::Text => {
+                    let v: Vec<&str> = (0..rows)
+                        .map(|r| match table.cell(r, c) {
+                            Cell::Text(s) => s,
+                            other => unreachable!("a text column holds {other:?}"),
+                        })
+                        .collect();
+                    Column::new(name, v)
+                }
+                Kind::Int => {
+                    let v: Vec<i64> = (0..rows)
+                        .map(|r| match table.cell(r, c) {
+                            Cell::Int(x) => x,
+                            other => unreachable!("an integer column holds {other:?}"),
+                        })
+                        .collect();
+                    Column::new(name, v)
+                }
+                Kind::Float => {
+                    let v: Vec<Option<f64>> = (0..rows)
+                        .map(|r| match table.cell(r, c) {
+                            Cell::Float(x) => x,
+                            other => unreachable!("a float column holds {other:?}"),
+                        })
+                        .collect();
+                    Column::new(name, v)
+                }
             }
         })
         .collect();
-    DataFrame::new(table.rows(), columns)
+    DataFrame::new(rows, columns)
 }
 
 /// Our Parquet writer's settings for tables shaped like `df`: Snappy, and the Arrow schema at

@@ -1,67 +1,66 @@
 //! The run tables, defined once: `patients` (one row per arm x patient), `summary` (one row
 //! per arm: mean and SD across the arm's successful patients) and `traces` (one row per
-//! arm x patient x 5-min step). CSV and Parquet are written from the same [`Table`].
+//! arm x patient x 5-min step). CSV and Parquet are written from the same cells ([`Cells`]).
 
 use super::markdown;
-use super::{ColumnData, Table};
+use super::{Cell, Cells, ColumnData, Kind, Table};
 use crate::metrics::COLUMNS;
 use crate::patient_result::{PatientResult, Status};
 use crate::stats;
 
-pub fn patients(results: &[PatientResult]) -> Table {
-    let mut t = Table::default();
-    t.push(
-        "arm",
-        ColumnData::Text(results.iter().map(|r| r.arm.clone()).collect()),
-    );
-    t.push(
-        "patient_id",
-        ColumnData::Text(results.iter().map(|r| r.patient_id.clone()).collect()),
-    );
-    t.push(
-        "status",
-        ColumnData::Text(
-            results
-                .iter()
-                .map(|r| {
-                    if r.status == Status::Ok {
-                        "ok"
-                    } else {
-                        "failed"
-                    }
-                    .to_string()
-                })
-                .collect(),
-        ),
-    );
-    t.push(
-        "error",
-        ColumnData::Text(
-            results
-                .iter()
-                .map(|r| match &r.status {
-                    Status::Ok => String::new(),
-                    Status::Failed(m) => m.clone(),
-                })
-                .collect(),
-        ),
-    );
-    t.push(
-        "days",
-        ColumnData::Int(results.iter().map(|r| i64::from(r.days)).collect()),
-    );
-    for (i, name) in COLUMNS.iter().enumerate() {
-        t.push(
-            name,
-            ColumnData::Float(
-                results
-                    .iter()
-                    .map(|r| r.outcome.as_ref().and_then(|o| o.values[i]))
-                    .collect(),
-            ),
-        );
+/// The patients table of `results` (already sorted), read from them cell by cell when it is
+/// written: a run's results are its rows, and a large run's table is never copied.
+pub struct Patients<'a>(pub &'a [PatientResult]);
+
+/// The patients table's columns before the outcome columns ([`COLUMNS`]).
+const PATIENT_COLUMNS: [(&str, Kind); 5] = [
+    ("arm", Kind::Text),
+    ("patient_id", Kind::Text),
+    ("status", Kind::Text),
+    ("error", Kind::Text),
+    ("days", Kind::Int),
+];
+
+impl Cells for Patients<'_> {
+    fn names(&self) -> Vec<&str> {
+        PATIENT_COLUMNS
+            .iter()
+            .map(|c| c.0)
+            .chain(COLUMNS.iter().copied())
+            .collect()
     }
-    t
+    fn kinds(&self) -> Vec<Kind> {
+        PATIENT_COLUMNS
+            .iter()
+            .map(|c| c.1)
+            .chain(COLUMNS.iter().map(|_| Kind::Float))
+            .collect()
+    }
+    fn rows(&self) -> usize {
+        self.0.len()
+    }
+    fn cell(&self, row: usize, column: usize) -> Cell<'_> {
+        let r = &self.0[row];
+        match column {
+            0 => Cell::Text(&r.arm),
+            1 => Cell::Text(&r.patient_id),
+            2 => Cell::Text(if r.status == Status::Ok {
+                "ok"
+            } else {
+                "failed"
+            }),
+            3 => Cell::Text(match &r.status {
+                Status::Ok => "",
+                Status::Failed(m) => m,
+            }),
+            4 => Cell::Int(i64::from(r.days)),
+            c => Cell::Float(
+                r.outcome
+                    .as_ref()
+                    .and_then(|o| o.values[c - PATIENT_COLUMNS.len()]),
+            ),
+        }
+    }
 }
 
 /// Per-arm statistics of one outcome column over the arm's successful patients.
