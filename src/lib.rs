@@ -28,7 +28,7 @@
 //! | [`calibrate`] | calibration protocols, their search and report |
 //! | [`paper`], [`validate`] | our runs beside the paper's tables and the published trials |
 //! | [`mdd`] | the meal detector's training data and training |
-//! | [`twin`] | a person's own record (so far: read and normalised) |
+//! | [`twin`] | a person's own record, read and normalised, and a UVA/Padova twin fitted to it (MAP and ensemble MCMC) |
 //! | [`plausibility`] | results checked against what physics allows |
 //! | [`cli`] | the command line: arguments, printing, exit codes |
 //! | [`error`], [`input_file`], [`csv_input`], [`toml_input`], [`output_guard`], [`atomic`] | reading the user's files with located errors; writing without harm |

@@ -71,7 +71,7 @@ pub mod idx {
 /// The fastest eating, g/min (simglucose's patient).
 pub(crate) const EAT_RATE_G_PER_MIN: f64 = 5.0;
 /// pmol of insulin per U.
-const PMOL_PER_U: f64 = 6000.0;
+pub(crate) const PMOL_PER_U: f64 = 6000.0;
 
 /// One patient's parameters, named as in the simglucose file (docs/model.md).
 #[derive(Clone, Debug, PartialEq)]

@@ -1,8 +1,16 @@
-//! A person's twin (docs/twin.md). Built so far: reading a person's own record
-//! ([`record`]: the plain layout, mg/dL or mmol/L, offsets, gaps and duplicates reported)
-//! and its normalised form on the 5-minute grid ([`import`], `trial twin import`). Fitting a
-//! virtual patient to the record, sampling its posterior and replaying the record under
-//! other arms are not built yet.
+//! A person's twin (docs/twin.md): a person's own record read and checked ([`record`]; on
+//! the 5-minute grid, [`import`]), and a UVA/Padova patient fitted to it ([`fit`]): the
+//! identified parameters and the patient they make ([`parameters`]), the prior from a shipped
+//! population ([`population`]), the record's inputs replayed on a twin ([`replay`]), the
+//! ensemble sampler ([`sampler`]) and the files a fit writes ([`fit_output`]).
 
+pub mod fit;
+pub mod fit_output;
 pub mod import;
+pub mod parameters;
+pub mod population;
 pub mod record;
+pub mod replay;
+pub mod sampler;
+#[cfg(test)]
+pub mod synthetic;

@@ -96,3 +96,130 @@ fn import_refuses_an_out_that_is_a_link_or_a_pipe() {
     );
     assert_eq!(std::fs::read_to_string(&target).unwrap(), "mine\n");
 }
+
+/// `trial twin fit` on the committed synthetic day (src/twin/synthetic.rs says how it was
+/// made; its truth is below), with the command scenarios/twin_example.toml names.
+fn fit_synthetic_day(out: &Path, extra: &[&str]) -> Output {
+    let record = root().join("tests/twin/synthetic_uva_day.csv");
+    let mut args = vec![
+        "twin",
+        "fit",
+        record.to_str().unwrap(),
+        "--weight",
+        "75",
+        "--base",
+        "adult#001",
+        "--draws",
+        "100",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    trial(&args)
+}
+
+/// A UVA/Padova twin fitted to UVA/Padova data of a known twin (same family, same base
+/// patient) finds every true parameter inside its 90 % posterior interval, follows the
+/// record to about the sensor noise, and writes the committed example's cohort and meals.
+#[test]
+fn a_twin_fitted_to_a_known_twins_day_recovers_its_parameters() {
+    // The truth of tests/twin/synthetic_uva_day.csv (src/twin/synthetic.rs, TRUTH).
+    let truth = [
+        ("insulin_sensitivity_x", 1.3),
+        ("absorption_x", 0.8),
+        ("gastric_emptying_x", 1.25),
+        ("basal_glucose_mg_dl", 125.0),
+        ("cgm_sd_mg_dl", 6.0),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fit");
+    let o = fit_synthetic_day(&out, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let draws = std::fs::read_to_string(out.join("draws.csv")).unwrap();
+    let mut lines = draws.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 100);
+    for (name, true_value) in truth {
+        let c = header.iter().position(|h| *h == name).unwrap() - 1;
+        let mut v: Vec<f64> = rows.iter().map(|r| r[c]).collect();
+        v.sort_by(f64::total_cmp);
+        let (lo, hi) = (v[5], v[94]);
+        assert!(
+            lo <= true_value && true_value <= hi,
+            "{name}: truth {true_value} outside the 90 % interval {lo}-{hi}"
+        );
+    }
+    let report = std::fs::read_to_string(out.join("fit.md")).unwrap();
+    let mard: f64 = report
+        .split("MAP twin MARD ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        mard < 6.0,
+        "MARD {mard} %: the noise alone is about 4 %\n{report}"
+    );
+    for (written, committed) in [
+        ("cohort.csv", "cohorts/twin_example.csv"),
+        ("meals.csv", "scenarios/twin_example_meals.csv"),
+    ] {
+        assert!(
+            std::fs::read(out.join(written)).unwrap()
+                == std::fs::read(root().join(committed)).unwrap(),
+            "{written} differs from {committed}: regenerate with the command in scenarios/twin_example.toml"
+        );
+    }
+}
+
+#[test]
+fn a_fit_refuses_what_it_cannot_do_with_exit_2_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fit");
+    for (extra, want) in [
+        (vec!["--model", "ohsu"], "--model"),
+        (vec!["--weight", "0"], "--weight"),
+        (vec!["--base", "nobody"], "--base"),
+        (vec!["--walkers", "7"], "--walkers"),
+        (vec!["--draws", "0"], "--draws"),
+    ] {
+        let o = fit_synthetic_day(&out, &extra);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(want), "{extra:?}: {}", stderr(&o));
+        assert!(!out.exists(), "{extra:?} wrote {}", out.display());
+    }
+    // A record without basal rates: the twin's steady state needs one.
+    let record = dir.path().join("no_basal.csv");
+    let mut text = String::from("time,cgm_mg_dl,carbs_g\n");
+    for k in 0..24 {
+        text.push_str(&format!(
+            "2025-01-06 {:02}:{:02},{},\n",
+            6 + k / 12,
+            (k % 12) * 5,
+            120 + k
+        ));
+    }
+    std::fs::write(&record, text).unwrap();
+    let o = trial(&[
+        "twin",
+        "fit",
+        record.to_str().unwrap(),
+        "--weight",
+        "70",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no_basal.csv") && stderr(&o).contains("basal_u_per_h"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+}

@@ -1,0 +1,227 @@
+//! What a twin identifies from a record, and the UVA/Padova patient it makes (docs/twin.md,
+//! "What is fitted"): a base patient of a shipped population, with the person's weight, its
+//! insulin sensitivity, meal absorption and gastric emptying scaled, and its basal steady
+//! state moved to the fitted basal glucose under the record's own basal rate.
+//!
+//! The steady state is closed-form. With no meal and the infusion u (pmol/kg/min):
+//!   Isc1 = u / (ka1 + kd), Isc2 = kd Isc1 / ka2, and since ka1 Isc1 + ka2 Isc2 = u,
+//!   Ip = u / (m2 + m4 - m1 m2 / (m1 + m30)), Il = m2 Ip / (m1 + m30),
+//!   Ib = I1 = Id = Ip / Vi, X = 0.
+//! At plasma glucose Gb, Gp = Gb Vg; Gt solves k1 Gp - k2 Gt = Vm0 Gt / (Km0 + Gt) (X = 0, so
+//! Vmx plays no part), a quadratic with one positive root; Gs = Gp; and endogenous production
+//! must balance what leaves plasma, EGPb = Fsnc + renal(Gp) + k1 Gp - k2 Gt, which sets
+//! kp1 = EGPb + kp2 Gp + kp3 Id. (k1 Gp - k2 Gt = Vm0 Gt / (Km0 + Gt) > 0, so EGPb > 0: every
+//! positive basal glucose has its steady state.)
+
+use crate::plant::uva_padova::{PMOL_PER_U, UvaPadovaParams, idx};
+
+/// The identified quantities, each on the scale the sampler moves it on (the log of a
+/// positive number), in this order.
+pub(crate) const NAMES: [&str; 5] = [
+    "insulin_sensitivity_x",
+    "absorption_x",
+    "gastric_emptying_x",
+    "basal_glucose_mg_dl",
+    "cgm_sd_mg_dl",
+];
+
+/// One point of the twin's parameter space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Theta {
+    /// Vmx and kp3 (insulin's action on glucose use and on production) x this.
+    pub insulin_sensitivity_x: f64,
+    /// kabs (the gut's absorption) x this.
+    pub absorption_x: f64,
+    /// kmax and kmin (gastric emptying) x this.
+    pub gastric_emptying_x: f64,
+    /// Plasma glucose of the basal steady state, mg/dL.
+    pub basal_glucose_mg_dl: f64,
+    /// SD of a CGM reading about the twin's interstitial glucose, mg/dL (sensor error and
+    /// what the model cannot follow).
+    pub cgm_sd_mg_dl: f64,
+}
+
+impl Theta {
+    /// From the sampler's coordinates (the logs of [`NAMES`]).
+    pub(crate) fn from_log(z: &[f64]) -> Theta {
+        Theta {
+            insulin_sensitivity_x: z[0].exp(),
+            absorption_x: z[1].exp(),
+            gastric_emptying_x: z[2].exp(),
+            basal_glucose_mg_dl: z[3].exp(),
+            cgm_sd_mg_dl: z[4].exp(),
+        }
+    }
+
+    pub(crate) fn values(self) -> [f64; 5] {
+        [
+            self.insulin_sensitivity_x,
+            self.absorption_x,
+            self.gastric_emptying_x,
+            self.basal_glucose_mg_dl,
+            self.cgm_sd_mg_dl,
+        ]
+    }
+}
+
+/// Why a point of parameter space makes no patient.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub(crate) enum TwinError {
+    #[error("basal glucose must be positive and finite, got {0} mg/dL")]
+    BadGlucose(f64),
+    #[error("the record's basal rate at its start must be positive, got {0} U/h")]
+    NoBasal(f64),
+}
+
+/// The twin of `base` at `theta`, weighing `weight_kg`, at its basal steady state under
+/// `basal_u_per_h`.
+pub(crate) fn twin_params(
+    base: &UvaPadovaParams,
+    weight_kg: f64,
+    basal_u_per_h: f64,
+    theta: Theta,
+) -> Result<UvaPadovaParams, TwinError> {
+    let mut p = base.clone();
+    p.bw_kg = weight_kg;
+    p.vmx *= theta.insulin_sensitivity_x;
+    p.kp3 *= theta.insulin_sensitivity_x;
+    p.kabs *= theta.absorption_x;
+    p.kmax *= theta.gastric_emptying_x;
+    p.kmin *= theta.gastric_emptying_x;
+    set_steady_state(&mut p, theta.basal_glucose_mg_dl, basal_u_per_h)?;
+    Ok(p)
+}
+
+/// Moves `p`'s basal steady state to plasma glucose `gb_mg_dl` under `basal_u_per_h` (module
+/// header): u2ss, Ib, EGPb, Gb, kp1 and the 13 initial states.
+pub(crate) fn set_steady_state(
+    p: &mut UvaPadovaParams,
+    gb_mg_dl: f64,
+    basal_u_per_h: f64,
+) -> Result<(), TwinError> {
+    if !(basal_u_per_h > 0.0 && basal_u_per_h.is_finite()) {
+        return Err(TwinError::NoBasal(basal_u_per_h));
+    }
+    if !(gb_mg_dl > 0.0 && gb_mg_dl.is_finite()) {
+        return Err(TwinError::BadGlucose(gb_mg_dl));
+    }
+    let u = basal_u_per_h * PMOL_PER_U / (60.0 * p.bw_kg);
+    let isc1 = u / (p.ka1 + p.kd);
+    let isc2 = p.kd * isc1 / p.ka2;
+    let ip = u / (p.m2 + p.m4 - p.m1 * p.m2 / (p.m1 + p.m30));
+    let il = p.m2 * ip / (p.m1 + p.m30);
+    let ib = ip / p.vi;
+    let gp = gb_mg_dl * p.vg;
+    // -k2 Gt^2 + (k1 Gp - k2 Km0 - Vm0) Gt + k1 Gp Km0 = 0
+    let b = p.k1 * gp - p.k2 * p.km0 - p.vm0;
+    let gt = (b + (b * b + 4.0 * p.k2 * p.k1 * gp * p.km0).sqrt()) / (2.0 * p.k2);
+    let renal = if gp > p.ke2 {
+        p.ke1 * (gp - p.ke2)
+    } else {
+        0.0
+    };
+    let egpb = p.fsnc + renal + p.k1 * gp - p.k2 * gt;
+    p.u2ss = u;
+    p.ib = ib;
+    p.gb = gb_mg_dl;
+    p.egpb = egpb;
+    p.kp1 = egpb + p.kp2 * gp + p.kp3 * ib;
+    let mut x = [0.0; 13];
+    x[idx::GP] = gp;
+    x[idx::GT] = gt;
+    x[idx::IP] = ip;
+    x[idx::I1] = ib;
+    x[idx::ID] = ib;
+    x[idx::IL] = il;
+    x[idx::ISC1] = isc1;
+    x[idx::ISC2] = isc2;
+    x[idx::GS] = gp;
+    p.x0 = x;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cohort::Physiology;
+
+    fn adult_001() -> UvaPadovaParams {
+        let cohort = crate::twin::population::shipped().unwrap();
+        let p = cohort.iter().find(|p| p.id == "adult#001").unwrap();
+        match &p.physiology {
+            Physiology::UvaPadova(p) => (**p).clone(),
+            _ => unreachable!(),
+        }
+    }
+
+    #[test]
+    fn the_closed_form_steady_state_is_the_published_one_at_the_published_basal() {
+        // simglucose's own x0, Ib and kp1 for adult#001 come from its identification; the
+        // closed form at its own Gb and basal must land on them (to their printed digits).
+        let base = adult_001();
+        let mut p = base.clone();
+        set_steady_state(&mut p, base.gb, base.basal_u_per_h()).unwrap();
+        for (i, (a, b)) in p.x0.iter().zip(&base.x0).enumerate() {
+            assert!(
+                (a - b).abs() <= 2e-3 * b.abs().max(1e-3),
+                "state {i}: {a} vs published {b}"
+            );
+        }
+        assert!(
+            (p.ib - base.ib).abs() < 2e-3 * base.ib,
+            "{} {}",
+            p.ib,
+            base.ib
+        );
+        assert!(
+            (p.kp1 - base.kp1).abs() < 2e-3 * base.kp1,
+            "{} {}",
+            p.kp1,
+            base.kp1
+        );
+    }
+
+    #[test]
+    fn a_twin_holds_its_basal_glucose_on_the_basal_rate_for_a_day() {
+        use crate::plant::Plant;
+        let theta = Theta {
+            insulin_sensitivity_x: 1.4,
+            absorption_x: 0.7,
+            gastric_emptying_x: 1.2,
+            basal_glucose_mg_dl: 128.0,
+            cgm_sd_mg_dl: 5.0,
+        };
+        let p = twin_params(&adult_001(), 81.0, 0.9, theta).unwrap();
+        let mut plant = crate::plant::uva_padova::UvaPadovaPlant::new(
+            p,
+            crate::plant::pramlintide::GutSlowing::Paper,
+            1.0,
+        );
+        for k in 0..288 {
+            plant.advance(k * 5, 5, 0.9 * 5.0 / 60.0, 0.0).unwrap();
+        }
+        assert!((plant.glucose_mg_dl() - 128.0).abs() < 1e-6);
+        assert!((plant.sensed_glucose_mg_dl() - 128.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_zero_basal_and_a_non_positive_glucose_are_refused() {
+        let base = adult_001();
+        let theta = |g| Theta {
+            insulin_sensitivity_x: 1.0,
+            absorption_x: 1.0,
+            gastric_emptying_x: 1.0,
+            basal_glucose_mg_dl: g,
+            cgm_sd_mg_dl: 5.0,
+        };
+        assert!(matches!(
+            twin_params(&base, 70.0, 0.0, theta(120.0)),
+            Err(TwinError::NoBasal(_))
+        ));
+        assert!(matches!(
+            twin_params(&base, 70.0, 1.0, theta(-3.0)),
+            Err(TwinError::BadGlucose(_))
+        ));
+        assert!(twin_params(&base, 70.0, 1.0, theta(40.0)).is_ok_and(|p| p.egpb > 0.0));
+    }
+}
