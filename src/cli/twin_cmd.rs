@@ -1,6 +1,7 @@
 //! `trial twin import RECORD [--out FILE]`: a person's record read, checked and put on the
 //! 5-minute grid; `trial twin fit RECORD --weight KG --out DIR`: a UVA/Padova twin fitted to
-//! it, its posterior sampled (docs/twin.md).
+//! it, its posterior sampled; `trial twin replay RECORD --cohort TWIN.csv`: a record's inputs
+//! replayed on a twin (docs/twin.md).
 
 use super::{Failure, check_output_file};
 use crate::error::InputError;
@@ -60,6 +61,37 @@ pub enum TwinCommand {
         /// The directory the fit goes to.
         #[arg(long)]
         out: PathBuf,
+    },
+    /// Replay a record's own inputs (carbohydrate, boluses, basal) on every patient of a
+    /// twin cohort (`trial twin fit`'s cohort.csv or map.csv): the band of the twin's glucose
+    /// against the record's readings, from --from-min on (a held-out stretch).
+    Replay {
+        /// The record (it must give basal_u_per_h).
+        record: PathBuf,
+        /// The twin cohort.
+        #[arg(long)]
+        cohort: PathBuf,
+        /// Compare readings from this minute of the record on (0: all of it).
+        #[arg(long, default_value_t = 0)]
+        from_min: u32,
+        /// Where the band goes (CSV: minutes, reading, 5/50/95 %).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Threads (default: every core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// The credible bands of a run on a twin's draws (each patient one draw): every arm's
+    /// outcomes' 5/50/95 %, and with --baseline each other arm's draw-by-draw change from it.
+    Bands {
+        /// The run directory (`trial run SCENARIO --cohort TWIN/cohort.csv`).
+        run: PathBuf,
+        /// The arm the others are compared with, draw by draw.
+        #[arg(long)]
+        baseline: Option<String>,
+        /// Where the table goes (CSV); the Markdown is printed.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -137,7 +169,9 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
                 .unwrap_or_else(|| PathBuf::from(population::SHIPPED));
             let pop = population::params(&cohort, &pop_path)?;
             let (base_id, base_params) = population::base(&pop, base.as_deref(), weight_kg)?;
-            let prior = population::Prior::of(&pop, &pop_path)?;
+            // (A record without readings is refused by the fit before its prior is used.)
+            let first_reading = r.cgm_mg_dl.iter().flatten().next().copied();
+            let prior = population::Prior::of(&pop, &pop_path, first_reading.unwrap_or(f64::NAN))?;
             let options = FitOptions {
                 weight_kg,
                 draws,
@@ -170,5 +204,104 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
             println!("wrote {} in {}", written.join(", "), out.display());
             Ok(ExitCode::SUCCESS)
         }
+        TwinCommand::Replay {
+            record: path,
+            cohort,
+            from_min,
+            out,
+            threads,
+        } => replay(&path, &cohort, from_min, out.as_deref(), threads),
+        TwinCommand::Bands { run, baseline, out } => {
+            if let Some(out) = &out {
+                check_output_file("--out", out)?;
+            }
+            let metrics: Vec<String> = crate::metrics::COLUMNS
+                .iter()
+                .map(|c| c.to_string())
+                .collect();
+            let r = crate::compare::Run::read(&run, &metrics)?;
+            if let Some(b) = &baseline {
+                if !r.arms.contains(b) {
+                    return Err(InputError::arg(
+                        "--baseline",
+                        format!(
+                            "`{b}` is not an arm of {} (arms: {})",
+                            run.display(),
+                            r.arms.join(", ")
+                        ),
+                    )
+                    .into());
+                }
+            }
+            let names: Vec<&str> = crate::metrics::COLUMNS.to_vec();
+            let t = crate::twin::bands::table(&r, &names, baseline.as_deref());
+            print!("{}", crate::twin::bands::markdown(&t));
+            if let Some(out) = &out {
+                crate::atomic::write(out, &crate::table::csv_out::to_bytes(&t))
+                    .with_context(|| format!("writing {}", out.display()))?;
+                println!("wrote {}", out.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
     }
+}
+
+fn replay(
+    path: &std::path::Path,
+    cohort_path: &std::path::Path,
+    from_min: u32,
+    out: Option<&std::path::Path>,
+    threads: Option<usize>,
+) -> Result<ExitCode, Failure> {
+    use crate::twin::replay as r;
+    if let Some(out) = out {
+        check_output_file("--out", out)?;
+        crate::output_guard::refuse_overwriting_inputs(
+            "--out",
+            [path, cohort_path],
+            &[out.to_path_buf()],
+        )?;
+    }
+    let rec = record::read(path)?;
+    let inputs = r::Inputs::of(&rec).ok_or_else(|| {
+        InputError::new(
+            path,
+            "basal_u_per_h",
+            "the record has no basal_u_per_h column: a replay needs the basal rate",
+        )
+    })?;
+    let cohort = crate::cohort::load(cohort_path)?;
+    let from_bin = (from_min / crate::units::CONTROL_PERIOD_MIN) as usize;
+    let readings = r::readings(&rec, from_bin);
+    if readings.is_empty() {
+        return Err(InputError::arg(
+            "--from-min",
+            format!("the record has no reading from minute {from_min} on"),
+        )
+        .into());
+    }
+    let pool = super::thread_pool(threads)?;
+    let replays = pool
+        .install(|| r::replay_cohort(&cohort, &inputs))
+        .map_err(|why| InputError::new(cohort_path, "(cohort)", why))?;
+    let band = r::band(&replays);
+    let median: Vec<f64> = band.iter().map(|b| b[1]).collect();
+    let a = r::agreement(&readings, &median);
+    println!(
+        "{} replayed on {} patient(s) of {}: from minute {from_min}, {} readings; the median twin's \
+         MARD {:.2} %, RMSE {:.2} mg/dL; {:.1} % of readings inside the twin's 5-95 % band",
+        path.display(),
+        cohort.len(),
+        cohort_path.display(),
+        readings.len(),
+        a.mard_pct,
+        a.rmse_mg_dl,
+        r::coverage_pct(&readings, &band)
+    );
+    if let Some(out) = out {
+        crate::atomic::write(out, r::band_csv(&rec, &band).as_bytes())
+            .with_context(|| format!("writing {}", out.display()))?;
+        println!("wrote {}", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }

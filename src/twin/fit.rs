@@ -4,10 +4,10 @@
 //! the record's likelihood: every CGM reading normal about the twin's CGM-site glucose with
 //! the fitted SD.
 
-use super::parameters::{Theta, TwinError, twin_params};
+use super::parameters::{N, Theta, TwinError, twin_params};
 use super::population::{Prior, SUPPORT_SD};
 use super::record::Record;
-use super::replay::{Inputs, replay};
+use super::replay::{Agreement, Inputs, agreement, band, readings, replay};
 use super::sampler::{self, Chains, Plan};
 use crate::cohort::{Physiology, Therapy, VirtualPatient};
 use crate::plant::uva_padova::UvaPadovaParams;
@@ -31,14 +31,6 @@ impl FitOptions {
     pub const DEFAULT_WALKERS: usize = 32;
     pub const DEFAULT_BURN_IN: usize = 1000;
     pub const DEFAULT_ITERATIONS: usize = 2000;
-}
-
-/// How far a twin's glucose is from the record's readings.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Agreement {
-    /// Mean absolute relative difference, %.
-    pub mard_pct: f64,
-    pub rmse_mg_dl: f64,
 }
 
 /// A fitted twin.
@@ -137,24 +129,6 @@ pub(crate) fn record_therapy(inputs: &Inputs, record: &Record) -> Therapy {
     }
 }
 
-fn agreement(readings: &[(usize, f64)], g: &[f64]) -> Agreement {
-    let n = readings.len() as f64;
-    Agreement {
-        mard_pct: 100.0
-            * readings
-                .iter()
-                .map(|&(k, y)| (g[k] - y).abs() / y)
-                .sum::<f64>()
-            / n,
-        rmse_mg_dl: (readings
-            .iter()
-            .map(|&(k, y)| (g[k] - y).powi(2))
-            .sum::<f64>()
-            / n)
-            .sqrt(),
-    }
-}
-
 /// Why a record cannot be fitted: the record's column (or `(record)`) and the reason.
 pub(crate) type Refusal = (&'static str, String);
 
@@ -180,12 +154,7 @@ pub(crate) fn fit(
             ),
         ));
     }
-    let readings: Vec<(usize, f64)> = record
-        .cgm_mg_dl
-        .iter()
-        .enumerate()
-        .filter_map(|(k, y)| y.map(|y| (k, y)))
-        .collect();
+    let readings = readings(record, 0);
     if readings.len() < 12 {
         return Err((
             "cgm_mg_dl",
@@ -207,7 +176,7 @@ pub(crate) fn fit(
     // started at the prior's centre with basal glucose at the first reading, and restarted
     // once from its best point.
     let to_z = |u: &[f64]| -> Vec<f64> {
-        (0..5)
+        (0..N)
             .map(|i| prior.mean[i] + prior.sd[i] * SUPPORT_SD * (2.0 * u[i] - 1.0))
             .collect()
     };
@@ -217,7 +186,7 @@ pub(crate) fn fit(
         -post.log_density(&to_z(u))
     };
     let first = post.readings[0].1.ln();
-    let mut start = vec![0.5; 5];
+    let mut start = vec![0.5; N];
     start[3] = (0.5 + (first - prior.mean[3]) / (2.0 * SUPPORT_SD * prior.sd[3])).clamp(0.0, 1.0);
     let (u, _) = crate::calibrate::search::nelder_mead(&start, 0.1, 1500, &mut objective);
     let (u, neg) = crate::calibrate::search::nelder_mead(&u, 0.02, 1000, &mut objective);
@@ -234,7 +203,7 @@ pub(crate) fn fit(
     let mut rng = crate::rng::Rng::from_seed(options.seed);
     let start: Vec<Vec<f64>> = (0..options.walkers)
         .map(|_| {
-            (0..5)
+            (0..N)
                 .map(|i| z_map[i] + 0.01 * prior.sd[i] * rng.normal())
                 .collect()
         })
@@ -257,13 +226,7 @@ pub(crate) fn fit(
     };
     let map_glucose = glucose(map);
     let replays: Vec<Vec<f64>> = draws.par_iter().map(|(t, _)| glucose(*t)).collect();
-    let band: Vec<[f64; 3]> = (0..inputs.bins())
-        .map(|k| {
-            let mut at: Vec<f64> = replays.iter().map(|g| g[k]).collect();
-            at.sort_by(f64::total_cmp);
-            [0.05, 0.5, 0.95].map(|q| crate::stats::quantile_sorted(&at, q))
-        })
-        .collect();
+    let band = band(&replays);
     let median: Vec<f64> = band.iter().map(|b| b[1]).collect();
     Ok(Fit {
         base_id: base_id.to_string(),

@@ -3,8 +3,9 @@
 //! draws' parameters, the record beside the twin's band, the record's meals as a scenario's
 //! meal file, and the fit report.
 
-use super::fit::{Agreement, Fit, FitOptions, patient};
+use super::fit::{Fit, FitOptions, patient};
 use super::parameters::NAMES;
+use super::replay::Agreement;
 use crate::units::CONTROL_PERIOD_MIN;
 use std::fmt::Write as _;
 use std::path::Path;

@@ -1,7 +1,8 @@
 //! What a twin identifies from a record, and the UVA/Padova patient it makes (docs/twin.md,
 //! "What is fitted"): a base patient of a shipped population, with the person's weight, its
-//! insulin sensitivity, meal absorption and gastric emptying scaled, and its basal steady
-//! state moved to the fitted basal glucose under the record's own basal rate.
+//! insulin sensitivity, meal absorption and gastric emptying scaled, its basal steady state
+//! moved to the fitted basal glucose under the record's own basal rate, and its glucose
+//! started at the fitted start glucose.
 //!
 //! The steady state is closed-form. With no meal and the infusion u (pmol/kg/min):
 //!   Isc1 = u / (ka1 + kd), Isc2 = kd Isc1 / ka2, and since ka1 Isc1 + ka2 Isc2 = u,
@@ -17,13 +18,17 @@ use crate::plant::uva_padova::{PMOL_PER_U, UvaPadovaParams, idx};
 
 /// The identified quantities, each on the scale the sampler moves it on (the log of a
 /// positive number), in this order.
-pub(crate) const NAMES: [&str; 5] = [
+pub(crate) const NAMES: [&str; N] = [
     "insulin_sensitivity_x",
     "absorption_x",
     "gastric_emptying_x",
     "basal_glucose_mg_dl",
+    "start_glucose_mg_dl",
     "cgm_sd_mg_dl",
 ];
+
+/// How many quantities a twin identifies.
+pub(crate) const N: usize = 6;
 
 /// One point of the twin's parameter space.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,6 +41,9 @@ pub(crate) struct Theta {
     pub gastric_emptying_x: f64,
     /// Plasma glucose of the basal steady state, mg/dL.
     pub basal_glucose_mg_dl: f64,
+    /// Plasma glucose at the record's start, mg/dL (the record need not start at the
+    /// steady state: its insulin does, its glucose starts here).
+    pub start_glucose_mg_dl: f64,
     /// SD of a CGM reading about the twin's interstitial glucose, mg/dL (sensor error and
     /// what the model cannot follow).
     pub cgm_sd_mg_dl: f64,
@@ -49,16 +57,18 @@ impl Theta {
             absorption_x: z[1].exp(),
             gastric_emptying_x: z[2].exp(),
             basal_glucose_mg_dl: z[3].exp(),
-            cgm_sd_mg_dl: z[4].exp(),
+            start_glucose_mg_dl: z[4].exp(),
+            cgm_sd_mg_dl: z[5].exp(),
         }
     }
 
-    pub(crate) fn values(self) -> [f64; 5] {
+    pub(crate) fn values(self) -> [f64; N] {
         [
             self.insulin_sensitivity_x,
             self.absorption_x,
             self.gastric_emptying_x,
             self.basal_glucose_mg_dl,
+            self.start_glucose_mg_dl,
             self.cgm_sd_mg_dl,
         ]
     }
@@ -89,7 +99,29 @@ pub(crate) fn twin_params(
     p.kmax *= theta.gastric_emptying_x;
     p.kmin *= theta.gastric_emptying_x;
     set_steady_state(&mut p, theta.basal_glucose_mg_dl, basal_u_per_h)?;
+    set_start_glucose(&mut p, theta.start_glucose_mg_dl)?;
     Ok(p)
+}
+
+/// Moves the initial glucose states to plasma glucose `g_mg_dl`: Gp = g Vg, Gt in
+/// equilibrium with it at basal insulin (the quadratic of the module header), Gs = Gp. The
+/// steady state (Gb, kp1, EGPb) and the insulin states are left as they are.
+pub(crate) fn set_start_glucose(p: &mut UvaPadovaParams, g_mg_dl: f64) -> Result<(), TwinError> {
+    if !(g_mg_dl > 0.0 && g_mg_dl.is_finite()) {
+        return Err(TwinError::BadGlucose(g_mg_dl));
+    }
+    let gp = g_mg_dl * p.vg;
+    p.x0[idx::GP] = gp;
+    p.x0[idx::GT] = tissue_glucose(p, gp);
+    p.x0[idx::GS] = gp;
+    Ok(())
+}
+
+/// Gt in equilibrium with Gp at basal insulin: the positive root of
+/// -k2 Gt^2 + (k1 Gp - k2 Km0 - Vm0) Gt + k1 Gp Km0 = 0.
+fn tissue_glucose(p: &UvaPadovaParams, gp: f64) -> f64 {
+    let b = p.k1 * gp - p.k2 * p.km0 - p.vm0;
+    (b + (b * b + 4.0 * p.k2 * p.k1 * gp * p.km0).sqrt()) / (2.0 * p.k2)
 }
 
 /// Moves `p`'s basal steady state to plasma glucose `gb_mg_dl` under `basal_u_per_h` (module
@@ -112,9 +144,7 @@ pub(crate) fn set_steady_state(
     let il = p.m2 * ip / (p.m1 + p.m30);
     let ib = ip / p.vi;
     let gp = gb_mg_dl * p.vg;
-    // -k2 Gt^2 + (k1 Gp - k2 Km0 - Vm0) Gt + k1 Gp Km0 = 0
-    let b = p.k1 * gp - p.k2 * p.km0 - p.vm0;
-    let gt = (b + (b * b + 4.0 * p.k2 * p.k1 * gp * p.km0).sqrt()) / (2.0 * p.k2);
+    let gt = tissue_glucose(p, gp);
     let renal = if gp > p.ke2 {
         p.ke1 * (gp - p.ke2)
     } else {
@@ -189,6 +219,7 @@ mod tests {
             absorption_x: 0.7,
             gastric_emptying_x: 1.2,
             basal_glucose_mg_dl: 128.0,
+            start_glucose_mg_dl: 128.0,
             cgm_sd_mg_dl: 5.0,
         };
         let p = twin_params(&adult_001(), 81.0, 0.9, theta).unwrap();
@@ -212,6 +243,7 @@ mod tests {
             absorption_x: 1.0,
             gastric_emptying_x: 1.0,
             basal_glucose_mg_dl: g,
+            start_glucose_mg_dl: 120.0,
             cgm_sd_mg_dl: 5.0,
         };
         assert!(matches!(

@@ -2,7 +2,7 @@
 //! (`cohorts/uva_padova_30.csv`, built into the program; or another UVA/Padova cohort given
 //! with `--population`), which gives the base patient and the prior (docs/twin.md, "Prior").
 
-use super::parameters::NAMES;
+use super::parameters::{N, NAMES};
 use crate::cohort::{Physiology, VirtualPatient};
 use crate::error::InputError;
 use crate::plant::uva_padova::UvaPadovaParams;
@@ -73,14 +73,18 @@ pub(crate) const SUPPORT_SD: f64 = 4.0;
 /// A normal prior on each log coordinate of the identified parameters, truncated.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Prior {
-    pub mean: [f64; 5],
-    pub sd: [f64; 5],
+    pub mean: [f64; N],
+    pub sd: [f64; N],
 }
 
 /// The log-SD of the prior on basal glucose. The shipped patients' Gb all lie within about
 /// 10 % of 140 mg/dL (a log-SD of 0.04), far narrower than people's fasting glucose; a log-SD
 /// of 0.3 (5-95 %: about 0.6-1.6 x the centre) lets the record decide.
 const BASAL_GLUCOSE_LOG_SD: f64 = 0.3;
+
+/// The log-SD of the prior on start glucose, centred on the record's first reading (which
+/// may come hours after the start: a CGM's warm-up): 0.3, as basal glucose's.
+const START_GLUCOSE_LOG_SD: f64 = 0.3;
 
 /// The SD of a CGM reading about the model's glucose, before the record is seen: a median
 /// of 10 mg/dL (sensor error of about 5-10 % MARD, and model error), within a factor of
@@ -91,12 +95,14 @@ impl Prior {
     /// The prior of a twin of `base` in `population`: each multiplier's log centred on 1 (the
     /// base's own value) with the population's SD of the log of that parameter (Vmx for
     /// insulin sensitivity, kabs, kmax); the log of basal glucose centred on the population's
-    /// mean log Gb with the wider SD above; the CGM error as above.
+    /// mean log Gb with the wider SD above; the log of start glucose centred on the record's
+    /// first reading; the CGM error as above.
     /// A population whose parameter has no spread (or is not positive) gives no prior: the
     /// error names `path` and the column.
     pub(crate) fn of(
         population: &[(String, UvaPadovaParams)],
         path: &Path,
+        first_reading_mg_dl: f64,
     ) -> Result<Prior, InputError> {
         let spread = |column: &str, f: &dyn Fn(&UvaPadovaParams) -> f64| {
             let logs: Vec<f64> = population.iter().map(|(_, p)| f(p).ln()).collect();
@@ -128,8 +134,22 @@ impl Prior {
             ));
         }
         Ok(Prior {
-            mean: [0.0, 0.0, 0.0, gb_mean, CGM_SD_PRIOR_MG_DL.0.ln()],
-            sd: [si, kabs, kmax, BASAL_GLUCOSE_LOG_SD, CGM_SD_PRIOR_MG_DL.1],
+            mean: [
+                0.0,
+                0.0,
+                0.0,
+                gb_mean,
+                first_reading_mg_dl.ln(),
+                CGM_SD_PRIOR_MG_DL.0.ln(),
+            ],
+            sd: [
+                si,
+                kabs,
+                kmax,
+                BASAL_GLUCOSE_LOG_SD,
+                START_GLUCOSE_LOG_SD,
+                CGM_SD_PRIOR_MG_DL.1,
+            ],
         })
     }
 
@@ -173,13 +193,13 @@ mod tests {
         let cohort = super::shipped().unwrap();
         let pop = super::params(&cohort, std::path::Path::new(super::SHIPPED)).unwrap();
         assert_eq!(pop.len(), 30);
-        let prior = super::Prior::of(&pop, std::path::Path::new(super::SHIPPED)).unwrap();
+        let prior = super::Prior::of(&pop, std::path::Path::new(super::SHIPPED), 130.0).unwrap();
         assert!(prior.log_density(&prior.mean) == 0.0);
         let mut far = prior.mean;
         far[2] += 4.01 * prior.sd[2];
         assert_eq!(prior.log_density(&far), f64::NEG_INFINITY);
         let one = [pop[0].clone(), pop[0].clone()];
-        let e = super::Prior::of(&one, std::path::Path::new("same.csv")).unwrap_err();
+        let e = super::Prior::of(&one, std::path::Path::new("same.csv"), 130.0).unwrap_err();
         assert!(
             e.to_string().contains("same.csv") && e.to_string().contains("Vmx"),
             "{e}"

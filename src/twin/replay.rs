@@ -1,7 +1,8 @@
 //! A record's own inputs given to a twin: on the 5-minute grid, the carbohydrate of each
 //! bin eaten at its start and the bin's insulin (its basal for 5 minutes plus its boluses)
 //! delivered across it, and the twin's CGM-site glucose read at the start of each bin, where
-//! the record's reading sits (docs/twin.md, "Replay").
+//! the record's reading sits (docs/twin.md, "Replay"). `trial twin replay` runs a record on
+//! every patient of a twin cohort ([`replay_cohort`]) and writes the band ([`band_csv`]).
 
 use super::record::Record;
 use crate::plant::pramlintide::GutSlowing;
@@ -57,4 +58,101 @@ pub(crate) fn replay(params: &UvaPadovaParams, inputs: &Inputs) -> Result<Vec<f6
         )?;
     }
     Ok(glucose)
+}
+
+/// The record's readings as (bin, mg/dL), from bin `from_bin` on.
+pub(crate) fn readings(record: &Record, from_bin: usize) -> Vec<(usize, f64)> {
+    record
+        .cgm_mg_dl
+        .iter()
+        .enumerate()
+        .skip(from_bin)
+        .filter_map(|(k, y)| y.map(|y| (k, y)))
+        .collect()
+}
+
+/// At every bin, the 5, 50 and 95 % of the replays' glucose.
+pub(crate) fn band(replays: &[Vec<f64>]) -> Vec<[f64; 3]> {
+    (0..replays[0].len())
+        .map(|k| {
+            let mut at: Vec<f64> = replays.iter().map(|g| g[k]).collect();
+            at.sort_by(f64::total_cmp);
+            [0.05, 0.5, 0.95].map(|q| crate::stats::quantile_sorted(&at, q))
+        })
+        .collect()
+}
+
+/// How far a twin's glucose is from the record's readings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Agreement {
+    /// Mean absolute relative difference, %.
+    pub mard_pct: f64,
+    pub rmse_mg_dl: f64,
+}
+
+/// The agreement of glucose `g` (per bin) with `readings`.
+pub(crate) fn agreement(readings: &[(usize, f64)], g: &[f64]) -> Agreement {
+    let n = readings.len() as f64;
+    Agreement {
+        mard_pct: 100.0
+            * readings
+                .iter()
+                .map(|&(k, y)| (g[k] - y).abs() / y)
+                .sum::<f64>()
+            / n,
+        rmse_mg_dl: (readings
+            .iter()
+            .map(|&(k, y)| (g[k] - y).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt(),
+    }
+}
+
+/// Every patient of a UVA/Padova cohort (a twin's draws) replayed on `inputs`; a patient of
+/// another model, or one whose simulation fails, is an error naming it.
+pub(crate) fn replay_cohort(
+    cohort: &[crate::cohort::VirtualPatient],
+    inputs: &Inputs,
+) -> Result<Vec<Vec<f64>>, String> {
+    use rayon::prelude::*;
+    cohort
+        .par_iter()
+        .map(|p| match &p.physiology {
+            crate::cohort::Physiology::UvaPadova(u) => {
+                replay(u, inputs).map_err(|e| format!("patient {}: {e}", p.id))
+            }
+            crate::cohort::Physiology::Ohsu(_) => Err(format!(
+                "patient {} is an OHSU patient: a twin cohort is UVA/Padova",
+                p.id
+            )),
+        })
+        .collect()
+}
+
+/// `minutes,cgm_mg_dl,twin_p05_mg_dl,twin_p50_mg_dl,twin_p95_mg_dl` per bin.
+pub(crate) fn band_csv(record: &Record, band: &[[f64; 3]]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::from("minutes,cgm_mg_dl,twin_p05_mg_dl,twin_p50_mg_dl,twin_p95_mg_dl\n");
+    for (k, b) in band.iter().enumerate() {
+        let cgm = record.cgm_mg_dl[k].map_or(String::new(), |y| y.to_string());
+        let _ = writeln!(
+            s,
+            "{},{cgm},{},{},{}",
+            k as u32 * CONTROL_PERIOD_MIN,
+            b[0],
+            b[1],
+            b[2]
+        );
+    }
+    s
+}
+
+/// The fraction of `readings` inside the band, %.
+pub(crate) fn coverage_pct(readings: &[(usize, f64)], band: &[[f64; 3]]) -> f64 {
+    let inside = readings
+        .iter()
+        .filter(|&&(k, y)| band[k][0] <= y && y <= band[k][2])
+        .count();
+    100.0 * inside as f64 / readings.len() as f64
 }

@@ -88,6 +88,7 @@ mod tests {
         absorption_x: 0.8,
         gastric_emptying_x: 1.25,
         basal_glucose_mg_dl: 125.0,
+        start_glucose_mg_dl: 125.0,
         cgm_sd_mg_dl: 6.0,
     };
 

@@ -129,6 +129,7 @@ fn a_twin_fitted_to_a_known_twins_day_recovers_its_parameters() {
         ("absorption_x", 0.8),
         ("gastric_emptying_x", 1.25),
         ("basal_glucose_mg_dl", 125.0),
+        ("start_glucose_mg_dl", 125.0),
         ("cgm_sd_mg_dl", 6.0),
     ];
     let dir = tempfile::tempdir().unwrap();
@@ -222,4 +223,83 @@ fn a_fit_refuses_what_it_cannot_do_with_exit_2_and_writes_nothing() {
         stderr(&o)
     );
     assert!(!out.exists());
+}
+
+/// scenarios/twin_example.toml runs on the committed twin cohort, and `trial twin bands`
+/// gives each arm's band and each arm's draw-by-draw change from the baseline.
+#[test]
+fn a_run_on_a_twins_draws_has_credible_bands_of_outcomes_and_of_changes() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let scenario = root().join("scenarios/twin_example.toml");
+    let o = trial(&[
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let csv = dir.path().join("bands.csv");
+    let o = trial(&[
+        "twin",
+        "bands",
+        run.to_str().unwrap(),
+        "--baseline",
+        "standard_therapy",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let row = |arm: &str, quantity: &str| -> Vec<String> {
+        text.lines()
+            .map(|l| l.split(',').map(String::from).collect::<Vec<_>>())
+            .find(|c| c[0] == arm && c[1] == "pct_70_180" && c[2] == quantity)
+            .unwrap_or_else(|| panic!("no {arm} {quantity} row in\n{text}"))
+    };
+    let value = row("standard_therapy", "value");
+    assert_eq!(value[3], "100");
+    let (lo, mid, hi): (f64, f64, f64) = (
+        value[4].parse().unwrap(),
+        value[5].parse().unwrap(),
+        value[6].parse().unwrap(),
+    );
+    assert!(
+        lo <= mid && mid <= hi && lo > 0.0 && hi <= 100.0,
+        "{value:?}"
+    );
+    let change = row("fixed_ratio_6_aware", "change from standard_therapy");
+    let share: f64 = change[7].parse().unwrap();
+    assert!((0.0..=100.0).contains(&share), "{change:?}");
+    // The change's median is the median of the paired differences, not a difference of medians:
+    // it must lie between the extremes of the per-draw differences (checked from patients.csv).
+    let patients = std::fs::read_to_string(run.join("patients.csv")).unwrap();
+    let header: Vec<&str> = patients.lines().next().unwrap().split(',').collect();
+    let tir = header.iter().position(|h| *h == "pct_70_180").unwrap();
+    let of = |arm: &str| -> std::collections::BTreeMap<String, f64> {
+        patients
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|c| c[0] == arm)
+            .map(|c| (c[1].to_string(), c[tir].parse().unwrap()))
+            .collect()
+    };
+    let (a, b) = (of("standard_therapy"), of("fixed_ratio_6_aware"));
+    let d: Vec<f64> = a.iter().map(|(p, x)| b[p] - x).collect();
+    let (dmin, dmax) = d
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), x| (l.min(*x), h.max(*x)));
+    let med: f64 = change[5].parse().unwrap();
+    assert!(dmin <= med && med <= dmax, "{med} outside {dmin}..{dmax}");
+    let o = trial(&[
+        "twin",
+        "bands",
+        run.to_str().unwrap(),
+        "--baseline",
+        "nobody",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--baseline"), "{}", stderr(&o));
 }
