@@ -27,41 +27,7 @@ pub enum TwinCommand {
     /// Fit a UVA/Padova twin to a record (it must give basal_u_per_h): MAP, then an ensemble
     /// MCMC; writes the draws as a cohort `trial run --cohort` takes, the MAP twin, the
     /// draws' parameters, the record beside the twin's band, and fit.md.
-    Fit {
-        /// The record (docs/twin.md, "The record").
-        record: PathBuf,
-        /// The person's weight, kg.
-        #[arg(long = "weight")]
-        weight_kg: f64,
-        /// The model of the twin (only uva_padova is built).
-        #[arg(long, default_value = "uva_padova")]
-        model: String,
-        /// A UVA/Padova cohort for the base patient and the prior (default: the 30 patients
-        /// simglucose ships, built in).
-        #[arg(long)]
-        population: Option<PathBuf>,
-        /// The base patient's id (default: the population's patient nearest in weight).
-        #[arg(long)]
-        base: Option<String>,
-        /// Posterior draws kept (the twin cohort's patients).
-        #[arg(long, default_value_t = FitOptions::DEFAULT_DRAWS)]
-        draws: usize,
-        #[arg(long, default_value_t = FitOptions::DEFAULT_WALKERS)]
-        walkers: usize,
-        #[arg(long, default_value_t = FitOptions::DEFAULT_BURN_IN)]
-        burn_in: usize,
-        /// Iterations kept after the burn-in.
-        #[arg(long, default_value_t = FitOptions::DEFAULT_ITERATIONS)]
-        iterations: usize,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Threads (default: every core).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// The directory the fit goes to.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Fit(FitArgs),
     /// Replay a record's own inputs (carbohydrate, boluses, basal) on every patient of a
     /// twin cohort (`trial twin fit`'s cohort.csv or map.csv): the band of the twin's glucose
     /// against the record's readings, from --from-min on (a held-out stretch).
@@ -81,6 +47,23 @@ pub enum TwinCommand {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// A simulated patient's trace (a run with --traces) as a record: CGM, carbohydrate, and
+    /// insulin as the cohort therapy's basal rate plus boluses of the rest. For fitting a
+    /// twin to a virtual patient whose truth is known.
+    Record {
+        /// The run directory.
+        run: PathBuf,
+        #[arg(long)]
+        arm: String,
+        #[arg(long)]
+        patient: String,
+        /// The cohort the run drew the patient from (default: the one its run.json names).
+        #[arg(long)]
+        cohort: Option<PathBuf>,
+        /// Where the record goes (CSV).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The credible bands of a run on a twin's draws (each patient one draw): every arm's
     /// outcomes' 5/50/95 %, and with --baseline each other arm's draw-by-draw change from it.
     Bands {
@@ -93,6 +76,48 @@ pub enum TwinCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+/// `trial twin fit`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct FitArgs {
+    /// The record (docs/twin.md, "The record").
+    pub record: PathBuf,
+    /// The person's weight, kg.
+    #[arg(long = "weight")]
+    pub weight_kg: f64,
+    /// The model of the twin (only uva_padova is built).
+    #[arg(long, default_value = "uva_padova")]
+    pub model: String,
+    /// A UVA/Padova cohort for the base patient and the prior (default: the 30 patients
+    /// simglucose ships, built in).
+    #[arg(long)]
+    pub population: Option<PathBuf>,
+    /// The base patient's id (default: the population's patient nearest in weight).
+    #[arg(long)]
+    pub base: Option<String>,
+    /// Fit on the record's first DAYS days only (the rest can be held out: `trial twin
+    /// replay --from-min`); meals.csv still has every meal of the record.
+    #[arg(long)]
+    pub days: Option<f64>,
+    /// Posterior draws kept (the twin cohort's patients).
+    #[arg(long, default_value_t = FitOptions::DEFAULT_DRAWS)]
+    pub draws: usize,
+    #[arg(long, default_value_t = FitOptions::DEFAULT_WALKERS)]
+    pub walkers: usize,
+    #[arg(long, default_value_t = FitOptions::DEFAULT_BURN_IN)]
+    pub burn_in: usize,
+    /// Iterations kept after the burn-in.
+    #[arg(long, default_value_t = FitOptions::DEFAULT_ITERATIONS)]
+    pub iterations: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// The directory the fit goes to.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
@@ -117,93 +142,7 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        TwinCommand::Fit {
-            record: path,
-            weight_kg,
-            model,
-            population: population_file,
-            base,
-            draws,
-            walkers,
-            burn_in,
-            iterations,
-            seed,
-            threads,
-            out,
-        } => {
-            if model != "uva_padova" {
-                return Err(InputError::arg(
-                    "--model",
-                    format!("`{model}`: only uva_padova twins are built (an OHSU twin is not yet)"),
-                )
-                .into());
-            }
-            if !(weight_kg.is_finite() && (10.0..=300.0).contains(&weight_kg)) {
-                return Err(InputError::arg(
-                    "--weight",
-                    format!("{weight_kg} kg: a weight is 10-300 kg"),
-                )
-                .into());
-            }
-            if walkers < 8 || walkers % 2 == 1 {
-                return Err(InputError::arg("--walkers", "an even number, at least 8").into());
-            }
-            if iterations < 20 || draws == 0 || draws > walkers * iterations {
-                return Err(InputError::arg(
-                    "--draws",
-                    format!(
-                        "at least 1 and at most walkers x iterations ({}); --iterations at least 20",
-                        walkers * iterations
-                    ),
-                )
-                .into());
-            }
-            crate::run::out_lock::check_out_dir("--out", &out)?;
-            let r = record::read(&path)?;
-            let cohort = match &population_file {
-                Some(p) => crate::cohort::load(p)?,
-                None => population::shipped()?,
-            };
-            let pop_path = population_file
-                .clone()
-                .unwrap_or_else(|| PathBuf::from(population::SHIPPED));
-            let pop = population::params(&cohort, &pop_path)?;
-            let (base_id, base_params) = population::base(&pop, base.as_deref(), weight_kg)?;
-            // (A record without readings is refused by the fit before its prior is used.)
-            let first_reading = r.cgm_mg_dl.iter().flatten().next().copied();
-            let prior = population::Prior::of(&pop, &pop_path, first_reading.unwrap_or(f64::NAN))?;
-            let options = FitOptions {
-                weight_kg,
-                draws,
-                walkers,
-                burn_in,
-                iterations,
-                seed,
-            };
-            let pool = super::thread_pool(threads)?;
-            // The files are written into a staging directory beside --out (made now, so an
-            // --out that cannot be written is refused before the fit), then moved in together.
-            let staging = fit_output::Staging::new(&out)
-                .with_context(|| format!("preparing {}", out.display()))?;
-            let started = std::time::Instant::now();
-            let f = pool
-                .install(|| fit::fit(&r, base_id, base_params, prior, &options))
-                .map_err(|(field, why)| InputError::new(&path, field, why))?;
-            let total_s = started.elapsed().as_secs_f64();
-            let written = fit_output::write(staging.dir(), &f, &r, &options)
-                .and_then(|w| staging.commit(&w).map(|()| w))
-                .with_context(|| format!("writing {}", out.display()))?;
-            println!(
-                "twin of {} (base {}): MAP {}; {} draws; {:.1} s",
-                path.display(),
-                f.base_id,
-                fit_output::summary(&f),
-                f.draws.len(),
-                total_s
-            );
-            println!("wrote {} in {}", written.join(", "), out.display());
-            Ok(ExitCode::SUCCESS)
-        }
+        TwinCommand::Fit(args) => fit_command(args),
         TwinCommand::Replay {
             record: path,
             cohort,
@@ -211,6 +150,46 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
             out,
             threads,
         } => replay(&path, &cohort, from_min, out.as_deref(), threads),
+        TwinCommand::Record {
+            run,
+            arm,
+            patient,
+            cohort,
+            out,
+        } => {
+            check_output_file("--out", &out)?;
+            let cohort_path = match cohort {
+                Some(c) => c,
+                None => crate::run::record::RunRecord::read(&run)
+                    .and_then(|r| r.input("cohort"))
+                    .map(|(p, _)| PathBuf::from(p))
+                    .ok_or_else(|| {
+                        InputError::arg("--cohort", "the run's run.json names no cohort: give it")
+                    })?,
+            };
+            let who = crate::cohort::load(&cohort_path)?
+                .into_iter()
+                .find(|p| p.id == patient)
+                .ok_or_else(|| {
+                    InputError::new(
+                        &cohort_path,
+                        "patient_id",
+                        format!("no patient `{patient}` in the cohort"),
+                    )
+                })?;
+            let t = crate::twin::from_run::trace(&run, &arm, &patient)?;
+            let csv = crate::twin::from_run::record_csv(&t, who.therapy.basal_u_per_h);
+            crate::atomic::write(&out, csv.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!(
+                "wrote {} ({} periods of {patient} in {arm}; basal {} U/h; weight {} kg)",
+                out.display(),
+                t.minutes.len(),
+                who.therapy.basal_u_per_h,
+                who.physiology.weight_kg()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         TwinCommand::Bands { run, baseline, out } => {
             if let Some(out) = &out {
                 check_output_file("--out", out)?;
@@ -244,6 +223,101 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `trial twin fit`.
+fn fit_command(args: FitArgs) -> Result<ExitCode, Failure> {
+    let FitArgs {
+        record: path,
+        weight_kg,
+        model,
+        population: population_file,
+        base,
+        days,
+        draws,
+        walkers,
+        burn_in,
+        iterations,
+        seed,
+        threads,
+        out,
+    } = args;
+    if model != "uva_padova" {
+        return Err(InputError::arg(
+            "--model",
+            format!("`{model}`: only uva_padova twins are built (an OHSU twin is not yet)"),
+        )
+        .into());
+    }
+    if !(weight_kg.is_finite() && (10.0..=300.0).contains(&weight_kg)) {
+        return Err(
+            InputError::arg("--weight", format!("{weight_kg} kg: a weight is 10-300 kg")).into(),
+        );
+    }
+    if walkers < 8 || walkers % 2 == 1 {
+        return Err(InputError::arg("--walkers", "an even number, at least 8").into());
+    }
+    if iterations < 20 || draws == 0 || draws > walkers * iterations {
+        return Err(InputError::arg(
+            "--draws",
+            format!(
+                "at least 1 and at most walkers x iterations ({}); --iterations at least 20",
+                walkers * iterations
+            ),
+        )
+        .into());
+    }
+    crate::run::out_lock::check_out_dir("--out", &out)?;
+    let whole = record::read(&path)?;
+    let r = match days {
+        None => whole.clone(),
+        Some(d) => whole.first_days(d).ok_or_else(|| {
+            InputError::arg("--days", format!("{d}: more than 0 and within the record"))
+        })?,
+    };
+    let cohort = match &population_file {
+        Some(p) => crate::cohort::load(p)?,
+        None => population::shipped()?,
+    };
+    let pop_path = population_file
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(population::SHIPPED));
+    let pop = population::params(&cohort, &pop_path)?;
+    let (base_id, base_params) = population::base(&pop, base.as_deref(), weight_kg)?;
+    // (A record without readings is refused by the fit before its prior is used.)
+    let first_reading = r.cgm_mg_dl.iter().flatten().next().copied();
+    let prior = population::Prior::of(&pop, &pop_path, first_reading.unwrap_or(f64::NAN))?;
+    let options = FitOptions {
+        weight_kg,
+        draws,
+        walkers,
+        burn_in,
+        iterations,
+        seed,
+    };
+    let pool = super::thread_pool(threads)?;
+    // The files are written into a staging directory beside --out (made now, so an
+    // --out that cannot be written is refused before the fit), then moved in together.
+    let staging =
+        fit_output::Staging::new(&out).with_context(|| format!("preparing {}", out.display()))?;
+    let started = std::time::Instant::now();
+    let f = pool
+        .install(|| fit::fit(&r, base_id, base_params, prior, &options))
+        .map_err(|(field, why)| InputError::new(&path, field, why))?;
+    let total_s = started.elapsed().as_secs_f64();
+    let written = fit_output::write(staging.dir(), &f, &r, &whole, &options)
+        .and_then(|w| staging.commit(&w).map(|()| w))
+        .with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "twin of {} (base {}): MAP {}; {} draws; {:.1} s",
+        path.display(),
+        f.base_id,
+        fit_output::summary(&f),
+        f.draws.len(),
+        total_s
+    );
+    println!("wrote {} in {}", written.join(", "), out.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn replay(

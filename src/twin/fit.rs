@@ -67,7 +67,7 @@ impl Posterior<'_> {
         twin_params(
             self.base,
             self.weight_kg,
-            self.inputs.start_basal_u_per_h,
+            self.inputs.steady_basal_u_per_h,
             theta,
         )
     }
@@ -100,7 +100,7 @@ impl Posterior<'_> {
 
 /// The twin's patient at `theta`, as a cohort row.
 pub(crate) fn patient(fit: &Fit, id: String, theta: Theta, weight_kg: f64) -> VirtualPatient {
-    let p = twin_params(&fit.base, weight_kg, fit.inputs.start_basal_u_per_h, theta)
+    let p = twin_params(&fit.base, weight_kg, fit.inputs.steady_basal_u_per_h, theta)
         .expect("every kept draw made a patient");
     VirtualPatient {
         id,
@@ -109,7 +109,7 @@ pub(crate) fn patient(fit: &Fit, id: String, theta: Theta, weight_kg: f64) -> Vi
     }
 }
 
-/// The therapy the record shows: its starting basal rate, its total daily insulin, its
+/// The therapy the record shows: its mean basal rate, its total daily insulin, its
 /// carbohydrate per bolus unit (or the 500 rule when it has no meal boluses) and the 1800
 /// rule's correction factor.
 pub(crate) fn record_therapy(inputs: &Inputs, record: &Record) -> Therapy {
@@ -119,7 +119,7 @@ pub(crate) fn record_therapy(inputs: &Inputs, record: &Record) -> Therapy {
     let bolus: f64 = record.bolus_u.iter().sum();
     Therapy {
         tdir_u_per_day: tdd,
-        basal_u_per_h: inputs.start_basal_u_per_h,
+        basal_u_per_h: inputs.steady_basal_u_per_h,
         icr_g_per_u: if carbs > 0.0 && bolus > 0.0 {
             carbs / bolus
         } else {
@@ -144,13 +144,13 @@ pub(crate) fn fit(
         "basal_u_per_h",
         "the record has no basal_u_per_h column: a twin needs the basal rate".to_string(),
     ))?;
-    if inputs.start_basal_u_per_h.is_nan() || inputs.start_basal_u_per_h <= 0.0 {
+    if inputs.steady_basal_u_per_h.is_nan() || inputs.steady_basal_u_per_h <= 0.0 {
         return Err((
             "basal_u_per_h",
             format!(
-                "the basal rate at the record's start is {} U/h; the twin's steady \
-             state holds at it, so it must be positive",
-                inputs.start_basal_u_per_h
+                "the record's mean basal rate is {} U/h; the twin's steady state \
+             holds at it, so it must be positive",
+                inputs.steady_basal_u_per_h
             ),
         ));
     }

@@ -80,6 +80,7 @@ pub(crate) fn write(
     out: &Path,
     fit: &Fit,
     record: &super::record::Record,
+    whole: &super::record::Record,
     options: &FitOptions,
 ) -> std::io::Result<Vec<&'static str>> {
     let cohort: Vec<_> = fit
@@ -115,10 +116,10 @@ pub(crate) fn write(
         );
     }
     crate::atomic::write(&out.join("fit.csv"), trace.as_bytes())?;
-    // The record's meals as a scenario's meal file ([meals] source = "csv"), minutes from
-    // the record's start, for every patient of the twin cohort.
+    // The whole record's meals (also those after --days) as a scenario's meal file ([meals]
+    // source = "csv"), minutes from the record's start, for every patient of the cohort.
     let mut meals = String::from("patient_id,minutes,carbs_g\n");
-    for (k, g) in record.carbs_g.iter().enumerate() {
+    for (k, g) in whole.carbs_g.iter().enumerate() {
         if *g > 0.0 {
             let _ = writeln!(meals, "*,{},{g}", k as u32 * CONTROL_PERIOD_MIN);
         }
@@ -161,14 +162,14 @@ fn report(fit: &Fit, record: &super::record::Record, options: &FitOptions) -> St
     let _ = writeln!(s, "# Twin of {}\n", record.path.display());
     let _ = writeln!(
         s,
-        "{:.2} days, {} CGM readings; UVA/Padova twin of base patient `{}` at {} kg, basal {} U/h at the start. \
+        "{:.2} days, {} CGM readings; UVA/Padova twin of base patient `{}` at {} kg, mean basal {:.4} U/h. \
          MAP after {} simulations; {} walkers x ({} burn-in + {} kept) iterations; \
          {} draws; seed {}. (The run time is printed, not written, so that a fit's files are the same bytes each time.)\n",
         days,
         record.notes.readings,
         fit.base_id,
         options.weight_kg,
-        fit.inputs.start_basal_u_per_h,
+        fit.inputs.steady_basal_u_per_h,
         fit.map_evaluations,
         options.walkers,
         options.burn_in,

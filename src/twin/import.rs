@@ -30,6 +30,14 @@ pub fn to_csv(r: &Record) -> String {
 }
 
 /// What reading the record found, a line per point.
+/// `x` to 4 decimals without trailing zeros (a sum of doses reads 17.76, not
+/// 17.759999999999998).
+fn short(x: f64) -> String {
+    let s = format!("{x:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.to_string() }
+}
+
 pub fn summary(r: &Record) -> Vec<String> {
     let n = r.cgm_mg_dl.len();
     let end = r.start_min + SAMPLE_MIN * (n - 1) as f64;
@@ -69,15 +77,15 @@ pub fn summary(r: &Record) -> Vec<String> {
                     (l.min(*x), h.max(*x))
                 });
             let changes = b.windows(2).filter(|w| w[0] != w[1]).count();
-            format!("basal {lo}-{hi} U/h ({changes} changes)")
+            format!("basal {}-{} U/h ({changes} changes)", short(lo), short(hi))
         }
         None => "no basal column (the basal is unknown)".to_string(),
     };
     lines.push(format!(
         "carbohydrate {} g in {} samples, boluses {} U in {}, {basal}",
-        r.carbs_g.iter().sum::<f64>(),
+        short(r.carbs_g.iter().sum::<f64>()),
         entries(&r.carbs_g),
-        r.bolus_u.iter().sum::<f64>(),
+        short(r.bolus_u.iter().sum::<f64>()),
         entries(&r.bolus_u)
     ));
     if notes.duplicate_times > 0 || notes.out_of_order > 0 {

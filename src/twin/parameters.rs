@@ -79,9 +79,20 @@ impl Theta {
 pub(crate) enum TwinError {
     #[error("basal glucose must be positive and finite, got {0} mg/dL")]
     BadGlucose(f64),
-    #[error("the record's basal rate at its start must be positive, got {0} U/h")]
+    #[error("the record's basal rate must be positive, got {0} U/h")]
     NoBasal(f64),
+    #[error(
+        "a gut or stomach rate of {0:.3}/min is beyond what the plant integrates (at most {MAX_RATE_PER_MIN}/min)"
+    )]
+    TooFast(f64),
 }
+
+/// The fastest gut or stomach rate a twin may have, 1/min. The plant's RK4 on 1-minute
+/// substeps is stable up to about 2.8/min, and the free-living world multiplies a meal's
+/// absorption by up to 4 (a day's factor and a meal's, each at most 2; docs/model.md), so a
+/// twin that is to run there must stay below 0.7/min. (Of the shipped patients, 2 of 30 have
+/// a faster kabs; a twin of them fits a smaller `absorption_x`.)
+pub(crate) const MAX_RATE_PER_MIN: f64 = 0.7;
 
 /// The twin of `base` at `theta`, weighing `weight_kg`, at its basal steady state under
 /// `basal_u_per_h`.
@@ -98,6 +109,12 @@ pub(crate) fn twin_params(
     p.kabs *= theta.absorption_x;
     p.kmax *= theta.gastric_emptying_x;
     p.kmin *= theta.gastric_emptying_x;
+    if let Some(&k) = [p.kabs, p.kmax, p.kmin]
+        .iter()
+        .find(|k| **k > MAX_RATE_PER_MIN)
+    {
+        return Err(TwinError::TooFast(k));
+    }
     set_steady_state(&mut p, theta.basal_glucose_mg_dl, basal_u_per_h)?;
     set_start_glucose(&mut p, theta.start_glucose_mg_dl)?;
     Ok(p)

@@ -80,6 +80,24 @@ pub struct Notes {
 }
 
 impl Record {
+    /// The record's first `days` days (None when that is no bin or past its end).
+    pub fn first_days(&self, days: f64) -> Option<Record> {
+        let bins = (days * 1440.0 / f64::from(crate::units::CONTROL_PERIOD_MIN)).round();
+        if !(bins >= 1.0 && bins <= self.cgm_mg_dl.len() as f64) {
+            return None;
+        }
+        let n = bins as usize;
+        let mut r = self.clone();
+        r.cgm_mg_dl.truncate(n);
+        r.carbs_g.truncate(n);
+        r.bolus_u.truncate(n);
+        if let Some(b) = r.basal_u_per_h.as_mut() {
+            b.truncate(n);
+        }
+        r.notes.readings = r.cgm_mg_dl.iter().flatten().count();
+        Some(r)
+    }
+
     /// Bins without a CGM reading.
     pub fn missing(&self) -> usize {
         self.cgm_mg_dl.iter().filter(|g| g.is_none()).count()

@@ -15,8 +15,10 @@ use crate::units::CONTROL_PERIOD_MIN;
 pub(crate) struct Inputs {
     pub carbs_g: Vec<f64>,
     pub insulin_u: Vec<f64>,
-    /// The basal rate at the record's start, U/h (the twin's steady state holds at it).
-    pub start_basal_u_per_h: f64,
+    /// The record's mean basal rate, U/h: the twin's steady state holds at it (the mean,
+    /// not the first rate, so that a pump's rounding of each period's basal, a temporary
+    /// rate or a suspension at the start does not set it).
+    pub steady_basal_u_per_h: f64,
 }
 
 impl Inputs {
@@ -31,7 +33,7 @@ impl Inputs {
                 .zip(&record.bolus_u)
                 .map(|(b, bolus)| b * period_h + bolus)
                 .collect(),
-            start_basal_u_per_h: basal[0],
+            steady_basal_u_per_h: basal.iter().sum::<f64>() / basal.len().max(1) as f64,
         })
     }
 

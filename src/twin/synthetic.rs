@@ -41,7 +41,7 @@ pub(crate) fn record_csv(
     let inputs = Inputs {
         carbs_g: carbs.clone(),
         insulin_u: bolus.iter().map(|b| b + basal_u_per_h * period_h).collect(),
-        start_basal_u_per_h: basal_u_per_h,
+        steady_basal_u_per_h: basal_u_per_h,
     };
     let p = twin_params(base, weight_kg, basal_u_per_h, theta).expect("a valid truth");
     let glucose = replay(&p, &inputs).expect("the truth simulates");

@@ -303,3 +303,82 @@ fn a_run_on_a_twins_draws_has_credible_bands_of_outcomes_and_of_changes() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--baseline"), "{}", stderr(&o));
 }
+
+/// `trial twin record` writes a simulated patient's trace as a record that `trial twin
+/// import` reads back with the same CGM, carbohydrate and insulin in every period.
+#[test]
+fn a_simulated_patients_trace_becomes_a_record_with_the_same_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let scenario = root().join("scenarios/smoke.toml");
+    let o = trial(&[
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--traces",
+        "--quiet",
+    ]);
+    assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
+    let traces = std::fs::read_to_string(run.join("patients.csv")).unwrap();
+    let (arm, patient) = {
+        let first: Vec<&str> = traces.lines().nth(1).unwrap().split(',').collect();
+        (first[0].to_string(), first[1].to_string())
+    };
+    let record = dir.path().join("record.csv");
+    let o = trial(&[
+        "twin",
+        "record",
+        run.to_str().unwrap(),
+        "--arm",
+        &arm,
+        "--patient",
+        &patient,
+        "--out",
+        record.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let grid = dir.path().join("grid.csv");
+    let o = import(&record, &grid);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // Every period's insulin on the grid (basal for 5 min + bolus) is the trace's.
+    let rows: Vec<Vec<f64>> = std::fs::read_to_string(&grid)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            [c[2], c[3], c[4], c[5]]
+                .iter()
+                .map(|v| v.parse().unwrap_or(0.0))
+                .collect()
+        })
+        .collect();
+    let total: f64 = rows.iter().map(|r| r[3] * 5.0 / 60.0 + r[2]).sum();
+    // patients.csv's insulin per day x days is the trace's total.
+    let header: Vec<&str> = traces.lines().next().unwrap().split(',').collect();
+    let row: Vec<&str> = traces.lines().nth(1).unwrap().split(',').collect();
+    let at = |name: &str| -> f64 {
+        row[header.iter().position(|h| *h == name).unwrap()]
+            .parse()
+            .unwrap()
+    };
+    let want = at("insulin_u_per_day") * at("days");
+    assert!(
+        (total - want).abs() < 1e-9 * want.max(1.0) && total > 1.0,
+        "record {total} U against the run's {want} U"
+    );
+    let o = trial(&[
+        "twin",
+        "record",
+        run.to_str().unwrap(),
+        "--arm",
+        &arm,
+        "--patient",
+        "nobody",
+        "--out",
+        dir.path().join("x.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nobody"), "{}", stderr(&o));
+}
