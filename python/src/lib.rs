@@ -288,6 +288,45 @@ fn compare(
 
 /// A scenario given as JSON (from a Python dict) as TOML, written by the TOML writer (any
 /// string or key is quoted as TOML requires).
+use trial::twin::fit::FitOptions;
+
+/// Fits a twin to the record at `record` into `out`, as `trial twin fit` does; returns the
+/// lines the command prints.
+#[pyfunction]
+#[pyo3(signature = (record, weight_kg, out, draws=None, walkers=None, burn_in=None, iterations=None, seed=1, days=None, base=None, population=None, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn twin_fit(
+    record: PathBuf,
+    weight_kg: f64,
+    out: PathBuf,
+    draws: Option<usize>,
+    walkers: Option<usize>,
+    burn_in: Option<usize>,
+    iterations: Option<usize>,
+    seed: u64,
+    days: Option<f64>,
+    base: Option<String>,
+    population: Option<PathBuf>,
+    threads: Option<usize>,
+) -> PyResult<Vec<String>> {
+    trial::cli::twin_cmd::fit_into(&trial::cli::twin_cmd::FitArgs {
+        record,
+        weight_kg,
+        model: "uva_padova".into(),
+        population,
+        base,
+        days,
+        draws: draws.unwrap_or(FitOptions::DEFAULT_DRAWS),
+        walkers: walkers.unwrap_or(FitOptions::DEFAULT_WALKERS),
+        burn_in: burn_in.unwrap_or(FitOptions::DEFAULT_BURN_IN),
+        iterations: iterations.unwrap_or(FitOptions::DEFAULT_ITERATIONS),
+        seed,
+        threads,
+        out,
+    })
+    .map_err(failure)
+}
+
 #[pyfunction]
 fn scenario_toml(json: &str) -> PyResult<String> {
     let value: serde_json::Value = serde_json::from_str(json)
@@ -552,6 +591,7 @@ fn _trial(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics, m)?)?;
     m.add_function(wrap_pyfunction!(compare, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(twin_fit, m)?)?;
     m.add_class::<Env>()?;
     Ok(())
 }

@@ -486,3 +486,43 @@ def test_the_gymnasium_wrapper_refuses_a_malformed_action_and_takes_any_seed():
         env.step([0.05])
     obs, r, terminated, truncated, info = env.step([0.05, 0.0])
     assert not terminated
+
+
+# --- trial.twin.fit --------------------------------------------------------------------
+
+SYNTHETIC_DAY = ROOT / "tests" / "twin" / "synthetic_uva_day.csv"
+SHORT = dict(walkers=8, burn_in=20, iterations=40, draws=10, base="adult#001")
+
+
+def test_twin_fit_from_a_dataframe_writes_what_the_command_line_writes(tmp_path):
+    import pandas as pd
+
+    df = pd.read_csv(SYNTHETIC_DAY)
+    df["time"] = pd.to_datetime(df["time"])  # datetimes are written back in the record's layout
+    twin = trial.twin.fit(df, weight_kg=75, out=tmp_path / "py", **SHORT)
+    assert list(twin.draws.columns)[:2] == ["patient_id", "insulin_sensitivity_x"]
+    assert len(twin.draws) == 10
+    assert "Twin of" in twin.report
+    cli = tmp_path / "cli"
+    subprocess.run(
+        [trial_bin(), "twin", "fit", str(SYNTHETIC_DAY), "--weight", "75", "--base", "adult#001",
+         "--walkers", "8", "--burn-in", "20", "--iterations", "40", "--draws", "10",
+         "--out", str(cli)],
+        check=True, capture_output=True,
+    )
+    for name in ["cohort.csv", "draws.csv", "fit.csv", "meals.csv"]:
+        assert (twin.dir / name).read_bytes() == (cli / name).read_bytes(), name
+    # The twin's cohort runs through trial.run.
+    result = trial.run(ROOT / "scenarios" / "twin_example.toml", cohort=twin.cohort)
+    assert result.patients.num_rows == 10 * 3
+
+
+def test_twin_fit_refuses_a_record_without_basal_with_the_command_lines_message(tmp_path):
+    import pandas as pd
+
+    df = pd.read_csv(SYNTHETIC_DAY).drop(columns=["basal_u_per_h"])
+    with pytest.raises(trial.TrialError, match="basal_u_per_h"):
+        trial.twin.fit(df, weight_kg=75, out=tmp_path / "fit", **SHORT)
+    assert not (tmp_path / "fit").exists()
+    with pytest.raises(ValueError, match="unknown column"):
+        trial.twin.fit(df.assign(glucose=1), weight_kg=75, **SHORT)

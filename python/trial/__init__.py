@@ -6,7 +6,7 @@
 
 A run goes through the same code as `trial run` and writes the same files; the tables are
 read back as Arrow tables (pyarrow, memory-mapped, no CSV). `trial.Env` steps one patient
-every 5 minutes with your doses; `controllers={"arm": obj}` puts your own Python object in
+every 5 minutes with your doses; `trial.twin.fit(df, weight_kg=...)` fits a person's twin; `controllers={"arm": obj}` puts your own Python object in
 the loop of an arm with `controller = "python"`. python/README.md has the details.
 """
 
@@ -25,6 +25,7 @@ from ._trial import PROTOCOL_VERSION, Env, TrialError, metrics, settings
 from ._trial import scenario_toml as _scenario_toml
 from ._trial import compare as _compare
 from ._trial import run as _run
+from . import twin  # noqa: E402  (trial.twin.fit: a person's twin)
 
 __all__ = [
     "PROTOCOL_VERSION",

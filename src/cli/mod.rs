@@ -16,7 +16,7 @@ mod report_cmd;
 mod run_cmd;
 mod safety_cmd;
 mod settings_cmd;
-mod twin_cmd;
+pub mod twin_cmd;
 mod validate_cmd;
 
 pub use crate::error::Failure;

@@ -227,6 +227,15 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
 
 /// `trial twin fit`.
 fn fit_command(args: FitArgs) -> Result<ExitCode, Failure> {
+    for line in fit_into(&args)? {
+        println!("{line}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Fits the twin `args` asks for and writes its files (the command line and Python's
+/// `trial.twin.fit`); returns what the command prints.
+pub fn fit_into(args: &FitArgs) -> Result<Vec<String>, Failure> {
     let FitArgs {
         record: path,
         weight_kg,
@@ -242,6 +251,8 @@ fn fit_command(args: FitArgs) -> Result<ExitCode, Failure> {
         threads,
         out,
     } = args;
+    let (weight_kg, draws, walkers, burn_in, iterations, seed) =
+        (*weight_kg, *draws, *walkers, *burn_in, *iterations, *seed);
     if model != "uva_padova" {
         return Err(InputError::arg(
             "--model",
@@ -267,9 +278,9 @@ fn fit_command(args: FitArgs) -> Result<ExitCode, Failure> {
         )
         .into());
     }
-    crate::run::out_lock::check_out_dir("--out", &out)?;
-    let whole = record::read(&path)?;
-    let r = match days {
+    crate::run::out_lock::check_out_dir("--out", out)?;
+    let whole = record::read(path)?;
+    let r = match *days {
         None => whole.clone(),
         Some(d) => whole.first_days(d).ok_or_else(|| {
             InputError::arg("--days", format!("{d}: more than 0 and within the record"))
@@ -295,29 +306,30 @@ fn fit_command(args: FitArgs) -> Result<ExitCode, Failure> {
         iterations,
         seed,
     };
-    let pool = super::thread_pool(threads)?;
+    let pool = super::thread_pool(*threads)?;
     // The files are written into a staging directory beside --out (made now, so an
     // --out that cannot be written is refused before the fit), then moved in together.
     let staging =
-        fit_output::Staging::new(&out).with_context(|| format!("preparing {}", out.display()))?;
+        fit_output::Staging::new(out).with_context(|| format!("preparing {}", out.display()))?;
     let started = std::time::Instant::now();
     let f = pool
         .install(|| fit::fit(&r, base_id, base_params, prior, &options))
-        .map_err(|(field, why)| InputError::new(&path, field, why))?;
+        .map_err(|(field, why)| InputError::new(path, field, why))?;
     let total_s = started.elapsed().as_secs_f64();
     let written = fit_output::write(staging.dir(), &f, &r, &whole, &options)
         .and_then(|w| staging.commit(&w).map(|()| w))
         .with_context(|| format!("writing {}", out.display()))?;
-    println!(
-        "twin of {} (base {}): MAP {}; {} draws; {:.1} s",
-        path.display(),
-        f.base_id,
-        fit_output::summary(&f),
-        f.draws.len(),
-        total_s
-    );
-    println!("wrote {} in {}", written.join(", "), out.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(vec![
+        format!(
+            "twin of {} (base {}): MAP {}; {} draws; {:.1} s",
+            path.display(),
+            f.base_id,
+            fit_output::summary(&f),
+            f.draws.len(),
+            total_s
+        ),
+        format!("wrote {} in {}", written.join(", "), out.display()),
+    ])
 }
 
 fn replay(
