@@ -50,7 +50,8 @@ for p in $patients; do
       -e "s|^source = \"generate\"|source = \"csv\"\npath = \"fit/meals.csv\"\ndays = 7|" \
       -e '/^min_days/d' -e '/^max_days/d' \
       "$root/scenarios/twin/cross_family_truth.toml" > "$d/twin.toml"
-  "$trial" run "$d/twin.toml" --out "$d/run" --quiet --restart || true
+  # Exit 1 is a run in which some draw failed (its tables are written, the failure is a row).
+  "$trial" run "$d/twin.toml" --out "$d/run" --quiet --restart || [ $? -eq 1 ]
   "$trial" twin bands "$d/run" --baseline standard_announced --out "$d/bands.csv" > /dev/null
   predicted=$(awk -F, '$1 == "hybrid" && $2 == "pct_70_180" && $3 ~ /^change/ { printf "%.1f (%.1f to %.1f)", $6, $5, $7 }' "$d/bands.csv")
   truth=$(awk -v a="$(tir hybrid "$p")" -v b="$(tir standard_announced "$p")" 'BEGIN { printf "%.1f", a - b }')

@@ -158,6 +158,13 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
             out,
         } => {
             check_output_file("--out", &out)?;
+            crate::output_guard::refuse_overwriting_inputs(
+                "--out",
+                [run.join("traces.parquet").as_path()]
+                    .into_iter()
+                    .chain(cohort.as_deref()),
+                std::slice::from_ref(&out),
+            )?;
             let cohort_path = match cohort {
                 Some(c) => c,
                 None => crate::run::record::RunRecord::read(&run)
@@ -193,6 +200,11 @@ pub fn run(cmd: TwinCommand) -> Result<ExitCode, Failure> {
         TwinCommand::Bands { run, baseline, out } => {
             if let Some(out) = &out {
                 check_output_file("--out", out)?;
+                crate::output_guard::refuse_overwriting_inputs(
+                    "--out",
+                    [run.join("patients.parquet").as_path()],
+                    std::slice::from_ref(out),
+                )?;
             }
             let metrics: Vec<String> = crate::metrics::COLUMNS
                 .iter()
@@ -268,17 +280,26 @@ pub fn fit_into(args: &FitArgs) -> Result<Vec<String>, Failure> {
     if walkers < 8 || walkers % 2 == 1 {
         return Err(InputError::arg("--walkers", "an even number, at least 8").into());
     }
-    if iterations < 20 || draws == 0 || draws > walkers * iterations {
+    if iterations < 20 {
+        return Err(InputError::arg("--iterations", "at least 20").into());
+    }
+    if draws == 0 || draws > walkers * iterations {
         return Err(InputError::arg(
             "--draws",
             format!(
-                "at least 1 and at most walkers x iterations ({}); --iterations at least 20",
+                "at least 1 and at most walkers x iterations ({})",
                 walkers * iterations
             ),
         )
         .into());
     }
     crate::run::out_lock::check_out_dir("--out", out)?;
+    let written: Vec<PathBuf> = fit_output::FILES.iter().map(|f| out.join(f)).collect();
+    crate::output_guard::refuse_overwriting_inputs(
+        "--out",
+        std::iter::once(path.as_path()).chain(population_file.as_deref()),
+        &written,
+    )?;
     let whole = record::read(path)?;
     let r = match *days {
         None => whole.clone(),

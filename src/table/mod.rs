@@ -84,7 +84,8 @@ pub enum Kind {
 
 /// A table read cell by cell: what the CSV and Parquet writers take. [`Table`] is one; a
 /// run's patients table is another that reads each cell from its result
-/// ([`schema::Patients`]), so the table is never copied in memory.
+/// ([`schema::Patients`]): CSV is written without a copy, Parquet through the one DataFrame
+/// its encoder needs.
 pub trait Cells {
     fn names(&self) -> Vec<&str>;
     fn kinds(&self) -> Vec<Kind>;

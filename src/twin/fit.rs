@@ -4,7 +4,7 @@
 //! the record's likelihood: every CGM reading normal about the twin's CGM-site glucose with
 //! the fitted SD.
 
-use super::parameters::{N, Theta, TwinError, twin_params};
+use super::parameters::{MAX_RATE_PER_MIN, N, Theta, TwinError, twin_params};
 use super::population::{Prior, SUPPORT_SD};
 use super::record::Record;
 use super::replay::{Agreement, Inputs, agreement, band, readings, replay};
@@ -186,8 +186,16 @@ pub(crate) fn fit(
         -post.log_density(&to_z(u))
     };
     let first = post.readings[0].1.ln();
+    let to_u = |i: usize, z: f64| {
+        (0.5 + (z - prior.mean[i]) / (2.0 * SUPPORT_SD * prior.sd[i])).clamp(0.0, 1.0)
+    };
     let mut start = vec![0.5; N];
-    start[3] = (0.5 + (first - prior.mean[3]) / (2.0 * SUPPORT_SD * prior.sd[3])).clamp(0.0, 1.0);
+    start[3] = to_u(3, first);
+    // A base whose own gut or stomach is faster than a twin may be (MAX_RATE_PER_MIN)
+    // starts with it slowed to 90 % of the cap.
+    let cap = |rate: f64| (0.9 * MAX_RATE_PER_MIN / rate).ln().min(0.0);
+    start[1] = start[1].min(to_u(1, cap(base.kabs)));
+    start[2] = start[2].min(to_u(2, cap(base.kmax.max(base.kmin))));
     let (u, _) = crate::calibrate::search::nelder_mead(&start, 0.1, 1500, &mut objective);
     let (u, neg) = crate::calibrate::search::nelder_mead(&u, 0.02, 1000, &mut objective);
     if !neg.is_finite() {
@@ -201,11 +209,19 @@ pub(crate) fn fit(
 
     // The posterior: walkers started in a small ball about the MAP point.
     let mut rng = crate::rng::Rng::from_seed(options.seed);
+    // A start point outside the support (the MAP may lie on its edge) is drawn again; after
+    // 100 tries the walker starts at the MAP point itself, whose density is finite.
     let start: Vec<Vec<f64>> = (0..options.walkers)
         .map(|_| {
-            (0..N)
-                .map(|i| z_map[i] + 0.01 * prior.sd[i] * rng.normal())
-                .collect()
+            for _ in 0..100 {
+                let z: Vec<f64> = (0..N)
+                    .map(|i| z_map[i] + 0.01 * prior.sd[i] * rng.normal())
+                    .collect();
+                if post.log_density(&z).is_finite() {
+                    return z;
+                }
+            }
+            z_map.clone()
         })
         .collect();
     let plan = Plan {

@@ -70,6 +70,16 @@ impl Drop for Staging {
     }
 }
 
+/// The files a fit writes into its directory.
+pub(crate) const FILES: [&str; 6] = [
+    "cohort.csv",
+    "map.csv",
+    "draws.csv",
+    "fit.csv",
+    "meals.csv",
+    "fit.md",
+];
+
 /// Patient id of draw `i` (0-based) in the twin cohort.
 pub(crate) fn draw_id(i: usize) -> String {
     format!("twin_{:04}", i + 1)
@@ -126,14 +136,7 @@ pub(crate) fn write(
     }
     crate::atomic::write(&out.join("meals.csv"), meals.as_bytes())?;
     crate::atomic::write(&out.join("fit.md"), report(fit, record, options).as_bytes())?;
-    Ok(vec![
-        "cohort.csv",
-        "map.csv",
-        "draws.csv",
-        "fit.csv",
-        "meals.csv",
-        "fit.md",
-    ])
+    Ok(FILES.to_vec())
 }
 
 /// One line of the MAP point and its agreement, for the terminal.
@@ -190,6 +193,24 @@ fn report(fit: &Fit, record: &super::record::Record, options: &FitOptions) -> St
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     let map = fit.map.values();
+    // Computed once per parameter; a NaN (no walker moved, or tau longer than half the kept
+    // chain can show) makes the largest NaN, which is flagged.
+    let r_hats: Vec<f64> = (0..NAMES.len())
+        .map(|i| fit.chains.split_r_hat(i))
+        .collect();
+    let taus: Vec<f64> = (0..NAMES.len())
+        .map(|i| fit.chains.autocorrelation_time(i))
+        .collect();
+    let largest = |v: &[f64]| {
+        v.iter().copied().fold(0.0, |a: f64, b| {
+            if a.is_nan() || b.is_nan() {
+                f64::NAN
+            } else {
+                a.max(b)
+            }
+        })
+    };
+    let (worst, tau) = (largest(&r_hats), largest(&taus));
     for (i, (name, pm, p5, p95)) in fit.prior.intervals().into_iter().enumerate() {
         let mut v: Vec<f64> = fit.draws.iter().map(|(t, _)| t.values()[i]).collect();
         v.sort_by(f64::total_cmp);
@@ -201,8 +222,8 @@ fn report(fit: &Fit, record: &super::record::Record, options: &FitOptions) -> St
             q(0.5),
             q(0.05),
             q(0.95),
-            fit.chains.split_r_hat(i),
-            fit.chains.autocorrelation_time(i)
+            r_hats[i],
+            taus[i]
         );
     }
     let warnings = warnings(fit);
@@ -212,12 +233,6 @@ fn report(fit: &Fit, record: &super::record::Record, options: &FitOptions) -> St
             let _ = writeln!(s, "- {w}");
         }
     }
-    let worst = (0..NAMES.len())
-        .map(|i| fit.chains.split_r_hat(i))
-        .fold(0.0, f64::max);
-    let tau = (0..NAMES.len())
-        .map(|i| fit.chains.autocorrelation_time(i))
-        .fold(0.0, f64::max);
     let _ = writeln!(
         s,
         "\nAcceptance {:.3}. Convergence: largest split R-hat {worst:.3} ({}); the longest \
@@ -226,13 +241,13 @@ fn report(fit: &Fit, record: &super::record::Record, options: &FitOptions) -> St
         if worst < 1.05 {
             "below 1.05"
         } else {
-            "**above 1.05: run longer (--iterations)**"
+            "**not below 1.05: run longer (--iterations)**"
         },
         options.iterations,
         if options.iterations as f64 >= 50.0 * tau {
             "at least 50 times as long"
         } else {
-            "**less than 50 times as long: run longer (--iterations)**"
+            "**not shown to be less than a fiftieth of it: run longer (--iterations)**"
         }
     );
     s

@@ -29,7 +29,6 @@ pub fn to_csv(r: &Record) -> String {
     out
 }
 
-/// What reading the record found, a line per point.
 /// `x` to 4 decimals without trailing zeros (a sum of doses reads 17.76, not
 /// 17.759999999999998).
 fn short(x: f64) -> String {
@@ -38,6 +37,7 @@ fn short(x: f64) -> String {
     if s == "-0" { "0".into() } else { s.to_string() }
 }
 
+/// What reading the record found, a line per point.
 pub fn summary(r: &Record) -> Vec<String> {
     let n = r.cgm_mg_dl.len();
     let end = r.start_min + SAMPLE_MIN * (n - 1) as f64;

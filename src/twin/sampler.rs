@@ -102,14 +102,15 @@ impl Chains {
         self.chains[w].iter().map(|p| p[i]).collect()
     }
 
-    /// `n` draws spread evenly over the kept points, in (iteration, walker) order.
+    /// `n` draws spread evenly over the kept iterations, the walkers taken in turn (draw j
+    /// is walker j mod W), so that every walker's chain contributes.
     pub(crate) fn draws(&self, n: usize) -> Vec<(Vec<f64>, f64)> {
         let w = self.chains.len();
-        let total = w * self.chains[0].len();
+        let iterations = self.chains[0].len();
         (0..n)
             .map(|j| {
-                let flat = (j * total) / n + (total / n) / 2;
-                let (t, k) = (flat / w, flat % w);
+                let t = (j * iterations) / n + iterations / (2 * n);
+                let k = j % w;
                 (self.chains[k][t].clone(), self.log_density[k][t])
             })
             .collect()
@@ -142,6 +143,7 @@ impl Chains {
         let w = self.chains.len();
         let n = self.chains[0].len();
         let mut rho = vec![0.0; n];
+        let mut moving = 0usize;
         for k in 0..w {
             let s = self.series(k, i);
             let m = crate::stats::mean(&s);
@@ -149,22 +151,32 @@ impl Chains {
             if c0 <= 0.0 {
                 continue;
             }
+            moving += 1;
             for (lag, r) in rho.iter_mut().enumerate().take(n / 2) {
                 let c: f64 = (0..n - lag)
                     .map(|t| (s[t] - m) * (s[t + lag] - m))
                     .sum::<f64>()
                     / n as f64;
-                *r += c / c0 / w as f64;
+                *r += c / c0;
             }
+        }
+        if moving == 0 {
+            // No walker moved: no estimate (the fit report flags it).
+            return f64::NAN;
+        }
+        // The mean over the walkers that moved.
+        for r in &mut rho {
+            *r /= moving as f64;
         }
         let mut tau = 1.0;
         for (lag, r) in rho.iter().enumerate().take(n / 2).skip(1) {
             tau += 2.0 * r;
             if lag as f64 >= 5.0 * tau {
-                break;
+                return tau.max(1.0);
             }
         }
-        tau.max(1.0)
+        // The window never closed within half the chain: tau is longer than it can say.
+        f64::NAN
     }
 }
 
@@ -221,7 +233,13 @@ mod tests {
         let tau = c.autocorrelation_time(0);
         assert!(tau > 1.0 && tau < 150.0, "{tau}");
         assert!(c.acceptance > 0.2 && c.acceptance < 0.9, "{}", c.acceptance);
-        assert_eq!(c.draws(100).len(), 100);
+        let draws = c.draws(100);
+        assert_eq!(draws.len(), 100);
+        // Every walker contributes (draw j is walker j mod 16).
+        for (j, (z, _)) in draws.iter().enumerate() {
+            let t = (j * 3000) / 100 + 15;
+            assert_eq!(z, &c.chains[j % 16][t]);
+        }
     }
 
     #[test]

@@ -18,7 +18,7 @@ const MEALS: [(u32, f64, f64); 4] = [
 ];
 
 /// The record's CSV (`time,cgm_mg_dl,carbs_g,bolus_u,basal_u_per_h`) for `days` days from
-/// 2025-01-06 06:00 of the twin of `base` at `theta`, with boluses of `bolus_u_per_10g`.
+/// 2025-01-06 06:00 of the twin of `base` at `theta` (meals and boluses: [`MEALS`]).
 pub(crate) fn record_csv(
     base: &UvaPadovaParams,
     weight_kg: f64,

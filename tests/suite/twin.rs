@@ -97,6 +97,20 @@ fn import_refuses_an_out_that_is_a_link_or_a_pipe() {
     assert_eq!(std::fs::read_to_string(&target).unwrap(), "mine\n");
 }
 
+/// `trial run SCENARIO --out OUT --quiet` (the scenario relative to the repository).
+fn run_scenario(scenario: &str, out: &Path, extra: &[&str]) -> Output {
+    let scenario = root().join(scenario);
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend(extra);
+    trial(&args)
+}
+
 /// `trial twin fit` on the committed synthetic day (src/twin/synthetic.rs says how it was
 /// made; its truth is below), with the command scenarios/twin_example.toml names.
 fn fit_synthetic_day(out: &Path, extra: &[&str]) -> Output {
@@ -194,6 +208,17 @@ fn a_fit_refuses_what_it_cannot_do_with_exit_2_and_writes_nothing() {
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(want), "{extra:?}: {}", stderr(&o));
         assert!(!out.exists(), "{extra:?} wrote {}", out.display());
+        let staging = std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .file_name()
+                    .to_string_lossy()
+                    .starts_with('.')
+            })
+            .count();
+        assert_eq!(staging, 0, "{extra:?} left a staging directory");
     }
     // A record without basal rates: the twin's steady state needs one.
     let record = dir.path().join("no_basal.csv");
@@ -231,14 +256,7 @@ fn a_fit_refuses_what_it_cannot_do_with_exit_2_and_writes_nothing() {
 fn a_run_on_a_twins_draws_has_credible_bands_of_outcomes_and_of_changes() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    let scenario = root().join("scenarios/twin_example.toml");
-    let o = trial(&[
-        "run",
-        scenario.to_str().unwrap(),
-        "--out",
-        run.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = run_scenario("scenarios/twin_example.toml", &run, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let csv = dir.path().join("bands.csv");
     let o = trial(&[
@@ -310,15 +328,7 @@ fn a_run_on_a_twins_draws_has_credible_bands_of_outcomes_and_of_changes() {
 fn a_simulated_patients_trace_becomes_a_record_with_the_same_inputs() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    let scenario = root().join("scenarios/smoke.toml");
-    let o = trial(&[
-        "run",
-        scenario.to_str().unwrap(),
-        "--out",
-        run.to_str().unwrap(),
-        "--traces",
-        "--quiet",
-    ]);
+    let o = run_scenario("scenarios/smoke.toml", &run, &["--traces"]);
     assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
     let traces = std::fs::read_to_string(run.join("patients.csv")).unwrap();
     let (arm, patient) = {
@@ -381,4 +391,59 @@ fn a_simulated_patients_trace_becomes_a_record_with_the_same_inputs() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("nobody"), "{}", stderr(&o));
+}
+
+/// A short fit writes the same bytes on 1 thread and on 2, leaves no staging directory,
+/// and fits a person whose weight picks a base with a gut faster than a twin may have
+/// (adolescent#005: its own kabs is above the cap, so the search starts slowed).
+#[test]
+fn a_fit_is_the_same_bytes_on_any_thread_count_and_leaves_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let short = [
+        "--walkers",
+        "8",
+        "--burn-in",
+        "20",
+        "--iterations",
+        "40",
+        "--draws",
+        "10",
+    ];
+    let fit = |name: &str, threads: &str, weight: &str| {
+        let out = dir.path().join(name);
+        let record = root().join("tests/twin/synthetic_uva_day.csv");
+        let mut args = vec!["twin", "fit", record.to_str().unwrap(), "--weight", weight];
+        args.extend(short);
+        let out_s = out.to_str().unwrap().to_string();
+        args.extend(["--threads", threads, "--out", &out_s]);
+        let o = trial(&args);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        out
+    };
+    let (one, two) = (fit("one", "1", "75"), fit("two", "2", "75"));
+    for f in [
+        "cohort.csv",
+        "map.csv",
+        "draws.csv",
+        "fit.csv",
+        "meals.csv",
+        "fit.md",
+    ] {
+        assert!(
+            std::fs::read(one.join(f)).unwrap() == std::fs::read(two.join(f)).unwrap(),
+            "{f} differs between 1 and 2 threads"
+        );
+    }
+    let light = fit("light", "2", "47");
+    assert!(
+        std::fs::read_to_string(light.join("fit.md"))
+            .unwrap()
+            .contains("adolescent#005")
+    );
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "staging left behind: {left:?}");
 }
