@@ -36,6 +36,12 @@ pub(crate) fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
+/// The 5, 50 and 95 % of `values` (sorted in place): a 90 % interval and its median.
+pub(crate) fn p05_p50_p95(values: &mut [f64]) -> [f64; 3] {
+    values.sort_by(f64::total_cmp);
+    [0.05, 0.5, 0.95].map(|q| quantile_sorted(values, q))
+}
+
 pub fn describe(xs: &[f64]) -> Describe {
     let mut sorted = xs.to_vec();
     sorted.sort_by(f64::total_cmp);

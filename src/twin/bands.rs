@@ -7,12 +7,6 @@
 use crate::compare::Run;
 use crate::table::{ColumnData, Table};
 
-/// 5, 50 and 95 % of `v` (not empty).
-fn quantiles(v: &mut [f64]) -> [f64; 3] {
-    v.sort_by(f64::total_cmp);
-    [0.05, 0.5, 0.95].map(|q| crate::stats::quantile_sorted(v, q))
-}
-
 /// One row per (arm, outcome) and, with a baseline, per (other arm, outcome) of the change:
 /// `arm,outcome,quantity,draws,p05,p50,p95,pct_draws_above_0` (the last empty for an outcome).
 pub(crate) fn table(run: &Run, metrics: &[&str], baseline: Option<&str>) -> Table {
@@ -22,7 +16,7 @@ pub(crate) fn table(run: &Run, metrics: &[&str], baseline: Option<&str>) -> Tabl
         if v.is_empty() {
             return;
         }
-        let [lo, mid, hi] = quantiles(&mut v);
+        let [lo, mid, hi] = crate::stats::p05_p50_p95(&mut v);
         arm.push(a.to_string());
         outcome.push(m.to_string());
         quantity.push(q);

@@ -172,9 +172,8 @@ pub(crate) fn fit(
         weight_kg: options.weight_kg,
     };
     // MAP: Nelder-Mead in the unit cube spanning the prior's support (its centre +-
-    // SUPPORT_SD SDs),
-    // started at the prior's centre with basal glucose at the first reading, and restarted
-    // once from its best point.
+    // SUPPORT_SD SDs), started at the prior's centre with basal glucose at the first
+    // reading, and restarted once from its best point.
     let to_z = |u: &[f64]| -> Vec<f64> {
         (0..N)
             .map(|i| prior.mean[i] + prior.sd[i] * SUPPORT_SD * (2.0 * u[i] - 1.0))

@@ -213,17 +213,11 @@ fn report(fit: &Fit, record: &super::record::Record, options: &FitOptions) -> St
     let (worst, tau) = (largest(&r_hats), largest(&taus));
     for (i, (name, pm, p5, p95)) in fit.prior.intervals().into_iter().enumerate() {
         let mut v: Vec<f64> = fit.draws.iter().map(|(t, _)| t.values()[i]).collect();
-        v.sort_by(f64::total_cmp);
-        let q = |x| crate::stats::quantile_sorted(&v, x);
+        let [d05, d50, d95] = crate::stats::p05_p50_p95(&mut v);
         let _ = writeln!(
             s,
             "| `{name}` | {pm:.4} ({p5:.4}-{p95:.4}) | {:.4} | {:.4} ({:.4}-{:.4}) | {:.3} | {:.1} |",
-            map[i],
-            q(0.5),
-            q(0.05),
-            q(0.95),
-            r_hats[i],
-            taus[i]
+            map[i], d50, d05, d95, r_hats[i], taus[i]
         );
     }
     let warnings = warnings(fit);

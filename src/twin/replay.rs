@@ -78,8 +78,7 @@ pub(crate) fn band(replays: &[Vec<f64>]) -> Vec<[f64; 3]> {
     (0..replays[0].len())
         .map(|k| {
             let mut at: Vec<f64> = replays.iter().map(|g| g[k]).collect();
-            at.sort_by(f64::total_cmp);
-            [0.05, 0.5, 0.95].map(|q| crate::stats::quantile_sorted(&at, q))
+            crate::stats::p05_p50_p95(&mut at)
         })
         .collect()
 }
